@@ -1,0 +1,1 @@
+"""Ground-station tools for the fault-tolerant hexarotor (the `ftground` CLI)."""

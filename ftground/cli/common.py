@@ -1,0 +1,35 @@
+"""Helpers shared by the command groups: one-line errors, JSON output."""
+
+from __future__ import annotations
+
+import json
+import sys
+from contextlib import contextmanager
+from typing import Any, Iterator
+
+import typer
+
+from onboard.params import ParamError
+
+
+def fail(message: str, code: int = 2) -> None:
+    """Print a one-line reason on stderr and exit non-zero."""
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(code)
+
+
+@contextmanager
+def user_errors() -> Iterator[None]:
+    """Turn the errors a user can cause (bad files, bad values) into one line, not a traceback."""
+    try:
+        yield
+    except ParamError as exc:
+        fail(str(exc))
+    except (ValueError, FileNotFoundError) as exc:
+        fail(str(exc))
+
+
+def print_json(obj: Any) -> None:
+    """One JSON object on one line, the last line of the output."""
+    sys.stdout.write(json.dumps(obj, allow_nan=False) + "\n")
+    sys.stdout.flush()

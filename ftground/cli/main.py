@@ -1,0 +1,21 @@
+"""The `ftground` command: one Typer sub-app per command group (CONVENTIONS.md for units)."""
+
+from __future__ import annotations
+
+import typer
+
+from ftground.cli import analyze, sim
+
+app = typer.Typer(
+    name="ftground",
+    help="Ground tools for the fault-tolerant hexarotor: simulate flights, analyse the airframe, "
+    "and (in later releases) plan missions, print the pad, calibrate the camera and watch a vehicle.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+app.add_typer(sim.app, name="sim")
+app.add_typer(analyze.app, name="analyze")
+
+if __name__ == "__main__":
+    app()

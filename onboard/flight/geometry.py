@@ -1,0 +1,148 @@
+"""Rotor geometry and effectiveness matrices (pure functions).
+
+Frames, the rotor numbering, spin signs, tilt direction and the wrench row order
+are defined in CONVENTIONS.md; this module is their one implementation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from onboard.params import ParamError, ParamSet
+
+N_ROTORS = 6
+
+#: rows of the full effectiveness matrix
+FULL_ROWS = ("tau_x", "tau_y", "tau_z", "f_x", "f_y", "f_z")
+#: rows of the allocation matrix A (the paper's order)
+WRENCH_ROWS = ("tau_x", "tau_y", "tau_z", "f_z")
+_A_ROWS = [0, 1, 2, 5]
+
+
+def rotor_index(number: int) -> int:
+    """Array index (0..5) of the rotor users call ``number`` (1..6)."""
+    if isinstance(number, bool) or not isinstance(number, (int, np.integer)) or not 1 <= number <= N_ROTORS:
+        raise ValueError(f"rotor number must be an integer 1..{N_ROTORS}, got {number!r}")
+    return int(number) - 1
+
+
+def rotor_number(index: int) -> int:
+    """Rotor number (1..6) shown to users for array index ``index`` (0..5)."""
+    if not 0 <= index < N_ROTORS:
+        raise ValueError(f"rotor index must be 0..{N_ROTORS - 1}, got {index!r}")
+    return int(index) + 1
+
+
+@dataclass(frozen=True)
+class RotorGeometry:
+    """Where the rotors are and how they spin (body FRD, metres)."""
+
+    azimuth_rad: np.ndarray  # (n,)
+    arm_length_m: float
+    spin: np.ndarray  # (n,) +1 / -1
+    yaw_moment_coeff_m: float
+    max_thrust_n: float
+
+    def __post_init__(self) -> None:
+        az = np.asarray(self.azimuth_rad, dtype=float)
+        spin = np.asarray(self.spin, dtype=float)
+        if az.ndim != 1 or az.shape != spin.shape:
+            raise ValueError("azimuth_rad and spin must be 1-D arrays of the same length")
+        if not np.all(np.abs(spin) == 1.0):
+            raise ValueError(f"spin signs must be +1 or -1, got {spin.tolist()}")
+        object.__setattr__(self, "azimuth_rad", az)
+        object.__setattr__(self, "spin", spin)
+
+    @property
+    def n(self) -> int:
+        return len(self.azimuth_rad)
+
+    @property
+    def positions_frd_m(self) -> np.ndarray:
+        """(n, 3) rotor hub positions in the rotor plane (z = 0 in the allocation model)."""
+        d = self.arm_length_m
+        return np.stack([d * np.cos(self.azimuth_rad), d * np.sin(self.azimuth_rad),
+                         np.zeros(self.n)], axis=1)
+
+    @classmethod
+    def from_airframe(cls, airframe: ParamSet) -> "RotorGeometry":
+        spin = np.array(airframe["rotor_spin"], dtype=float)
+        if not np.all(np.abs(spin) == 1.0):
+            raise ParamError(f"{airframe.path}: 'rotor_spin' entries must be +1 or -1, got "
+                             f"{list(airframe['rotor_spin'])}")
+        return cls(np.radians(airframe["rotor_azimuth_deg"]), airframe["arm_length_m"], spin,
+                   airframe["yaw_moment_coeff_m"], airframe["max_thrust_n"])
+
+
+def rotor_axes(geometry: RotorGeometry, tilt_rad: np.ndarray | None = None) -> np.ndarray:
+    """(n, 3) unit thrust directions in FRD for the given tilts (radians, about each arm).
+
+    Untilted axes point up, ``(0, 0, -1)``; a positive tilt turns the axis toward the
+    tangential direction ``(-sin psi, cos psi, 0)`` (right-hand rule about the arm).
+    """
+    tilt = np.zeros(geometry.n) if tilt_rad is None else np.asarray(tilt_rad, dtype=float)
+    psi = geometry.azimuth_rad
+    s, c = np.sin(tilt), np.cos(tilt)
+    return np.stack([-s * np.sin(psi), s * np.cos(psi), -c], axis=1)
+
+
+def effectiveness_full(geometry: RotorGeometry, tilt_rad: np.ndarray | None = None) -> np.ndarray:
+    """6 x n matrix mapping rotor thrusts (N) to ``[tau_x, tau_y, tau_z, f_x, f_y, f_z]`` (body)."""
+    n = rotor_axes(geometry, tilt_rad)
+    r = geometry.positions_frd_m
+    torque = np.cross(r, n) - (geometry.spin * geometry.yaw_moment_coeff_m)[:, None] * n
+    return np.concatenate([torque.T, n.T], axis=0)
+
+
+def effectiveness(geometry: RotorGeometry, tilt_rad: np.ndarray | None = None) -> np.ndarray:
+    """The 4 x n allocation matrix A: thrusts to ``[tau_x, tau_y, tau_z, f_z]`` (the paper's rows)."""
+    return effectiveness_full(geometry, tilt_rad)[_A_ROWS]
+
+
+@dataclass(frozen=True)
+class FailureState:
+    """What the allocation assumes: a failed rotor and a tilted rotor (1-based), or nominal.
+
+    ``FailureState()`` is the nominal vehicle. ``tilt_rad`` is the tilt of
+    ``tilted_rotor`` about its arm (CONVENTIONS.md for the sign).
+    """
+
+    failed_rotor: int | None = None
+    tilted_rotor: int | None = None
+    tilt_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("failed_rotor", "tilted_rotor"):
+            value = getattr(self, name)
+            if value is not None:
+                rotor_index(value)  # validates 1..6
+        if self.tilted_rotor is None and self.tilt_rad != 0.0:
+            raise ValueError("a tilt angle needs a tilted rotor")
+        if self.failed_rotor is not None and self.failed_rotor == self.tilted_rotor:
+            raise ValueError(f"rotor {self.failed_rotor} cannot be both failed and tilted")
+
+    @property
+    def is_nominal(self) -> bool:
+        return self.failed_rotor is None
+
+    def tilts_rad(self, n: int = N_ROTORS) -> np.ndarray:
+        tilt = np.zeros(n)
+        if self.tilted_rotor is not None:
+            tilt[rotor_index(self.tilted_rotor)] = self.tilt_rad
+        return tilt
+
+    def alive(self, n: int = N_ROTORS) -> np.ndarray:
+        """Boolean mask of the rotors this state expects to produce thrust."""
+        mask = np.ones(n, dtype=bool)
+        if self.failed_rotor is not None:
+            mask[rotor_index(self.failed_rotor)] = False
+        return mask
+
+
+def failure_matrix(geometry: RotorGeometry, state: FailureState, full: bool = False) -> np.ndarray:
+    """A (or the full 6 x n matrix) of a failure state: the failed column zeroed, the tilted one recomputed."""
+    m = (effectiveness_full if full else effectiveness)(geometry, state.tilts_rad(geometry.n))
+    m[:, ~state.alive(geometry.n)] = 0.0
+    return m

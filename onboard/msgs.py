@@ -1,0 +1,328 @@
+"""The message schema: frozen dataclasses shared by every part of the system.
+
+The simulator's truth and the flight computer's estimate are the same types,
+published on different topics. The logger, the API and the dashboard serialise
+these and nothing else (``to_dict`` / ``from_dict``). Frames and units are in the
+field names; see CONVENTIONS.md. Rotor numbers in messages are 1-based; "none"
+is ``None``. Vectors are tuples of floats so that messages are immutable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import types
+import typing
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+Rotors6 = tuple[float, float, float, float, float, float]
+Flags6 = tuple[bool, bool, bool, bool, bool, bool]
+Wrench4 = tuple[float, float, float, float]
+
+
+class FlightMode(str, enum.Enum):
+    """What the flight computer is doing (its own mode, not the landing controller's phase)."""
+
+    DISARMED = "disarmed"
+    TAKEOFF = "takeoff"
+    POSITION = "position"  # hold or go to a position target
+    VELOCITY = "velocity"  # follow velocity setpoints (offboard, from the companion computer)
+    LAND = "land"  # plain descent until the land detector fires
+
+
+class FlightOutcome(str, enum.Enum):
+    LANDED = "landed"
+    CRASHED = "crashed"
+    TIMEOUT = "timeout"
+    ABORTED = "aborted"
+
+
+class LandingPhase(str, enum.Enum):
+    IDLE = "idle"
+    APPROACH = "approach"
+    ALIGN = "align"
+    DESCEND = "descend"
+    HANDOVER = "handover"  # from the outer to the inner marker
+    FINAL = "final"
+    TOUCHDOWN = "touchdown"
+    DISARM = "disarm"
+    HOLD = "hold"
+    REACQUIRE = "reacquire"
+    ABORT = "abort"
+
+
+class FaultKind(str, enum.Enum):
+    LOSS = "loss"  # total loss of a rotor
+    LOE = "loe"  # partial loss of effectiveness (thrust factor)
+
+
+def _check_len(msg: object, name: str, n: int) -> None:
+    value = getattr(msg, name)
+    if len(value) != n:
+        raise ValueError(f"{type(msg).__name__}.{name} needs {n} values, got {len(value)}")
+
+
+class _Sized:
+    """Checks the length of the vector fields named in ``_lengths`` when a message is built."""
+
+    __slots__ = ()
+    _lengths: typing.ClassVar[dict[str, int]] = {}
+
+    def __post_init__(self) -> None:
+        for name, n in self._lengths.items():
+            if getattr(self, name) is not None:
+                _check_len(self, name, n)
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleState(_Sized):
+    """Pose and motion of the vehicle (truth on ``truth/vehicle_state``, FC estimate on ``fc/vehicle_state``)."""
+
+    t_s: float
+    pos_ned_m: Vec3
+    vel_ned_m_s: Vec3
+    q_ned_frd: Quat
+    omega_frd_rad_s: Vec3
+    armed: bool
+    mode: FlightMode
+    on_ground: bool
+    _lengths: typing.ClassVar = {"pos_ned_m": 3, "vel_ned_m_s": 3, "q_ned_frd": 4, "omega_frd_rad_s": 3}
+
+
+@dataclass(frozen=True, slots=True)
+class ImuSample(_Sized):
+    t_s: float
+    gyro_frd_rad_s: Vec3
+    accel_frd_m_s2: Vec3  # specific force
+    _lengths: typing.ClassVar = {"gyro_frd_rad_s": 3, "accel_frd_m_s2": 3}
+
+
+@dataclass(frozen=True, slots=True)
+class GnssFix(_Sized):
+    t_s: float
+    pos_ned_m: Vec3
+    _lengths: typing.ClassVar = {"pos_ned_m": 3}
+
+
+@dataclass(frozen=True, slots=True)
+class MotorCommands(_Sized):
+    """What the flight computer commands: thrust per rotor and tilt per servo (rotors 1..6 in order)."""
+
+    t_s: float
+    thrust_cmd_n: Rotors6
+    tilt_cmd_rad: Rotors6
+    _lengths: typing.ClassVar = {"thrust_cmd_n": 6, "tilt_cmd_rad": 6}
+
+
+@dataclass(frozen=True, slots=True)
+class MotorThrusts(_Sized):
+    """What the rotors actually produce (truth): thrust and servo angle per rotor."""
+
+    t_s: float
+    thrust_n: Rotors6
+    tilt_rad: Rotors6
+    _lengths: typing.ClassVar = {"thrust_n": 6, "tilt_rad": 6}
+
+
+@dataclass(frozen=True, slots=True)
+class AllocationStatus(_Sized):
+    """Result of the control allocation; wrench rows are ``[tau_x, tau_y, tau_z (N m), f_z (N)]`` in FRD."""
+
+    t_s: float
+    failed_rotor: Optional[int]
+    tilted_rotor: Optional[int]
+    tilt_rad: float
+    wrench_cmd: Wrench4
+    unallocated_wrench: Wrench4
+    saturated: Flags6
+    _lengths: typing.ClassVar = {"wrench_cmd": 4, "unallocated_wrench": 4, "saturated": 6}
+
+
+@dataclass(frozen=True, slots=True)
+class PositionSetpoint(_Sized):
+    t_s: float
+    pos_ned_m: Vec3
+    yaw_rad: float
+    _lengths: typing.ClassVar = {"pos_ned_m": 3}
+
+
+@dataclass(frozen=True, slots=True)
+class VelocitySetpoint(_Sized):
+    """What a companion computer sends during a landing: NED velocity and yaw rate."""
+
+    t_s: float
+    vel_ned_m_s: Vec3
+    yaw_rate_rad_s: float
+    _lengths: typing.ClassVar = {"vel_ned_m_s": 3}
+
+
+@dataclass(frozen=True, slots=True)
+class Wind(_Sized):
+    t_s: float
+    wind_ned_m_s: Vec3
+    _lengths: typing.ClassVar = {"wind_ned_m_s": 3}
+
+
+@dataclass(frozen=True, slots=True)
+class FaultEvent:
+    """A fault injected into (or cleared from) the vehicle; ``factor`` is the thrust factor left (0 = loss)."""
+
+    t_s: float
+    rotor: Optional[int]  # None when clearing all faults
+    kind: Optional[FaultKind]
+    factor: float
+    cleared: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class FdiStatus(_Sized):
+    """Fault detection and identification: ``residuals[0]`` is the nominal hypothesis, ``[i]`` rotor i failed."""
+
+    t_s: float
+    detected: bool
+    detected_rotor: Optional[int]  # identified, not yet reconfigured
+    handled_rotor: Optional[int]  # the allocation has switched to this failure state
+    residuals: tuple[float, ...]
+    thresholds: tuple[float, ...]
+    _lengths: typing.ClassVar = {"residuals": 7, "thresholds": 7}
+
+
+@dataclass(frozen=True, slots=True)
+class MarkerObservation(_Sized):
+    """One detected marker: its id, corners (px, image order) and pose in the camera frame."""
+
+    t_s: float
+    marker_id: int
+    size_m: float
+    corners_px: tuple[tuple[float, float], ...]
+    t_cam_marker_m: Vec3
+    q_cam_marker: Quat
+    reprojection_error_px: float
+    _lengths: typing.ClassVar = {"corners_px": 4, "t_cam_marker_m": 3, "q_cam_marker": 4}
+
+
+@dataclass(frozen=True, slots=True)
+class LandingStatus(_Sized):
+    t_s: float
+    phase: LandingPhase
+    pad_pos_ned_m: Optional[Vec3]
+    horizontal_error_m: Optional[float]
+    retries: int = 0
+    _lengths: typing.ClassVar = {"pad_pos_ned_m": 3}
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    """Something a person should know happened (mode change, touchdown, crash, fault)."""
+
+    t_s: float
+    kind: str
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class FlightReport:
+    """Summary of one simulated flight: the last line of ``ftground sim run --json``.
+
+    Not a timed message: it has no ``t_s`` (``sim_duration_s`` says when the flight ended).
+    """
+
+    scenario: str
+    seed: int
+    outcome: FlightOutcome
+    landing_error_m: Optional[float]
+    touchdown_speed_m_s: Optional[float]
+    max_tilt_deg: float
+    max_position_error_m: float
+    sim_duration_s: float
+    wall_s: float
+    realtime_factor: float
+    wind_m_s: float
+    waypoints_reached: int = 0
+    waypoints_total: int = 0
+    crash_reason: Optional[str] = None
+    extra: dict = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------- serialisation
+
+
+_field_names: dict[type, tuple[str, ...]] = {}
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, enum.Enum):
+        return v.value
+    if isinstance(v, (tuple, list)):
+        return [_plain(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if getattr(v, "ndim", 0) > 0:  # a numpy array slipped into a message
+        return [_plain(x) for x in v.tolist()]
+    if hasattr(v, "item") and callable(v.item):  # numpy scalar
+        return v.item()
+    return v
+
+
+def to_dict(msg: Any) -> dict:
+    """Plain JSON-ready dict of a message (enums by value, tuples and arrays as lists)."""
+    cls = type(msg)
+    names = _field_names.get(cls)
+    if names is None:
+        names = _field_names[cls] = tuple(f.name for f in dataclasses.fields(cls))
+    return {name: _plain(getattr(msg, name)) for name in names}
+
+
+_hints_cache: dict[type, dict[str, Any]] = {}
+
+
+def _convert(tp: Any, v: Any) -> Any:
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        if v is None:
+            return None
+        inner = [a for a in typing.get_args(tp) if a is not type(None)]
+        return _convert(inner[0], v)
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], x) for x in v)
+        if len(v) != len(args):
+            raise ValueError(f"expected {len(args)} values, got {len(v)}")
+        return tuple(_convert(a, x) for a, x in zip(args, v))
+    if isinstance(tp, type) and issubclass(tp, enum.Enum):
+        return tp(v)
+    if tp is float:
+        return float(v)
+    return v
+
+
+def from_dict(cls: type, data: dict) -> Any:
+    """Inverse of :func:`to_dict`; unknown keys are an error naming the key."""
+    if cls not in _hints_cache:
+        _hints_cache[cls] = typing.get_type_hints(cls)
+    hints = _hints_cache[cls]
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = set(data) - set(fields)
+    if unknown:
+        raise ValueError(f"{cls.__name__}: unknown field(s) {sorted(unknown)}")
+    missing = [n for n, f in fields.items() if n not in data and f.default is dataclasses.MISSING
+               and f.default_factory is dataclasses.MISSING]
+    if missing:
+        raise ValueError(f"{cls.__name__}: missing field(s) {missing}")
+    try:
+        return cls(**{k: _convert(hints[k], v) for k, v in data.items()})
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{cls.__name__}: {exc}") from None
+
+
+#: every message type by name, for logs and the API
+MESSAGE_TYPES: dict[str, type] = {
+    cls.__name__: cls
+    for cls in (VehicleState, ImuSample, GnssFix, MotorCommands, MotorThrusts, AllocationStatus,
+                PositionSetpoint, VelocitySetpoint, Wind, FaultEvent, FdiStatus, MarkerObservation,
+                LandingStatus, Event, FlightReport)
+}

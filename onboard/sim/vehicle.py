@@ -1,0 +1,319 @@
+"""The simulated vehicle: world physics, sensors and the flight-computer model in one lockstep kernel.
+
+The flight computer's algorithms (``onboard.flight.control``) run at
+``control_rate_hz`` inside the same compiled loop as the physics, fed by the
+simulated sensors (gyro and accelerometer with noise and a per-flight bias, an
+aiding attitude, GNSS-like fixes), exactly as they would be fed on the vehicle.
+:class:`SimVehicle` adds the flight computer's mode logic (take-off, position
+hold, velocity setpoints, plain landing with a land detector) in Python at the
+runner rate, and exposes truth and estimate as ``onboard.msgs`` messages.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from onboard.flight import control as fc
+from onboard.flight.geometry import FailureState, RotorGeometry, rotor_index
+from onboard.flight.rotations import quat_from_rotvec, quat_mul, tilt_angle_rad
+from onboard.msgs import (AllocationStatus, FlightMode, ImuSample, MotorCommands, MotorThrusts,
+                          VehicleState)
+from onboard.params import ParamError, ParamSet
+from onboard.sim import dynamics as dyn
+
+SensorConstants = namedtuple("SensorConstants", "gyro_noise accel_noise att_noise gnss_noise gyro_bias accel_bias")
+SensorConstants.__doc__ = "Noise standard deviations (per sample) and this flight's sensor biases, SI units."
+
+_NOISE_COLS = 12  # gyro 3, accel 3, aiding attitude 3, GNSS 3
+
+
+@njit(cache=True)
+def advance_kernel(ws, C, fs, sp, alloc, K, S, wind, noise, n_steps, ctrl_div, gnss_div, step0, imu_out):
+    """Run ``n_steps`` physics steps from global step ``step0``; the FC runs every ``ctrl_div`` steps.
+
+    ``noise`` holds one row of standard normals per control tick of the block.
+    ``imu_out`` receives the last gyro (0:3) and accelerometer (3:6) samples.
+    """
+    gyro = np.empty(3)
+    accel = np.empty(3)
+    rot = np.empty(3)
+    gnss = np.empty(3)
+    for k in range(n_steps):
+        step = step0 + k
+        if step % ctrl_div == 0:
+            row = noise[k // ctrl_div]
+            rb = ws.rb
+            sf = dyn.specific_force_frd(rb, ws.thrust_n, ws.tilt_rad, wind, C)
+            for i in range(3):
+                gyro[i] = rb[10 + i] + S.gyro_bias[i] + S.gyro_noise * row[i]
+                accel[i] = sf[i] + S.accel_bias[i] + S.accel_noise * row[3 + i]
+                rot[i] = S.att_noise * row[6 + i]
+            q_aid = quat_mul(rb[6:10], quat_from_rotvec(rot))
+            fc.estimator_predict(fs, gyro, accel, q_aid, K)
+            if step % gnss_div == 0:
+                for i in range(3):
+                    gnss[i] = rb[i] + S.gnss_noise[i] * row[9 + i]
+                fc.estimator_gnss(fs, gnss, K)
+            fc.control_step(fs, sp, alloc, gyro, K)
+        dyn.physics_step(ws, fs.thrust_cmd, fs.tilt_cmd, wind, (step + 1) * C.dt_s, C)
+    for i in range(3):
+        imu_out[i] = gyro[i]
+        imu_out[3 + i] = accel[i]
+
+
+def check_rates(physics_hz: int, **rates_hz: int) -> None:
+    """Refuse rates that do not divide the physics rate (every task runs on whole physics steps)."""
+    for name, rate in rates_hz.items():
+        if rate <= 0 or physics_hz % rate:
+            raise ParamError(f"{name} = {rate} Hz does not divide physics_rate_hz = {physics_hz} Hz")
+
+
+@dataclass
+class TouchdownInfo:
+    """The first ground contact after take-off (truth)."""
+
+    t_s: float
+    pos_ne_m: tuple[float, float]
+    vertical_speed_m_s: float
+    horizontal_speed_m_s: float
+    tilt_rad: float
+
+
+class SimVehicle:
+    """A simulated hexarotor with its flight computer. All randomness comes from ``rng``."""
+
+    def __init__(self, airframe: ParamSet, controller: ParamSet, sim: ParamSet, rng: np.random.Generator,
+                 reconfiguration: dict[int, FailureState] | None = None):
+        physics_hz = sim["physics_rate_hz"]
+        ctrl_hz = controller["control_rate_hz"]
+        runner_hz = sim["runner_rate_hz"]
+        gnss_hz = sim["gnss_rate_hz"]
+        check_rates(physics_hz, control_rate_hz=ctrl_hz, runner_rate_hz=runner_hz, gnss_rate_hz=gnss_hz)
+        if ctrl_hz % runner_hz or ctrl_hz % gnss_hz:
+            raise ParamError(f"runner_rate_hz ({runner_hz}) and gnss_rate_hz ({gnss_hz}) must divide "
+                             f"control_rate_hz ({ctrl_hz})")
+        self.airframe, self.controller, self.sim = airframe, controller, sim
+        self.rng = rng
+        self.geometry = RotorGeometry.from_airframe(airframe)
+        self.C = dyn.sim_constants(airframe, sim)
+        self.K = fc.fc_constants(airframe, controller, gnss_hz)
+        self.S = SensorConstants(
+            gyro_noise=sim["gyro_noise_rad_s"], accel_noise=sim["accel_noise_m_s2"],
+            att_noise=sim["attitude_aid_noise_rad"],
+            gnss_noise=np.array([sim["gnss_noise_h_m"], sim["gnss_noise_h_m"], sim["gnss_noise_v_m"]]),
+            gyro_bias=rng.normal(0.0, sim["gyro_bias_rad_s"], 3),
+            accel_bias=rng.normal(0.0, sim["accel_bias_m_s2"], 3),
+        )
+        self.ctrl_div = physics_hz // ctrl_hz
+        self.gnss_div = physics_hz // gnss_hz
+        self.block_steps = physics_hz // runner_hz
+        self.dt_s = 1.0 / physics_hz
+        self.ws = dyn.new_world_state(self.C)
+        self.fs = fc.new_fc_state(self.ws.rb[dyn.POS], self.ws.rb[dyn.Q])
+        self.sp = fc.new_setpoint()
+        self.sp.pos_ned_m[:] = self.ws.rb[dyn.POS]
+        self.sp.limits[:] = (controller["max_speed_xy_m_s"], controller["max_climb_m_s"],
+                             controller["max_descent_m_s"])
+        self.reconfiguration = dict(reconfiguration or {})
+        self._alloc_cache: dict[FailureState, fc.FcAllocation] = {}
+        self.failure_state = FailureState()
+        # the running allocation is a private copy that set_failure_state overwrites in place
+        self.alloc = fc.FcAllocation(*(a.copy() for a in self._allocation_of(self.failure_state)))
+        self.imu = np.zeros(6)
+        self.step_count = 0
+        self.wind_ned_m_s = np.zeros(3)
+        self.mode = FlightMode.DISARMED
+        self._mode_t_s = 0.0
+        self._takeoff_alt_m = 0.0
+        self._land_quiet_s = 0.0
+        self._airborne = False
+        self.disarmed_after_landing = False
+
+    # ------------------------------------------------------------------ time and stepping
+    @property
+    def t_s(self) -> float:
+        return self.step_count * self.dt_s
+
+    def step(self) -> None:
+        """Advance one runner tick (``1 / runner_rate_hz`` of sim time), then run the mode logic."""
+        n = self.block_steps
+        noise = self.rng.standard_normal((-(-n // self.ctrl_div), _NOISE_COLS))
+        advance_kernel(self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s,
+                       noise, n, self.ctrl_div, self.gnss_div, self.step_count, self.imu)
+        self.step_count += n
+        self._update_modes(n * self.dt_s)
+
+    # ------------------------------------------------------------------ faults and reconfiguration
+    def set_rotor_factor(self, rotor: int, factor: float) -> None:
+        """World side of a fault: rotor ``rotor`` (1..6) now gives ``factor`` of its commanded thrust."""
+        if not 0.0 <= factor <= 1.0:
+            raise ValueError(f"thrust factor must be in [0, 1], got {factor}")
+        self.ws.thrust_factor[rotor_index(rotor)] = factor
+
+    def _allocation_of(self, state: FailureState) -> fc.FcAllocation:
+        if state not in self._alloc_cache:
+            self._alloc_cache[state] = fc.fc_allocation(self.geometry, state)
+        return self._alloc_cache[state]
+
+    def set_failure_state(self, state: FailureState) -> None:
+        """The flight computer switches its allocation (and servo commands) to ``state``."""
+        fc.switch_allocation(self.alloc, self._allocation_of(state))
+        self.failure_state = state
+
+    def reconfigure_for(self, failed_rotor: int | None) -> FailureState:
+        """Switch to the pre-computed state for ``failed_rotor`` (None: nominal); returns the state used."""
+        if failed_rotor is None:
+            state = FailureState()
+        elif failed_rotor in self.reconfiguration:
+            state = self.reconfiguration[failed_rotor]
+        else:
+            state = FailureState(failed_rotor=failed_rotor)
+        self.set_failure_state(state)
+        return state
+
+    # ------------------------------------------------------------------ flight-computer modes
+    def _set_flags(self, armed: bool, pos_xy: bool, pos_z: bool) -> None:
+        f = self.sp.flags
+        f[fc.F_ARMED] = float(armed)
+        f[fc.F_POS_XY] = float(pos_xy)
+        f[fc.F_POS_Z] = float(pos_z)
+        f[fc.F_INTEGRATE] = float(armed)
+
+    def _enter(self, mode: FlightMode) -> None:
+        self.mode = mode
+        self._mode_t_s = self.t_s
+
+    def takeoff(self, altitude_m: float) -> None:
+        """Arm and climb at ``takeoff_speed_m_s`` to ``altitude_m`` above the take-off point, holding north/east."""
+        if altitude_m <= 0.0:
+            raise ValueError(f"take-off altitude must be positive, got {altitude_m} m")
+        self._takeoff_alt_m = altitude_m
+        self.sp.pos_ned_m[:2] = self.fs.pos_est[:2]
+        self.sp.pos_ned_m[2] = -altitude_m
+        self.sp.vel_ff_ned_m_s[:] = 0.0
+        self.sp.limits[fc.L_CLIMB] = self.controller["takeoff_speed_m_s"]
+        self.disarmed_after_landing = False
+        self._set_flags(True, True, True)
+        self._enter(FlightMode.TAKEOFF)
+
+    def goto(self, pos_ned_m, speed_m_s: float | None = None, yaw_rad: float | None = None) -> None:
+        """Fly to and hold a position (NED, m) at up to ``speed_m_s`` horizontally."""
+        self.sp.pos_ned_m[:] = pos_ned_m
+        self.sp.vel_ff_ned_m_s[:] = 0.0
+        c = self.controller
+        self.sp.limits[:] = (min(speed_m_s or c["max_speed_xy_m_s"], c["max_speed_xy_m_s"]),
+                             c["max_climb_m_s"], c["max_descent_m_s"])
+        if yaw_rad is not None:
+            self.sp.yaw_rad[0] = yaw_rad
+        self._set_flags(True, True, True)
+        self._enter(FlightMode.POSITION)
+
+    def hold(self) -> None:
+        """Hold the current estimated position."""
+        self.goto(self.fs.pos_est.copy())
+
+    def set_velocity(self, vel_ned_m_s, yaw_rate_rad_s: float = 0.0) -> None:
+        """Follow a velocity setpoint (what a companion computer sends); bounded by the FC's limits."""
+        self.sp.vel_ff_ned_m_s[:] = vel_ned_m_s
+        self.sp.yaw_rate_rad_s[0] = yaw_rate_rad_s
+        self._set_flags(True, False, False)
+        self._enter(FlightMode.VELOCITY)
+
+    def land(self, target_ne_m=None) -> None:
+        """Plain landing: hold ``target_ne_m`` (default: here), descend at the landing speed, disarm on the ground."""
+        self.sp.pos_ned_m[:2] = self.fs.pos_est[:2] if target_ne_m is None else target_ne_m
+        self.sp.vel_ff_ned_m_s[:] = 0.0
+        self._land_quiet_s = 0.0
+        self._set_flags(True, True, False)
+        self._enter(FlightMode.LAND)
+
+    def disarm(self) -> None:
+        self._set_flags(False, False, False)
+        self._enter(FlightMode.DISARMED)
+
+    def _update_modes(self, dt: float) -> None:
+        c = self.controller
+        if self.mode == FlightMode.VELOCITY:
+            self.sp.yaw_rad[0] += self.sp.yaw_rate_rad_s[0] * dt
+        alt = -self.fs.pos_est[2]
+        if not self._airborne and self.mode != FlightMode.DISARMED and alt > 0.5:
+            self._airborne = True
+        if self.mode == FlightMode.TAKEOFF and abs(alt - self._takeoff_alt_m) < 0.3:
+            self.sp.limits[fc.L_CLIMB] = c["max_climb_m_s"]
+            self._enter(FlightMode.POSITION)
+        elif self.mode == FlightMode.LAND:
+            # height above the take-off point, from the estimate; slow down near the ground
+            slow = alt < c["land_slow_alt_m"] + self.airframe["gear_height_m"]
+            speed = c["land_slow_speed_m_s"] if slow else c["land_speed_m_s"]
+            self.sp.vel_ff_ned_m_s[2] = speed
+            self.sp.limits[fc.L_DESCENT] = speed
+            # land detector: descent commanded, but no vertical motion and a low collective
+            hover = self.K.mass_kg * self.K.gravity_m_s2
+            quiet = (abs(self.fs.vel_est[2]) < 0.3 * c["land_slow_speed_m_s"]
+                     and self.fs.collective_n[0] < 0.8 * hover and slow)
+            self._land_quiet_s = self._land_quiet_s + dt if quiet else 0.0
+            if self._land_quiet_s >= c["land_detect_time_s"]:
+                self.disarm()
+                self.disarmed_after_landing = True
+                self._airborne = False
+
+    # ------------------------------------------------------------------ what the world and the FC see
+    def touchdown(self) -> TouchdownInfo | None:
+        c = self.ws.contact
+        if c[dyn.C_TOUCHDOWNS] == 0.0:
+            return None
+        return TouchdownInfo(float(c[dyn.C_TD_T]), (float(c[dyn.C_TD_X]), float(c[dyn.C_TD_Y])),
+                             float(c[dyn.C_TD_VZ]), float(c[dyn.C_TD_VH]), float(c[dyn.C_TD_TILT]))
+
+    @property
+    def rotor_strike(self) -> bool:
+        return bool(self.ws.contact[dyn.C_ROTOR_STRIKE])
+
+    @property
+    def on_ground(self) -> bool:
+        return bool(self.ws.contact[dyn.C_IN_CONTACT])
+
+    @property
+    def tilt_rad(self) -> float:
+        return tilt_angle_rad(self.ws.rb[dyn.Q])
+
+    def truth(self) -> VehicleState:
+        rb = self.ws.rb
+        return VehicleState(self.t_s, tuple(rb[dyn.POS].tolist()), tuple(rb[dyn.VEL].tolist()),
+                            tuple(rb[dyn.Q].tolist()), tuple(rb[dyn.OMEGA].tolist()),
+                            self.mode != FlightMode.DISARMED, self.mode, self.on_ground)
+
+    def estimate(self) -> VehicleState:
+        fs = self.fs
+        return VehicleState(self.t_s, tuple(fs.pos_est.tolist()), tuple(fs.vel_est.tolist()),
+                            tuple(fs.q_est.tolist()), tuple(fs.gyro_filt.tolist()),
+                            self.mode != FlightMode.DISARMED, self.mode, not self._airborne)
+
+    def imu_sample(self) -> ImuSample:
+        return ImuSample(self.t_s, tuple(self.imu[:3].tolist()), tuple(self.imu[3:].tolist()))
+
+    def motor_commands(self) -> MotorCommands:
+        return MotorCommands(self.t_s, tuple(self.fs.thrust_cmd.tolist()), tuple(self.fs.tilt_cmd.tolist()))
+
+    def motor_thrusts(self) -> MotorThrusts:
+        return MotorThrusts(self.t_s, tuple(self.ws.thrust_n.tolist()), tuple(self.ws.tilt_rad.tolist()))
+
+    def allocation_status(self) -> AllocationStatus:
+        st = self.failure_state
+        f_max = self.alloc.f_max
+        thrust = self.fs.thrust_cmd
+        tol = 1e-6 * self.geometry.max_thrust_n
+        sat = tuple(bool(f_max[i] > 0.0 and (thrust[i] <= tol or thrust[i] >= f_max[i] - tol)) for i in range(6))
+        return AllocationStatus(self.t_s, st.failed_rotor, st.tilted_rotor, st.tilt_rad,
+                                tuple(self.fs.wrench_cmd.tolist()), tuple(self.fs.unallocated.tolist()), sat)
+
+
+def hover_thrust_n(airframe: ParamSet) -> float:
+    """Thrust per rotor that holds the nominal vehicle in hover (N)."""
+    return airframe["mass_kg"] * dyn.GRAVITY_M_S2 / len(airframe["rotor_spin"])
+

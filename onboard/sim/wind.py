@@ -1,0 +1,42 @@
+"""Wind: a steady mean plus gusts (first-order Gauss-Markov per axis), seeded (NED, m/s)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from onboard.params import ParamSet
+
+
+class WindModel:
+    """Wind velocity in NED (m/s) sampled at a fixed interval ``dt_s``.
+
+    The mean blows *from* ``from_deg`` (clockwise from north, meteorological
+    convention). Gusts have a standard deviation of ``gust_intensity`` times the
+    mean speed horizontally and half that vertically, and correlation time
+    ``gust_time_constant_s``; their first sample is drawn from the stationary law.
+    """
+
+    def __init__(self, speed_m_s: float, from_deg: float, gust_intensity: float, gust_time_constant_s: float,
+                 dt_s: float, rng: np.random.Generator):
+        if speed_m_s < 0.0:
+            raise ValueError(f"wind speed must be >= 0 m/s, got {speed_m_s}")
+        a = math.radians(from_deg)
+        self.mean_ned_m_s = np.array([-speed_m_s * math.cos(a), -speed_m_s * math.sin(a), 0.0])
+        self.sigma_m_s = gust_intensity * speed_m_s * np.array([1.0, 1.0, 0.5])
+        self.phi = math.exp(-dt_s / gust_time_constant_s)
+        self.rng = rng
+        self.gust_ned_m_s = self.sigma_m_s * rng.standard_normal(3)
+
+    @classmethod
+    def from_params(cls, sim: ParamSet, dt_s: float, rng: np.random.Generator,
+                    speed_m_s: float | None = None) -> "WindModel":
+        speed = sim["wind_speed_m_s"] if speed_m_s is None else speed_m_s
+        return cls(speed, sim["wind_from_deg"], sim["gust_intensity"], sim["gust_time_constant_s"], dt_s, rng)
+
+    def step(self) -> np.ndarray:
+        """Advance one interval; returns the wind velocity (NED, m/s)."""
+        drive = math.sqrt(1.0 - self.phi * self.phi)
+        self.gust_ned_m_s = self.phi * self.gust_ned_m_s + drive * self.sigma_m_s * self.rng.standard_normal(3)
+        return self.mean_ned_m_s + self.gust_ned_m_s

@@ -1,0 +1,1 @@
+"""Browser dashboard (viser); a pure subscriber of the onboard telemetry stream."""
