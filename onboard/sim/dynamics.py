@@ -217,6 +217,7 @@ def physics_step(ws, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray, wind: np.ndar
             step = -C.servo_step_rad
         tilt[i] += step
     rb = ws.rb
+    v_before = rb[3:6].copy()  # a touchdown is judged by the speed at which the gear meets the ground
     h = C.dt_s
     axes = rotor_axes_frd(C.azimuth_rad, tilt)
     k1 = rigid_body_derivative(rb, thrust, axes, wind, C)
@@ -228,11 +229,11 @@ def physics_step(ws, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray, wind: np.ndar
     n = math.sqrt(rb[6] * rb[6] + rb[7] * rb[7] + rb[8] * rb[8] + rb[9] * rb[9])
     for i in range(6, 10):
         rb[i] /= n
-    _contact_bookkeeping(ws, t_s, C)
+    _contact_bookkeeping(ws, v_before, t_s, C)
 
 
 @njit(cache=True)
-def _contact_bookkeeping(ws, t_s: float, C) -> None:
+def _contact_bookkeeping(ws, v_before: np.ndarray, t_s: float, C) -> None:
     rb, c = ws.rb, ws.contact
     pen = rb[2] + C.gear_height_m
     if pen < -0.05:
@@ -241,8 +242,8 @@ def _contact_bookkeeping(ws, t_s: float, C) -> None:
         if c[C_IN_CONTACT] == 0.0 and c[C_AIRBORNE_SEEN] == 1.0:
             if c[C_TOUCHDOWNS] == 0.0:
                 R = quat_to_dcm(rb[6:10])
-                c[C_TD_VZ] = rb[5]
-                c[C_TD_VH] = math.sqrt(rb[3] * rb[3] + rb[4] * rb[4])
+                c[C_TD_VZ] = v_before[2]
+                c[C_TD_VH] = math.sqrt(v_before[0] * v_before[0] + v_before[1] * v_before[1])
                 c[C_TD_TILT] = math.acos(min(1.0, max(-1.0, R[2, 2])))
                 c[C_TD_X] = rb[0]
                 c[C_TD_Y] = rb[1]

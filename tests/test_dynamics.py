@@ -1,0 +1,170 @@
+"""Physics sanity: free fall, hover equilibrium, torque-free rotation, a tilted rotor's side force."""
+
+import math
+
+import numpy as np
+import pytest
+
+from onboard import params
+from onboard.flight.geometry import RotorGeometry, effectiveness_full, rotor_index
+from onboard.flight.rotations import quat_from_euler, quat_to_dcm
+from onboard.sim import dynamics as dyn
+
+AIRFRAME = params.load("airframe")
+SIM = params.load("sim")
+C0 = dyn.sim_constants(AIRFRAME, SIM)
+G = dyn.GRAVITY_M_S2
+
+
+def _run(ws, C, thrust_cmd, tilt_cmd, seconds, wind=np.zeros(3)):
+    n = round(seconds / C.dt_s)
+    for k in range(n):
+        dyn.physics_step(ws, thrust_cmd, tilt_cmd, wind, (k + 1) * C.dt_s, C)
+    return n * C.dt_s
+
+
+def _airborne(C, z=-100.0, omega=(0.0, 0.0, 0.0), q=None):
+    ws = dyn.new_world_state(C, pos_ned_m=(0.0, 0.0, z))
+    ws.rb[dyn.OMEGA] = omega
+    if q is not None:
+        ws.rb[dyn.Q] = q
+    return ws
+
+
+def test_free_fall_matches_the_closed_form():
+    C = C0._replace(drag_h=0.0, drag_v=0.0)
+    ws = _airborne(C)
+    t = _run(ws, C, np.zeros(6), np.zeros(6), 2.0)
+    assert ws.rb[5] == pytest.approx(G * t, rel=1e-12)
+    assert ws.rb[2] == pytest.approx(-100.0 + 0.5 * G * t * t, rel=1e-12)
+    np.testing.assert_allclose(ws.rb[0:2], 0.0, atol=1e-12)
+
+
+def test_drag_gives_a_terminal_velocity():
+    ws = _airborne(C0, z=-5000.0)
+    _run(ws, C0, np.zeros(6), np.zeros(6), 60.0)
+    v_terminal = math.sqrt(C0.mass_kg * G / C0.drag_v)
+    assert ws.rb[5] == pytest.approx(v_terminal, rel=1e-3)
+
+
+def test_hover_equilibrium_at_the_computed_thrust():
+    hover = np.full(6, C0.mass_kg * G / 6)
+    ws = _airborne(C0, z=-10.0)
+    ws.thrust_n[:] = hover  # motors already spun up
+    _run(ws, C0, hover, np.zeros(6), 5.0)
+    np.testing.assert_allclose(ws.rb[dyn.POS], [0.0, 0.0, -10.0], atol=1e-9)
+    np.testing.assert_allclose(ws.rb[dyn.VEL], 0.0, atol=1e-9)
+    np.testing.assert_allclose(ws.rb[dyn.OMEGA], 0.0, atol=1e-9)
+    # 1 % more thrust climbs at 0.01 g
+    C = C0._replace(drag_h=0.0, drag_v=0.0)
+    ws = _airborne(C, z=-10.0)
+    ws.thrust_n[:] = 1.01 * hover
+    _run(ws, C, 1.01 * hover, np.zeros(6), 1.0)
+    assert ws.rb[5] == pytest.approx(-0.01 * G * 1.0, rel=1e-3)
+
+
+def test_torque_free_rotation_conserves_angular_momentum_and_energy():
+    J = np.array([0.03, 0.05, 0.085])  # unequal, so that the gyroscopic terms matter
+    C = C0._replace(inertia_kg_m2=J, drag_h=0.0, drag_v=0.0)
+    q0 = quat_from_euler(0.3, -0.2, 1.0)
+    ws = _airborne(C, z=-1e5, omega=(1.5, -0.7, 2.0), q=q0)
+
+    def momentum_ned(rb):
+        return quat_to_dcm(rb[dyn.Q]) @ (J * rb[dyn.OMEGA])
+
+    L0, E0 = momentum_ned(ws.rb), 0.5 * np.sum(J * ws.rb[dyn.OMEGA] ** 2)
+    _run(ws, C, np.zeros(6), np.zeros(6), 10.0)
+    np.testing.assert_allclose(momentum_ned(ws.rb), L0, rtol=0, atol=1e-6 * np.linalg.norm(L0))
+    assert 0.5 * np.sum(J * ws.rb[dyn.OMEGA] ** 2) == pytest.approx(E0, rel=1e-6)
+    assert np.linalg.norm(ws.rb[dyn.Q]) == pytest.approx(1.0, abs=1e-12)
+    # and the body rates did change: the rotation is not trivially about a principal axis
+    assert abs(ws.rb[10] - 1.5) > 0.1
+
+
+def test_rotor_wrench_matches_the_effectiveness_matrix():
+    # the simulator and the allocation compute rotor wrenches independently; with the
+    # rotor plane at the centre of mass they must agree for any thrusts and tilts
+    C = C0._replace(rotor_pos_frd_m=C0.rotor_pos_frd_m * np.array([1.0, 1.0, 0.0]))
+    geom = RotorGeometry.from_airframe(AIRFRAME)
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        thrust = rng.uniform(0.0, 9.81, 6)
+        tilt = rng.uniform(-0.8, 0.8, 6)
+        force, torque = dyn.rotor_wrench_frd(thrust, dyn.rotor_axes_frd(C.azimuth_rad, tilt), C)
+        expected = effectiveness_full(geom, tilt) @ thrust
+        np.testing.assert_allclose(np.concatenate([torque, force]), expected, atol=1e-12)
+
+
+def test_a_tilted_rotor_pushes_sideways():
+    alpha = math.radians(30.0)
+    k = rotor_index(4)
+    tilt = np.zeros(6)
+    tilt[k] = alpha
+    thrust = np.zeros(6)
+    thrust[k] = 8.0
+    C = C0._replace(drag_h=0.0, drag_v=0.0)
+    yaw = 0.7  # body axes turned away from NED, so the test also checks the rotation into NED
+    ws = _airborne(C, q=quat_from_euler(0.0, 0.0, yaw))
+    d = dyn.rigid_body_derivative(ws.rb, thrust, dyn.rotor_axes_frd(C.azimuth_rad, tilt), np.zeros(3), C)
+    psi = C.azimuth_rad[k] + yaw
+    tangential_ned = np.array([-math.sin(psi), math.cos(psi)])
+    np.testing.assert_allclose(d[3:5], 8.0 * math.sin(alpha) / C.mass_kg * tangential_ned, atol=1e-12)
+    assert d[5] == pytest.approx(G - 8.0 * math.cos(alpha) / C.mass_kg, abs=1e-12)
+    # the side force carries on into motion when integrated
+    ws.tilt_rad[:] = tilt
+    ws.thrust_n[:] = thrust
+    _run(ws, C, thrust, tilt, 0.01)
+    assert ws.rb[3:5] @ tangential_ned > 0.9 * 8.0 * math.sin(alpha) / C.mass_kg * 0.01
+
+
+def test_motors_follow_a_first_order_lag_and_saturate():
+    ws = _airborne(C0)
+    cmd = np.full(6, 5.0)
+    tau = AIRFRAME["motor_time_constant_s"]
+    _run(ws, C0, cmd, np.zeros(6), tau)
+    np.testing.assert_allclose(ws.thrust_n, 5.0 * (1.0 - math.exp(-1.0)), rtol=1e-9)
+    _run(ws, C0, np.full(6, 100.0), np.zeros(6), 1.0)
+    np.testing.assert_allclose(ws.thrust_n, AIRFRAME["max_thrust_n"], rtol=1e-6)
+
+
+def test_failed_rotor_thrust_decays_with_the_motor_dynamics():
+    ws = _airborne(C0)
+    ws.thrust_n[:] = 5.0
+    ws.thrust_factor[rotor_index(3)] = 0.0
+    _run(ws, C0, np.full(6, 5.0), np.zeros(6), AIRFRAME["motor_time_constant_s"])
+    assert ws.thrust_n[rotor_index(3)] == pytest.approx(5.0 * math.exp(-1.0), rel=1e-9)
+    assert ws.thrust_n[rotor_index(2)] == pytest.approx(5.0)
+
+
+def test_tilt_servo_moves_at_its_rate_and_stops_at_its_limit():
+    ws = _airborne(C0)
+    goal = np.zeros(6)
+    goal[0] = math.radians(80.0)  # beyond the servo's range
+    rate = math.radians(AIRFRAME["tilt_servo_rate_deg_s"])
+    _run(ws, C0, np.zeros(6), goal, 0.1)
+    assert ws.tilt_rad[0] == pytest.approx(rate * 0.1, rel=1e-9)
+    _run(ws, C0, np.zeros(6), goal, 1.0)
+    assert ws.tilt_rad[0] == pytest.approx(math.radians(AIRFRAME["tilt_servo_max_deg"]), rel=1e-12)
+
+
+def test_ground_holds_the_vehicle_and_records_a_touchdown():
+    ws = dyn.new_world_state(C0)
+    _run(ws, C0, np.zeros(6), np.zeros(6), 2.0)
+    # at rest on the gear, the spring carries the weight
+    assert ws.rb[2] == pytest.approx(-C0.gear_height_m + C0.mass_kg * G / C0.ground_k, abs=1e-4)
+    assert ws.contact[dyn.C_TOUCHDOWNS] == 0  # never airborne, no touchdown
+    # dropped from 1 m: a touchdown at about sqrt(2 g h), and no rotor strike when level
+    C = C0._replace(drag_h=0.0, drag_v=0.0)
+    ws = dyn.new_world_state(C, pos_ned_m=(1.0, 2.0, -1.0 - C.gear_height_m))
+    _run(ws, C, np.zeros(6), np.zeros(6), 2.0)
+    assert ws.contact[dyn.C_TOUCHDOWNS] >= 1
+    assert ws.contact[dyn.C_TD_VZ] == pytest.approx(math.sqrt(2 * G * 1.0), rel=0.02)
+    assert (ws.contact[dyn.C_TD_X], ws.contact[dyn.C_TD_Y]) == pytest.approx((1.0, 2.0), abs=1e-6)
+    assert ws.contact[dyn.C_ROTOR_STRIKE] == 0
+
+
+def test_a_vehicle_falling_on_its_side_strikes_a_rotor():
+    q = quat_from_euler(math.radians(70.0), 0.0, 0.0)
+    ws = _airborne(C0, z=-2.0, q=q)
+    _run(ws, C0, np.zeros(6), np.zeros(6), 1.0)
+    assert ws.contact[dyn.C_ROTOR_STRIKE] == 1
