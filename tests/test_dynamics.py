@@ -16,7 +16,8 @@ C0 = dyn.sim_constants(AIRFRAME, SIM)
 G = dyn.GRAVITY_M_S2
 
 
-def _run(ws, C, thrust_cmd, tilt_cmd, seconds, wind=np.zeros(3)):
+def _run(ws, C, thrust_cmd, tilt_cmd, seconds, wind=None):
+    wind = np.zeros(3) if wind is None else wind
     n = round(seconds / C.dt_s)
     for k in range(n):
         dyn.physics_step(ws, thrust_cmd, tilt_cmd, wind, (k + 1) * C.dt_s, C)

@@ -25,8 +25,11 @@ def user_errors() -> Iterator[None]:
         yield
     except ParamError as exc:
         fail(str(exc))
-    except (ValueError, FileNotFoundError) as exc:
+    except ValueError as exc:
         fail(str(exc))
+    except OSError as exc:  # a path that is a folder, not writable, ...
+        where = f"{exc.filename}: " if exc.filename else ""
+        fail(f"{where}{exc.strerror or exc}")
 
 
 def print_json(obj: Any) -> None:

@@ -26,7 +26,7 @@ from numba import njit
 
 #: weights of the rows [tau_x, tau_y, tau_z, f_z] after normalisation: yaw is given up first
 PRIORITY = np.array([1.0, 1.0, 0.001, 1.0])
-_EPS = 1e-14
+_EPS = 1e-18
 _MAX_ITER = 40
 #: a rotor within this fraction of a bound counts as saturated there
 _SAT_TOL = 1e-7

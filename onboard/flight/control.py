@@ -21,9 +21,9 @@ from onboard.flight.allocation import allocate_kernel, row_weights
 from onboard.flight.geometry import FailureState, RotorGeometry, failure_matrix
 from onboard.flight.rotations import (dcm_to_quat, quat_conj, quat_from_rotvec, quat_mul,
                                       quat_to_dcm)
+from onboard.constants import GRAVITY_M_S2
 from onboard.params import ParamSet
 
-GRAVITY_M_S2 = 9.80665
 _GYRO_D_CUTOFF_HZ = 30.0
 
 FcConstants = namedtuple(

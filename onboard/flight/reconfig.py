@@ -33,8 +33,7 @@ import numpy as np
 from scipy.optimize import linprog, minimize_scalar, nnls
 from scipy.spatial import ConvexHull, QhullError
 
-# standard gravity (m/s^2), the flight code's constant: hover thrust is mass_kg * GRAVITY_M_S2
-from onboard.flight.control import GRAVITY_M_S2
+from onboard.constants import GRAVITY_M_S2
 from onboard.flight.geometry import (
     N_ROTORS,
     FailureState,

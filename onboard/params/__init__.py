@@ -19,6 +19,7 @@ message; the CLI prints that one line instead of a traceback.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -54,7 +55,8 @@ class ParamSpec:
     def range_text(self) -> str:
         if self.min is None and self.max is None:
             return "any value"
-        return f"[{self.min}, {self.max}] {self.unit}".rstrip()
+        unit = "" if self.unit == "1" else f" {self.unit}"  # "1": a plain number
+        return f"[{self.min}, {self.max}]{unit}"
 
 
 @dataclass(frozen=True)
@@ -81,9 +83,24 @@ class ParamSet:
         values = dict(self.values)
         for key, value in overrides.items():
             if key not in self.specs:
-                raise ParamError(f"{self.path}: unknown parameter '{key}' for a {self.kind} file")
+                raise ParamError(f"{self.path}: unknown parameter '{key}' for {_article(self.kind)} {self.kind} file")
             values[key] = _check_value(self.path, self.specs[key], value)
         return ParamSet(self.kind, self.path, values, self.specs, self.sections)
+
+
+def _article(word: str) -> str:
+    return "an" if word[:1] in "aeiou" else "a"
+
+
+class _Loader(yaml.SafeLoader):
+    """Safe YAML loader that also reads ``4e-2`` (no dot) as a number, as YAML 1.2 does."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"""),
+    list("-+0123456789"),
+)
 
 
 def _read_yaml(path: Path) -> dict:
@@ -94,7 +111,7 @@ def _read_yaml(path: Path) -> dict:
     except OSError as exc:
         raise ParamError(f"{path}: cannot read ({exc.strerror})") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -166,7 +183,7 @@ def _check_value(path: Path, spec: ParamSpec, value: Any) -> Any:
         if not isinstance(value, str):
             raise wrong_type
         return value
-    if not isinstance(value, list) or len(value) != spec.length:
+    if not isinstance(value, (list, tuple)) or len(value) != spec.length:
         raise wrong_type
     return tuple(number(v, spec.kind == "ints") for v in value)
 
@@ -175,7 +192,7 @@ def _validate(path: Path, kind: str, data: dict, specs: Mapping[str, ParamSpec])
     entries = data["params"]
     unknown = sorted(set(entries) - set(specs))
     if unknown:
-        raise ParamError(f"{path}: unknown parameter '{unknown[0]}' for a {kind} file "
+        raise ParamError(f"{path}: unknown parameter '{unknown[0]}' for {_article(kind)} {kind} file "
                          f"(known: {', '.join(sorted(specs))})")
     values = {}
     for key, spec in specs.items():

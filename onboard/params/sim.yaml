@@ -30,11 +30,11 @@ params:
     description: "Standard deviation of the gusts as a fraction of the mean wind speed, each axis."}
   gust_time_constant_s: {value: 1.5, unit: s, min: 0.05, max: 60.0,
     description: "Correlation time of the gusts (first-order Gauss-Markov process)."}
-  ground_stiffness_n_m: {value: 20000.0, unit: N/m, min: 100.0, max: 1000000.0,
+  ground_stiffness_n_per_m: {value: 20000.0, unit: N/m, min: 100.0, max: 1000000.0,
     description: "Spring constant of the landing gear against the ground."}
-  ground_damping_n_s_m: {value: 450.0, unit: N s/m, min: 0.0, max: 100000.0,
+  ground_damping_n_s_per_m: {value: 450.0, unit: N s/m, min: 0.0, max: 100000.0,
     description: "Damping of the landing gear against the ground."}
-  ground_friction_n_s_m: {value: 40.0, unit: N s/m, min: 0.0, max: 100000.0,
+  ground_friction_n_s_per_m: {value: 40.0, unit: N s/m, min: 0.0, max: 100000.0,
     description: "Viscous friction of the gear on the ground, per m/s of sliding speed."}
   crash_vertical_speed_m_s: {value: 2.0, unit: m/s, min: 0.1, max: 20.0,
     description: "A touchdown faster than this (downward) is a crash."}

@@ -21,9 +21,9 @@ import numpy as np
 from numba import njit
 
 from onboard.flight.rotations import quat_to_dcm
+from onboard.constants import GRAVITY_M_S2
 from onboard.params import ParamSet
 
-GRAVITY_M_S2 = 9.80665
 
 POS = slice(0, 3)
 VEL = slice(3, 6)
@@ -79,9 +79,9 @@ def sim_constants(airframe: ParamSet, sim: ParamSet) -> SimConstants:
         drag_v=airframe["drag_coeff_v_n_s2_m2"],
         gear_height_m=airframe["gear_height_m"],
         gear_radius_m=airframe["gear_radius_m"],
-        ground_k=sim["ground_stiffness_n_m"],
-        ground_c=sim["ground_damping_n_s_m"],
-        ground_friction=sim["ground_friction_n_s_m"],
+        ground_k=sim["ground_stiffness_n_per_m"],
+        ground_c=sim["ground_damping_n_s_per_m"],
+        ground_friction=sim["ground_friction_n_s_per_m"],
         dt_s=dt,
     )
 

@@ -11,7 +11,6 @@ runner rate, and exposes truth and estimate as ``onboard.msgs`` messages.
 
 from __future__ import annotations
 
-import math
 from collections import namedtuple
 from dataclasses import dataclass
 
@@ -66,11 +65,11 @@ def advance_kernel(ws, C, fs, sp, alloc, K, S, wind, noise, n_steps, ctrl_div, g
         imu_out[3 + i] = accel[i]
 
 
-def check_rates(physics_hz: int, **rates_hz: int) -> None:
+def check_rates(where: str, physics_hz: int, **rates_hz: int) -> None:
     """Refuse rates that do not divide the physics rate (every task runs on whole physics steps)."""
     for name, rate in rates_hz.items():
         if rate <= 0 or physics_hz % rate:
-            raise ParamError(f"{name} = {rate} Hz does not divide physics_rate_hz = {physics_hz} Hz")
+            raise ParamError(f"{where}: {name} = {rate} Hz does not divide physics_rate_hz = {physics_hz} Hz")
 
 
 @dataclass
@@ -93,9 +92,10 @@ class SimVehicle:
         ctrl_hz = controller["control_rate_hz"]
         runner_hz = sim["runner_rate_hz"]
         gnss_hz = sim["gnss_rate_hz"]
-        check_rates(physics_hz, control_rate_hz=ctrl_hz, runner_rate_hz=runner_hz, gnss_rate_hz=gnss_hz)
+        where = f"{sim.path} and {controller.path}"
+        check_rates(where, physics_hz, control_rate_hz=ctrl_hz, runner_rate_hz=runner_hz, gnss_rate_hz=gnss_hz)
         if ctrl_hz % runner_hz or ctrl_hz % gnss_hz:
-            raise ParamError(f"runner_rate_hz ({runner_hz}) and gnss_rate_hz ({gnss_hz}) must divide "
+            raise ParamError(f"{where}: runner_rate_hz ({runner_hz}) and gnss_rate_hz ({gnss_hz}) must divide "
                              f"control_rate_hz ({ctrl_hz})")
         self.airframe, self.controller, self.sim = airframe, controller, sim
         self.rng = rng
@@ -312,8 +312,4 @@ class SimVehicle:
         return AllocationStatus(self.t_s, st.failed_rotor, st.tilted_rotor, st.tilt_rad,
                                 tuple(self.fs.wrench_cmd.tolist()), tuple(self.fs.unallocated.tolist()), sat)
 
-
-def hover_thrust_n(airframe: ParamSet) -> float:
-    """Thrust per rotor that holds the nominal vehicle in hover (N)."""
-    return airframe["mass_kg"] * dyn.GRAVITY_M_S2 / len(airframe["rotor_spin"])
 

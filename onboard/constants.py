@@ -1,0 +1,4 @@
+"""Physical constants shared by the flight code and the simulator (SI units)."""
+
+#: standard gravity, m/s^2
+GRAVITY_M_S2 = 9.80665
