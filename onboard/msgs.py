@@ -179,7 +179,14 @@ class FaultEvent:
 
 @dataclass(frozen=True, slots=True)
 class FdiStatus(_Sized):
-    """Fault detection and identification: ``residuals[0]`` is the nominal hypothesis, ``[i]`` rotor i failed."""
+    """Fault detection and identification at the FDI rate.
+
+    ``residuals[0]`` belongs to the nominal hypothesis, ``residuals[i]`` to "rotor i
+    failed" (rad/s). ``thresholds[0]`` is the detection threshold at this instant (it
+    adapts to the manoeuvre); identification is relative between hypotheses, so
+    ``thresholds[1:]`` are 0. ``detected`` with no
+    ``detected_rotor`` means inconsistent with the nominal vehicle, not yet explained.
+    """
 
     t_s: float
     detected: bool
@@ -244,6 +251,10 @@ class FlightReport:
     waypoints_reached: int = 0
     waypoints_total: int = 0
     crash_reason: Optional[str] = None
+    fault: Optional[dict] = None  # the first injected fault: rotor, t_s, kind, factor
+    fdi: Optional[dict] = None  # what the observer bank concluded, and when (None: FDI off)
+    altitude_loss_m: Optional[float] = None  # largest drop below the altitude at the fault
+    max_position_error_after_fault_m: Optional[float] = None  # from the planned path, fault to landing
     extra: dict = field(default_factory=dict)
 
 

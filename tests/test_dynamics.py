@@ -91,7 +91,8 @@ def test_rotor_wrench_matches_the_effectiveness_matrix():
     for _ in range(20):
         thrust = rng.uniform(0.0, 9.81, 6)
         tilt = rng.uniform(-0.8, 0.8, 6)
-        force, torque = dyn.rotor_wrench_frd(thrust, dyn.rotor_axes_frd(C.azimuth_rad, tilt), C)
+        force, torque = dyn.rotor_wrench_frd(thrust, dyn.rotor_axes_frd(C.azimuth_rad, tilt), C.rotor_pos_frd_m,
+                                             C.spin, C.yaw_moment_coeff_m)
         expected = effectiveness_full(geom, tilt) @ thrust
         np.testing.assert_allclose(np.concatenate([torque, force]), expected, atol=1e-12)
 

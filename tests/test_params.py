@@ -320,7 +320,7 @@ def test_file_of_another_kind(tmp_path: Path) -> None:
 
 def test_unknown_kind() -> None:
     with pytest.raises(ParamError, match=r"unknown kind of parameter file 'rotor' \(known: airframe, "
-                                         r"controller, sim\)"):
+                                         r"controller, sim, fdi\)"):
         params.load("rotor")
 
 
@@ -462,4 +462,4 @@ def test_cli_params_check_wrong_kind(tmp_path: Path) -> None:
     proc = _run([str(BIN / "onboard"), "params", "check", str(AIRFRAME), "--kind", "rotor"], tmp_path)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert lines == ["error: unknown kind of parameter file 'rotor' (known: airframe, controller, sim)"]
+    assert lines == ["error: unknown kind of parameter file 'rotor' (known: airframe, controller, sim, fdi)"]

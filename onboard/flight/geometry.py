@@ -8,7 +8,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
+from numba import njit
 
 from onboard.params import ParamError, ParamSet
 
@@ -83,9 +86,45 @@ def rotor_axes(geometry: RotorGeometry, tilt_rad: np.ndarray | None = None) -> n
     tangential direction ``(-sin psi, cos psi, 0)`` (right-hand rule about the arm).
     """
     tilt = np.zeros(geometry.n) if tilt_rad is None else np.asarray(tilt_rad, dtype=float)
-    psi = geometry.azimuth_rad
-    s, c = np.sin(tilt), np.cos(tilt)
-    return np.stack([-s * np.sin(psi), s * np.cos(psi), -c], axis=1)
+    if tilt.shape != (geometry.n,):
+        raise ValueError(f"need {geometry.n} tilt angles, got shape {tilt.shape}")
+    return rotor_axes_frd(geometry.azimuth_rad, np.ascontiguousarray(tilt))
+
+
+@njit(cache=True)
+def rotor_axes_frd(azimuth_rad: np.ndarray, tilt_rad: np.ndarray) -> np.ndarray:
+    """Compiled :func:`rotor_axes` for inner loops: (n, 3) unit thrust axes in FRD."""
+    n = np.empty((azimuth_rad.shape[0], 3))
+    for i in range(azimuth_rad.shape[0]):
+        s = math.sin(tilt_rad[i])
+        n[i, 0] = -s * math.sin(azimuth_rad[i])
+        n[i, 1] = s * math.cos(azimuth_rad[i])
+        n[i, 2] = -math.cos(tilt_rad[i])
+    return n
+
+
+@njit(cache=True)
+def rotor_wrench_frd(thrust_n: np.ndarray, axes: np.ndarray, pos_frd_m: np.ndarray, spin: np.ndarray,
+                     yaw_moment_coeff_m: float) -> tuple:
+    """Body force (N) and torque (N m) of all rotors, for rotors at ``pos_frd_m`` (n, 3) along ``axes``.
+
+    The compiled counterpart of :func:`effectiveness_full` (which puts the rotors in the
+    plane of the centre of mass); the simulator and the FDI models call it in their loops.
+    """
+    force = np.zeros(3)
+    torque = np.zeros(3)
+    r = pos_frd_m
+    for i in range(thrust_n.shape[0]):
+        f = thrust_n[i]
+        nx, ny, nz = axes[i, 0], axes[i, 1], axes[i, 2]
+        force[0] += f * nx
+        force[1] += f * ny
+        force[2] += f * nz
+        k = spin[i] * yaw_moment_coeff_m
+        torque[0] += f * (r[i, 1] * nz - r[i, 2] * ny - k * nx)
+        torque[1] += f * (r[i, 2] * nx - r[i, 0] * nz - k * ny)
+        torque[2] += f * (r[i, 0] * ny - r[i, 1] * nx - k * nz)
+    return force, torque
 
 
 def effectiveness_full(geometry: RotorGeometry, tilt_rad: np.ndarray | None = None) -> np.ndarray:

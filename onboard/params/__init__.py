@@ -33,6 +33,7 @@ DEFINITIONS = {
     "airframe": PARAMS_DIR / "f550_hex.yaml",
     "controller": PARAMS_DIR / "controller.yaml",
     "sim": PARAMS_DIR / "sim.yaml",
+    "fdi": PARAMS_DIR / "fdi.yaml",
 }
 
 

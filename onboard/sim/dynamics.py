@@ -20,6 +20,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from onboard.flight.geometry import rotor_axes_frd, rotor_wrench_frd
 from onboard.flight.rotations import quat_to_dcm
 from onboard.constants import GRAVITY_M_S2
 from onboard.params import ParamSet
@@ -99,37 +100,6 @@ def new_world_state(C: SimConstants, pos_ned_m=(0.0, 0.0, None), yaw_rad: float 
 
 
 @njit(cache=True)
-def rotor_axes_frd(azimuth: np.ndarray, tilt: np.ndarray) -> np.ndarray:
-    """(6, 3) unit thrust axes; the same convention as ``onboard.flight.geometry.rotor_axes``."""
-    n = np.empty((azimuth.shape[0], 3))
-    for i in range(azimuth.shape[0]):
-        s = math.sin(tilt[i])
-        n[i, 0] = -s * math.sin(azimuth[i])
-        n[i, 1] = s * math.cos(azimuth[i])
-        n[i, 2] = -math.cos(tilt[i])
-    return n
-
-
-@njit(cache=True)
-def rotor_wrench_frd(thrust: np.ndarray, axes: np.ndarray, C) -> tuple:
-    """Body force (N) and torque (N m) of all rotors together; ``axes`` from :func:`rotor_axes_frd`."""
-    force = np.zeros(3)
-    torque = np.zeros(3)
-    r = C.rotor_pos_frd_m
-    for i in range(thrust.shape[0]):
-        f = thrust[i]
-        nx, ny, nz = axes[i, 0], axes[i, 1], axes[i, 2]
-        force[0] += f * nx
-        force[1] += f * ny
-        force[2] += f * nz
-        k = C.spin[i] * C.yaw_moment_coeff_m
-        torque[0] += f * (r[i, 1] * nz - r[i, 2] * ny - k * nx)
-        torque[1] += f * (r[i, 2] * nx - r[i, 0] * nz - k * ny)
-        torque[2] += f * (r[i, 0] * ny - r[i, 1] * nx - k * nz)
-    return force, torque
-
-
-@njit(cache=True)
 def external_force_ned(rb: np.ndarray, R: np.ndarray, wind: np.ndarray, C) -> tuple:
     """Drag and ground reaction in NED (N), and the ground's torque on the body (FRD, N m)."""
     f = np.zeros(3)
@@ -165,7 +135,7 @@ def rigid_body_derivative(rb: np.ndarray, thrust: np.ndarray, axes: np.ndarray, 
     """Time derivative of ``rb`` under rotor thrusts (along ``axes``), gravity, drag and ground contact."""
     q = rb[6:10]
     R = quat_to_dcm(q)
-    fb, tb = rotor_wrench_frd(thrust, axes, C)
+    fb, tb = rotor_wrench_frd(thrust, axes, C.rotor_pos_frd_m, C.spin, C.yaw_moment_coeff_m)
     fe, te = external_force_ned(rb, R, wind, C)
     d = np.empty(RB_SIZE)
     m = C.mass_kg
@@ -194,7 +164,8 @@ def rigid_body_derivative(rb: np.ndarray, thrust: np.ndarray, axes: np.ndarray, 
 def specific_force_frd(rb: np.ndarray, thrust: np.ndarray, tilt: np.ndarray, wind: np.ndarray, C) -> np.ndarray:
     """What an ideal accelerometer at the centre of mass reads: non-gravitational force / mass, FRD."""
     R = quat_to_dcm(rb[6:10])
-    fb, _ = rotor_wrench_frd(thrust, rotor_axes_frd(C.azimuth_rad, tilt), C)
+    fb, _ = rotor_wrench_frd(thrust, rotor_axes_frd(C.azimuth_rad, tilt), C.rotor_pos_frd_m, C.spin,
+                             C.yaw_moment_coeff_m)
     fe, _ = external_force_ned(rb, R, wind, C)
     out = np.empty(3)
     for i in range(3):

@@ -141,12 +141,18 @@ class SimVehicle:
 
     def step(self) -> None:
         """Advance one runner tick (``1 / runner_rate_hz`` of sim time), then run the mode logic."""
-        n = self.block_steps
-        noise = self.rng.standard_normal((-(-n // self.ctrl_div), _NOISE_COLS))
+        self.advance(self.block_steps)
+        self.update_modes(self.block_steps * self.dt_s)
+
+    def advance(self, n_steps: int) -> None:
+        """Advance ``n_steps`` physics steps (a whole number of control periods) without the mode logic."""
+        if n_steps % self.ctrl_div or self.step_count % self.ctrl_div:
+            raise ValueError(f"advance in whole control periods ({self.ctrl_div} physics steps), got {n_steps}")
+        # one call or several: the same stream of numbers, so splitting a tick changes nothing
+        noise = self.rng.standard_normal((n_steps // self.ctrl_div, _NOISE_COLS))
         advance_kernel(self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s,
-                       noise, n, self.ctrl_div, self.gnss_div, self.step_count, self.imu)
-        self.step_count += n
-        self._update_modes(n * self.dt_s)
+                       noise, n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu)
+        self.step_count += n_steps
 
     # ------------------------------------------------------------------ faults and reconfiguration
     def set_rotor_factor(self, rotor: int, factor: float) -> None:
@@ -236,7 +242,8 @@ class SimVehicle:
         self._set_flags(False, False, False)
         self._enter(FlightMode.DISARMED)
 
-    def _update_modes(self, dt: float) -> None:
+    def update_modes(self, dt: float) -> None:
+        """The flight computer's mode logic (take-off done, landing speed, land detector), every runner tick."""
         c = self.controller
         if self.mode == FlightMode.VELOCITY:
             self.sp.yaw_rad[0] += self.sp.yaw_rate_rad_s[0] * dt
@@ -273,6 +280,11 @@ class SimVehicle:
     @property
     def rotor_strike(self) -> bool:
         return bool(self.ws.contact[dyn.C_ROTOR_STRIKE])
+
+    @property
+    def airborne(self) -> bool:
+        """What the flight computer believes: off the ground since take-off and not yet landed."""
+        return self._airborne
 
     @property
     def on_ground(self) -> bool:

@@ -1,0 +1,319 @@
+"""Fault detection and identification: a bank of observers (after Vey & Lunze 2016, the paper's Fig. 2).
+
+Hypothesis 0 is the nominal vehicle, hypothesis ``k`` (1..6) the vehicle with rotor
+``k`` producing no thrust. Every observer is fed the same motor and servo commands
+and the same gyro samples. Each predicts the body's angular acceleration from a
+model of the rotors (first-order motor lag, rate-limited servos, the geometry of
+the airframe file) and of the rigid body, integrates it, and is pulled toward the
+gyro with a fixed gain. Its innovation ``gyro - predicted rate`` is small when its
+hypothesis explains the vehicle; the residual is the low-pass-filtered norm of the
+innovation (rad/s).
+
+Decision (``FdiBank.step``):
+
+- *detection*: the nominal residual stays above its threshold for
+  ``detect_persistence_s``. The threshold is ``detect_threshold_rad_s`` plus an
+  adaptive part: what a relative model error of ``model_uncertainty`` would put into
+  the innovation at the angular acceleration the nominal model predicts. Hard
+  manoeuvres raise it; a failure at hover, where the commands ask for little, does not;
+- *identification*: after detection, the failure hypothesis whose residual is below
+  ``identify_ratio`` times every other failure hypothesis's, and below the nominal
+  one, for ``identify_persistence_s``. A partial loss of thrust that the nominal
+  model explains better than a total loss stays "detected, not identified" rather
+  than being blamed on a rotor;
+- while the nominal residual is below ``onset_fraction`` of its threshold, the
+  failure observers are re-anchored on the nominal one, so that when a rotor fails
+  the right hypothesis starts from the right state and its modelled thrust decays
+  from that moment, as the real motor's does.
+
+The bank runs only while airborne above ``min_altitude_m`` (ground contact is not
+in the model). Rotor numbers are 1-based at the interface (CONVENTIONS.md).
+The numeric core is compiled with numba; the decisions are plain Python.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from onboard.flight.geometry import N_ROTORS, rotor_axes_frd, rotor_wrench_frd
+from onboard.msgs import FdiStatus
+from onboard.params import ParamError, ParamSet
+
+N_HYP = N_ROTORS + 1
+
+FdiConstants = namedtuple(
+    "FdiConstants",
+    "dt_s gain motor_alpha servo_step_rad servo_max_rad max_thrust_n inertia_kg_m2 rotor_pos_frd_m "
+    "azimuth_rad spin yaw_moment_coeff_m resid_alpha backdate_steps model_uncertainty",
+)
+FdiConstants.__doc__ = "Model and filter constants of the observer bank, SI units."
+
+FdiState = namedtuple(
+    "FdiState",
+    "omega_hat thrust_hat tilt_hat last_thrust_cmd last_tilt_cmd residual "
+    "hist_omega hist_thrust hist_tilt hist_gyro hist_cmd hist_resid hist_count model_doubt",
+)
+FdiState.__doc__ = """Mutable arrays of the bank: per hypothesis (rows 0..6) the rate and thrust estimates.
+
+``omega_hat`` (7, 3) rad/s, ``thrust_hat`` (7, 6) N, ``tilt_hat`` (6,) rad, the commands
+of the previous step, the residuals (7,) rad/s, and a short history of the nominal
+observer and its inputs (``hist_*``, ring buffers of ``backdate_steps + 1`` periods;
+``hist_count`` is a 1-array counting periods) so that the failure hypotheses can be
+restarted a little in the past when the nominal residual starts to rise; ``model_doubt``
+(1-array, rad/s) is the part of the nominal residual that a relative model error of
+``model_uncertainty`` would explain at the current manoeuvre, added to the threshold.
+"""
+
+
+def fdi_constants(airframe: ParamSet, fdi: ParamSet) -> FdiConstants:
+    dt = 1.0 / fdi["fdi_rate_hz"]
+    az = np.radians(np.array(airframe["rotor_azimuth_deg"]))
+    d = airframe["arm_length_m"]
+    pos = np.stack([d * np.cos(az), d * np.sin(az), np.full(N_ROTORS, -airframe["rotor_height_m"])], axis=1)
+    tau_r = fdi["residual_time_constant_s"]
+    return FdiConstants(
+        dt_s=dt,
+        gain=1.0 - math.exp(-fdi["observer_gain_1_s"] * dt),
+        motor_alpha=1.0 - math.exp(-dt / airframe["motor_time_constant_s"]),
+        servo_step_rad=math.radians(airframe["tilt_servo_rate_deg_s"]) * dt,
+        servo_max_rad=math.radians(airframe["tilt_servo_max_deg"]),
+        max_thrust_n=airframe["max_thrust_n"],
+        inertia_kg_m2=np.array(airframe["inertia_kg_m2"], dtype=float),
+        rotor_pos_frd_m=np.ascontiguousarray(pos),
+        azimuth_rad=az,
+        spin=np.array(airframe["rotor_spin"], dtype=float),
+        yaw_moment_coeff_m=airframe["yaw_moment_coeff_m"],
+        resid_alpha=1.0 if tau_r == 0.0 else dt / (dt + tau_r),
+        backdate_steps=int(round(fdi["onset_backdate_s"] / dt)),
+        model_uncertainty=fdi["model_uncertainty"],
+    )
+
+
+def new_fdi_state(K: FdiConstants) -> FdiState:
+    n = K.backdate_steps + 1
+    return FdiState(np.zeros((N_HYP, 3)), np.zeros((N_HYP, N_ROTORS)), np.zeros(N_ROTORS), np.zeros(N_ROTORS),
+                    np.zeros(N_ROTORS), np.zeros(N_HYP), np.zeros((n, 3)), np.zeros((n, N_ROTORS)),
+                    np.zeros((n, N_ROTORS)), np.zeros((n, 3)), np.zeros((n, N_ROTORS)), np.zeros(n),
+                    np.zeros(1, dtype=np.int64), np.zeros(1))
+
+
+@njit(cache=True)
+def fdi_reset(st, gyro: np.ndarray, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray, K) -> None:
+    """Start every observer at the measured rates and the commanded thrusts and tilts."""
+    for h in range(st.omega_hat.shape[0]):
+        for i in range(3):
+            st.omega_hat[h, i] = gyro[i]
+        for i in range(thrust_cmd.shape[0]):
+            st.thrust_hat[h, i] = min(max(thrust_cmd[i], 0.0), K.max_thrust_n)
+        st.residual[h] = 0.0
+    st.model_doubt[0] = 0.0
+    for i in range(tilt_cmd.shape[0]):
+        st.tilt_hat[i] = min(max(tilt_cmd[i], -K.servo_max_rad), K.servo_max_rad)
+        st.last_thrust_cmd[i] = thrust_cmd[i]
+        st.last_tilt_cmd[i] = tilt_cmd[i]
+    st.hist_count[0] = 0
+
+
+@njit(cache=True)
+def _propagate(omega: np.ndarray, thrust: np.ndarray, failed: int, axes: np.ndarray, gyro: np.ndarray,
+               cmd: np.ndarray, K) -> tuple:
+    """One period of one observer (``failed``: rotor index that gives nothing, -1 for none).
+
+    Updates ``omega`` (3) and ``thrust`` (6) in place; returns the innovation norm (rad/s)
+    and the norm of the predicted angular acceleration (rad/s^2).
+    """
+    J = K.inertia_kg_m2
+    f_mid = np.empty(thrust.shape[0])
+    for i in range(thrust.shape[0]):
+        target = 0.0 if i == failed else min(max(cmd[i], 0.0), K.max_thrust_n)
+        before = thrust[i]
+        thrust[i] += (target - before) * K.motor_alpha
+        f_mid[i] = 0.5 * (before + thrust[i])
+    _, tau = rotor_wrench_frd(f_mid, axes, K.rotor_pos_frd_m, K.spin, K.yaw_moment_coeff_m)
+    wx, wy, wz = gyro[0], gyro[1], gyro[2]
+    tau[0] -= wy * J[2] * wz - wz * J[1] * wy
+    tau[1] -= wz * J[0] * wx - wx * J[2] * wz
+    tau[2] -= wx * J[1] * wy - wy * J[0] * wx
+    norm2 = 0.0
+    acc2 = 0.0
+    for a in range(3):
+        acc = tau[a] / J[a]
+        predicted = omega[a] + K.dt_s * acc
+        innovation = gyro[a] - predicted
+        omega[a] = predicted + K.gain * innovation
+        norm2 += innovation * innovation
+        acc2 += acc * acc
+    return math.sqrt(norm2), math.sqrt(acc2)
+
+
+@njit(cache=True)
+def fdi_step(st, gyro: np.ndarray, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray, anchor: bool, K) -> None:
+    """Advance every observer one FDI period to the new gyro sample; update the residuals.
+
+    The commands of the previous call acted over the period just ended; ``thrust_cmd``
+    and ``tilt_cmd`` are stored for the next one. With ``anchor`` the failure
+    hypotheses are copied from the nominal one after the update. When anchoring stops
+    (the nominal residual has started to rise), the failure hypotheses are restarted
+    from the nominal observer ``backdate_steps`` periods ago and replayed to now, so
+    that each assumes its rotor stopped shortly before the rise was seen.
+    """
+    for i in range(st.tilt_hat.shape[0]):
+        goal = min(max(st.last_tilt_cmd[i], -K.servo_max_rad), K.servo_max_rad)
+        step = min(max(goal - st.tilt_hat[i], -K.servo_step_rad), K.servo_step_rad)
+        st.tilt_hat[i] += step
+    axes = rotor_axes_frd(K.azimuth_rad, st.tilt_hat)
+    n_hyp = st.omega_hat.shape[0]
+    was_anchored = st.residual[1] == st.residual[0]
+    for h in range(n_hyp):
+        r, acc = _propagate(st.omega_hat[h], st.thrust_hat[h], h - 1, axes, gyro, st.last_thrust_cmd, K)
+        st.residual[h] += K.resid_alpha * (r - st.residual[h])
+        if h == 0:
+            # what a relative model error would put into the innovation at this angular acceleration
+            st.model_doubt[0] += K.resid_alpha * (K.model_uncertainty * acc * K.dt_s / K.gain - st.model_doubt[0])
+    # history of the nominal observer and of the inputs of this period
+    n_hist = st.hist_omega.shape[0]
+    slot = st.hist_count[0] % n_hist
+    st.hist_omega[slot] = st.omega_hat[0]
+    st.hist_thrust[slot] = st.thrust_hat[0]
+    st.hist_tilt[slot] = st.tilt_hat
+    st.hist_gyro[slot] = gyro
+    st.hist_cmd[slot] = st.last_thrust_cmd
+    st.hist_resid[slot] = st.residual[0]
+    st.hist_count[0] += 1
+    if anchor:
+        for h in range(1, n_hyp):
+            st.omega_hat[h] = st.omega_hat[0]
+            st.thrust_hat[h] = st.thrust_hat[0]
+            st.residual[h] = st.residual[0]
+    elif was_anchored and st.hist_count[0] >= n_hist and n_hist > 1:
+        start = st.hist_count[0] % n_hist  # the oldest period kept
+        for h in range(1, n_hyp):
+            st.omega_hat[h] = st.hist_omega[start]
+            st.thrust_hat[h] = st.hist_thrust[start]
+            res = st.hist_resid[start]
+            for k in range(1, n_hist):
+                j = (start + k) % n_hist
+                ax = rotor_axes_frd(K.azimuth_rad, st.hist_tilt[j])
+                r, _ = _propagate(st.omega_hat[h], st.thrust_hat[h], h - 1, ax, st.hist_gyro[j], st.hist_cmd[j], K)
+                res += K.resid_alpha * (r - res)
+            st.residual[h] = res
+    for i in range(thrust_cmd.shape[0]):
+        st.last_thrust_cmd[i] = thrust_cmd[i]
+        st.last_tilt_cmd[i] = tilt_cmd[i]
+
+
+@dataclass
+class FdiDecision:
+    """What the bank has concluded so far (times in s on the vehicle clock, rotors 1..6)."""
+
+    detected_t_s: float | None = None
+    identified_rotor: int | None = None
+    identified_t_s: float | None = None
+    handled_rotor: int | None = None
+    handled_t_s: float | None = None
+    withdrawn: int = 0  # detections withdrawn because nothing was identified and the residual settled
+
+
+class FdiBank:
+    """The observer bank and its decision logic; feed it one telemetry sample per FDI period."""
+
+    def __init__(self, airframe: ParamSet, fdi: ParamSet):
+        self.params = fdi
+        self.K = fdi_constants(airframe, fdi)
+        self.st = new_fdi_state(self.K)
+        self.rate_hz = fdi["fdi_rate_hz"]
+        self._threshold = fdi["detect_threshold_rad_s"]
+        self._onset = fdi["onset_fraction"] * self._threshold
+        self.active = False
+        self.decision = FdiDecision()
+        self._above_s = 0.0
+        self._quiet_s = 0.0
+        self._candidate: int | None = None
+        self._candidate_s = 0.0
+        self.t_s = 0.0
+
+    @classmethod
+    def check_rates(cls, fdi: ParamSet, physics_hz: int, runner_hz: int) -> None:
+        rate = fdi["fdi_rate_hz"]
+        if physics_hz % rate or rate % runner_hz:
+            raise ParamError(f"{fdi.path}: fdi_rate_hz = {rate} Hz must divide physics_rate_hz = {physics_hz} Hz "
+                             f"and be a multiple of runner_rate_hz = {runner_hz} Hz")
+
+    @property
+    def residuals(self) -> np.ndarray:
+        return self.st.residual
+
+    @property
+    def threshold_rad_s(self) -> float:
+        """Detection threshold now: the fixed one plus what model error would explain (adaptive)."""
+        return self._threshold + float(self.st.model_doubt[0])
+
+    def step(self, t_s: float, gyro_frd_rad_s: np.ndarray, thrust_cmd_n: np.ndarray, tilt_cmd_rad: np.ndarray,
+             airborne: bool, altitude_m: float) -> FdiDecision:
+        """One FDI period: update the observers with the newest gyro sample and commands, then decide."""
+        self.t_s = t_s
+        run = airborne and altitude_m >= self.params["min_altitude_m"]
+        if not run:
+            self.active = False
+            return self.decision
+        gyro = np.ascontiguousarray(gyro_frd_rad_s, dtype=float)
+        thrust = np.ascontiguousarray(thrust_cmd_n, dtype=float)
+        tilt = np.ascontiguousarray(tilt_cmd_rad, dtype=float)
+        if not self.active:
+            fdi_reset(self.st, gyro, thrust, tilt, self.K)
+            self.active = True
+            return self.decision
+        d = self.decision
+        anchor = d.detected_t_s is None and self.st.residual[0] < self._onset
+        fdi_step(self.st, gyro, thrust, tilt, anchor, self.K)
+        if d.identified_rotor is not None:
+            return d  # decided: the residuals keep coming for the plots, nothing else changes
+        dt = self.K.dt_s
+        r = self.st.residual
+        threshold = self.threshold_rad_s
+        # which failure hypothesis explains the vehicle? Followed from the onset, so that a clear
+        # answer is ready when the detection's persistence is over
+        if r[0] >= self._onset or d.detected_t_s is not None:
+            fail = r[1:]
+            order = np.argsort(fail)
+            best, second = int(order[0]), float(fail[order[1]])
+            if fail[best] < self.params["identify_ratio"] * second and fail[best] < r[0]:
+                if self._candidate == best + 1:
+                    self._candidate_s += dt
+                else:
+                    self._candidate, self._candidate_s = best + 1, 0.0
+            else:
+                self._candidate, self._candidate_s = None, 0.0
+        else:
+            self._candidate, self._candidate_s = None, 0.0
+        if d.detected_t_s is None:
+            self._above_s = self._above_s + dt if r[0] > threshold else 0.0
+            if self._above_s >= self.params["detect_persistence_s"] - 1e-9:
+                d.detected_t_s = t_s
+                self._quiet_s = 0.0
+        if d.detected_t_s is None:
+            return d
+        if self._candidate is not None and self._candidate_s >= self.params["identify_persistence_s"] - 1e-9:
+            d.identified_rotor, d.identified_t_s = self._candidate, t_s
+            return d
+        self._quiet_s = self._quiet_s + dt if r[0] < self._onset else 0.0
+        if self._quiet_s >= self.params["release_s"]:
+            d.detected_t_s = None
+            d.withdrawn += 1
+            self._above_s = 0.0
+        return d
+
+    def mark_handled(self, rotor: int, t_s: float) -> None:
+        """The allocation has switched to the failure state of ``rotor``."""
+        self.decision.handled_rotor, self.decision.handled_t_s = rotor, t_s
+
+    def status(self) -> FdiStatus:
+        d = self.decision
+        # identification is relative (identify_ratio), so the failure hypotheses carry no threshold: 0
+        return FdiStatus(self.t_s, d.detected_t_s is not None, d.identified_rotor, d.handled_rotor,
+                         tuple(self.st.residual.tolist()), (self.threshold_rad_s,) + (0.0,) * N_ROTORS)
