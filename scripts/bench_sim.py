@@ -1,6 +1,9 @@
 #!/usr/bin/env python3
 """Real-time factor of physics plus flight-controller model on one core (no camera, no logging).
 
+The figure the target applies to is without the FDI bank (issue 2: physics plus
+flight controller); the same flights with the bank at 250 Hz are reported beside it.
+
 Flies the `waypoints` scenario (take-off to 10 m, a 20 m square at 5 m/s, landing),
 with the hold after take-off stretched so that the flight lasts about 60 s of sim
 time, several times with different seeds after one warm-up flight (which loads or
@@ -34,12 +37,14 @@ def main() -> None:
     from onboard.sim.scenarios import SCENARIOS, run_scenario
 
     scn = dataclasses.replace(SCENARIOS["waypoints"], hold_after_takeoff_s=12.0)
-    warm = run_scenario(scn, seed=0)
+    warm = run_scenario(scn, seed=0, fdi_enabled=False)
+    run_scenario(scn, seed=0)  # and the FDI kernels
     warm_s = time.perf_counter() - t0
     print(f"warm-up (import, kernel load/compile, one flight): {warm_s:.1f} s", file=sys.stderr)
-    rtf, sim_s, wall_s = [], [], []
+    rtf, sim_s, wall_s, rtf_fdi = [], [], [], []
     for seed in range(1, args.runs + 1):
-        r = run_scenario(scn, seed=seed)
+        rtf_fdi.append(run_scenario(scn, seed=seed).realtime_factor)
+        r = run_scenario(scn, seed=seed, fdi_enabled=False)
         if r.outcome.value != "landed":
             raise SystemExit(f"benchmark flight with seed {seed} did not land: {r.outcome.value}")
         rtf.append(r.realtime_factor)
@@ -58,6 +63,7 @@ def main() -> None:
         "realtime_factor_min": round(min(rtf), 1),
         "realtime_factor_max": round(max(rtf), 1),
         "target": TARGET,
+        "with_fdi_realtime_factor_median": round(statistics.median(rtf_fdi), 1),
         "meets_target": median >= TARGET,
         "physics_rate_hz": warm.extra["physics_rate_hz"],
         "control_rate_hz": warm.extra["control_rate_hz"],

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from ftground.cli import analyze, sim
+from ftground.cli import analyze, log, sim
 
 app = typer.Typer(
     name="ftground",
@@ -16,6 +16,7 @@ app = typer.Typer(
 )
 app.add_typer(sim.app, name="sim")
 app.add_typer(analyze.app, name="analyze")
+app.add_typer(log.app, name="log")
 
 if __name__ == "__main__":
     app()

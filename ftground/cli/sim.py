@@ -43,6 +43,21 @@ def run(
                                                help="Time limit in simulated seconds; default: the scenario's."),
     airframe: Optional[Path] = typer.Option(None, "--airframe", help="Airframe parameter file (YAML); "
                                             "default: the paper's F550 hexarotor."),
+    fault_rotor: Optional[int] = typer.Option(None, "--fault-rotor", min=1, max=6,
+                                              help="Fail this rotor (1..6, numbering in CONVENTIONS.md); "
+                                              "fault-hover fails rotor 1 unless told otherwise."),
+    fault_at_s: Optional[float] = typer.Option(None, "--fault-at-s", min=0.0,
+                                               help="Sim time of the fault in seconds (default: the scenario's, "
+                                               "15 s for fault-hover)."),
+    fault_below_m: Optional[float] = typer.Option(None, "--fault-below-m", min=0.01,
+                                                  help="Instead of a time: fail the rotor when the vehicle "
+                                                  "descends through this height in metres above the take-off point."),
+    fault_kind: str = typer.Option("loss", "--fault-kind", help="loss (total loss of thrust) or loe (partial "
+                                   "loss of effectiveness, see --fault-factor)."),
+    fault_factor: float = typer.Option(0.5, "--fault-factor", min=0.0, max=1.0,
+                                       help="For --fault-kind loe: the fraction of its thrust the rotor keeps."),
+    no_fdi: bool = typer.Option(False, "--no-fdi", help="Fly without fault detection: nothing reconfigures, as on "
+                                "a standard hexarotor."),
     log: Optional[Path] = typer.Option(None, "--log", help="Write every topic of the flight to this MCAP file."),
     json_out: bool = typer.Option(False, "--json", help="End with the flight report as one JSON line."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
@@ -55,10 +70,30 @@ def run(
     from onboard import params
     from onboard.msgs import FlightOutcome, to_dict
     from onboard.runner import Bus
-    from onboard.sim.scenarios import SCENARIOS, run_scenario
+    from onboard.msgs import FaultKind
+    from onboard.sim.scenarios import SCENARIOS, FaultPlan, run_scenario
 
     if scenario not in SCENARIOS:
         fail(f"unknown scenario '{scenario}' (known: {', '.join(SCENARIOS)})")
+    kinds = [k.value for k in FaultKind]
+    if fault_kind not in kinds:
+        fail(f"--fault-kind must be one of {', '.join(kinds)}, got '{fault_kind}'")
+    if fault_at_s is not None and fault_below_m is not None:
+        fail("give --fault-at-s or --fault-below-m, not both")
+    faults = None
+    default = SCENARIOS[scenario].faults
+    if fault_rotor is not None or fault_at_s is not None or fault_below_m is not None or fault_kind != "loss":
+        rotor = fault_rotor if fault_rotor is not None else (default[0].rotor if default else None)
+        if rotor is None:
+            fail(f"scenario '{scenario}' has no fault of its own: say which rotor fails with --fault-rotor")
+        at = fault_at_s
+        if at is None and fault_below_m is None:
+            at = default[0].at_t_s if default and default[0].at_t_s is not None else 15.0
+        kind = FaultKind(fault_kind)
+        if kind == FaultKind.LOE and not 0.0 < fault_factor < 1.0:
+            fail(f"--fault-factor must be strictly between 0 and 1 for a loss of effectiveness, got {fault_factor}")
+        faults = [FaultPlan(rotor=rotor, at_t_s=at, below_alt_m=fault_below_m, kind=kind,
+                            factor=fault_factor if kind == FaultKind.LOE else 0.0)]
     if log is not None and log.parent and not log.parent.exists():
         fail(f"cannot write the log: folder {log.parent} does not exist")
     with user_errors():
@@ -79,7 +114,7 @@ def run(
                           console=err, disable=not show, transient=True) as bar:
                 task = bar.add_task("sim", total=1.0, t=0.0)
                 report = run_scenario(scenario, seed=seed, wind_m_s=wind_m_s, duration_s=duration_s,
-                                      airframe=af, bus=bus,
+                                      airframe=af, faults=faults, fdi_enabled=not no_fdi, bus=bus,
                                       progress=lambda t, d: bar.update(task, completed=t / d, t=t))
         finally:
             if writer is not None:
@@ -90,15 +125,24 @@ def run(
     else:
         table = Table("field", "value", title=f"flight report: {scenario}, seed {seed}")
         for key, value in d.items():
-            if key == "extra":
-                continue
-            table.add_row(key, _fmt(value))
-        for key, value in d["extra"].items():
-            table.add_row(f"  {key}", _fmt(value))
+            if isinstance(value, dict):
+                table.add_row(key, "" if value else "-")
+                _rows(table, value, "  ")
+            else:
+                table.add_row(key, _fmt(value))
         Console().print(table)
         if log is not None:
             Console().print(f"log written to {log}")
     raise typer.Exit(0 if report.outcome == FlightOutcome.LANDED else 1)
+
+
+def _rows(table: Table, d: dict, indent: str) -> None:
+    for key, value in d.items():
+        if isinstance(value, dict):
+            table.add_row(f"{indent}{key}", "")
+            _rows(table, value, indent + "  ")
+        else:
+            table.add_row(f"{indent}{key}", _fmt(value))
 
 
 def _fmt(value) -> str:

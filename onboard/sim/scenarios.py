@@ -143,7 +143,12 @@ def _plan(scn: Scenario, start: np.ndarray) -> list[tuple[str, np.ndarray, Waypo
 
 @dataclass
 class _AfterFault:
-    """Truth metrics from the first fault until the landing starts."""
+    """Truth metrics from the first fault until the landing starts.
+
+    Drift and error are measured from the planned path (the held point, or the leg
+    being flown), so they mean the same in a hover and on a mission; the altitude
+    loss is the largest drop below the height at the fault.
+    """
 
     t_s: float
     pos_ned_m: np.ndarray
@@ -155,10 +160,11 @@ class _AfterFault:
     max_yaw_rate_rad_s: float = 0.0
     max_tilt_rad: float = 0.0
 
-    def update(self, pos: np.ndarray, target_error_m: float, yaw_rad: float, yaw_rate: float, tilt: float) -> None:
+    def update(self, pos: np.ndarray, path_error: np.ndarray, yaw_rad: float, yaw_rate: float, tilt: float) -> None:
         self.altitude_loss_m = max(self.altitude_loss_m, float(pos[2] - self.pos_ned_m[2]))
-        self.max_drift_m = max(self.max_drift_m, math.hypot(pos[0] - self.pos_ned_m[0], pos[1] - self.pos_ned_m[1]))
-        self.max_error_m = max(self.max_error_m, target_error_m)
+        ex, ey, ez = path_error.tolist()
+        self.max_drift_m = max(self.max_drift_m, math.hypot(ex, ey))
+        self.max_error_m = max(self.max_error_m, math.sqrt(ex * ex + ey * ey + ez * ez))
         dyaw = abs((yaw_rad - self.yaw_rad + math.pi) % (2.0 * math.pi) - math.pi)
         self.max_heading_error_rad = max(self.max_heading_error_rad, dyaw)
         self.max_yaw_rate_rad_s = max(self.max_yaw_rate_rad_s, abs(yaw_rate))
@@ -239,14 +245,15 @@ class _Flight:
         if self.bus.wanted("events"):
             self.bus.publish("events", Event(self.vehicle.t_s, kind, text))
 
-    def _target_error(self, pos: np.ndarray) -> float:
+    def _path_error(self, pos: np.ndarray) -> np.ndarray:
+        """Vector (NED, m) from the planned path to ``pos``: the held point, or the nearest point of the leg."""
         if self.holding:
-            return float(np.linalg.norm(pos - self.target))
+            return pos - self.target
         a, b = self.prev_target, self.target
         ab = b - a
         L2 = float(ab @ ab)
         s = 0.0 if L2 == 0.0 else min(1.0, max(0.0, float((pos - a) @ ab) / L2))
-        return float(np.linalg.norm(pos - (a + s * ab)))
+        return pos - (a + s * ab)
 
     # ------------------------------------------------------------------ faults and FDI, every sub-tick
     def _faults_due(self) -> None:
@@ -316,7 +323,7 @@ class _Flight:
                         self._fdi()
                     if self.after is not None and not self.landing:
                         rb = v.ws.rb
-                        self.after.update(rb[0:3], self._target_error(rb[0:3]), quat_to_euler(rb[6:10])[2],
+                        self.after.update(rb[0:3], self._path_error(rb[0:3]), quat_to_euler(rb[6:10])[2],
                                           float(rb[12]), v.tilt_rad)
                 v.update_modes(v.block_steps * v.dt_s)
                 t = v.t_s
@@ -357,6 +364,7 @@ class _Flight:
                         if leg_i < len(self.legs):
                             kind, target, wp = self.legs[leg_i]
                             self.target = target
+                            self.holding = kind == "hold"
                             if kind != "hold":
                                 self.link.goto(target, speed_m_s=wp.speed_m_s if wp else None)
                             if bus.wanted("fc/position_setpoint"):

@@ -1,0 +1,185 @@
+"""Plots of flight logs (matplotlib, written to PNG): FDI residuals and attitude around a failure.
+
+Time is shown relative to the first injected fault (t = 0 s), as in the paper's
+Figs. 3 and 5; a log without a fault is shown from its start.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from onboard.flight.rotations import quat_to_euler
+from onboard.log import read_log
+
+ROTOR_COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"]
+
+
+class PlotError(ValueError):
+    """The log lacks what the plot needs."""
+
+
+@dataclass
+class _Flight:
+    fault_t_s: float | None = None
+    fault_text: str = ""
+    events: list[tuple[float, str, str]] = field(default_factory=list)
+    fdi: list = field(default_factory=list)
+    truth: list = field(default_factory=list)
+    thrusts: list = field(default_factory=list)
+
+    def marks(self) -> list[tuple[float, str, str]]:
+        """(t, label, colour) of the fault, the detection and the reconfiguration."""
+        out = []
+        if self.fault_t_s is not None:
+            out.append((self.fault_t_s, "fault", "black"))
+        for t, kind, text in self.events:
+            if kind == "fdi" and text.startswith("failure detected"):
+                out.append((t, "detected", "#d62728"))
+            elif kind == "reconfigure":
+                out.append((t, "reconfigured", "#2ca02c"))
+        return out
+
+
+def _read(path: Path, topics: set[str]) -> _Flight:
+    f = _Flight()
+    for topic, msg in read_log(path, topics=topics | {"faults", "events"}):
+        if topic == "faults" and not msg.cleared and f.fault_t_s is None:
+            f.fault_t_s = msg.t_s
+            f.fault_text = f"rotor {msg.rotor} " + ("lost" if msg.kind.value == "loss" else f"at {msg.factor:.0%} thrust")
+        elif topic == "events":
+            f.events.append((msg.t_s, msg.kind, msg.text))
+        elif topic == "fdi/status":
+            f.fdi.append(msg)
+        elif topic == "truth/vehicle_state":
+            f.truth.append(msg)
+        elif topic == "truth/motor_thrusts":
+            f.thrusts.append(msg)
+    return f
+
+
+def _axes_marks(ax, flight: _Flight, t0: float, scale: float = 1.0, label: bool = False) -> None:
+    """Dashed lines at the fault, the detection and the reconfiguration (labelled with their delay)."""
+    for t, name, colour in flight.marks():
+        text = name if name == "fault" or flight.fault_t_s is None else f"{name} (+{(t - t0) * 1e3:.0f} ms)"
+        ax.axvline((t - t0) * scale, color=colour, lw=1.0, ls="--", label=text if label else None)
+
+
+def _window(t: np.ndarray, t0: float, before_s: float, after_s: float, has_fault: bool) -> np.ndarray:
+    if not has_fault:
+        return np.ones_like(t, dtype=bool)
+    return (t >= t0 - before_s) & (t <= t0 + after_s)
+
+
+def plot_residuals(log: Path, out: Path, before_s: float = 0.3, after_s: float = 1.0) -> dict:
+    """Detection (nominal) and identification (rotor k failed) residuals around the fault."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    flight = _read(Path(log), {"fdi/status"})
+    if not flight.fdi:
+        raise PlotError(f"{log}: no 'fdi/status' messages (was the flight run with FDI, and logged?)")
+    t = np.array([m.t_s for m in flight.fdi])
+    r = np.array([m.residuals for m in flight.fdi])
+    thr = np.array([m.thresholds[0] for m in flight.fdi])
+    t0 = flight.fault_t_s if flight.fault_t_s is not None else 0.0
+    sel = _window(t, t0, before_s, after_s, flight.fault_t_s is not None)
+    if not sel.any():
+        raise PlotError(f"{log}: no FDI messages within {before_s} s before to {after_s} s after the fault")
+    x = (t[sel] - t0) * 1e3
+    identified = next((m.detected_rotor for m in reversed(flight.fdi) if m.detected_rotor), None)
+
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 4.5), sharex=True)
+    ax0.plot(x, r[sel, 0], color="black", lw=1.5, label="nominal hypothesis")
+    ax0.plot(x, thr[sel], color="#d62728", lw=1.0, ls=":", label="detection threshold (adaptive)")
+    ax0.set_title("Detection: is the vehicle still the nominal one?")
+    ax0.set_ylabel("residual (rad/s)")
+    for k in range(1, 7):
+        bold = k == identified
+        ax1.plot(x, r[sel, k], color=ROTOR_COLOURS[k - 1], lw=2.2 if bold else 1.0,
+                 label=f"rotor {k} failed" + (" (identified)" if bold else ""))
+    ax1.set_title("Identification: which failed rotor explains it? (lowest wins)")
+    for ax in (ax0, ax1):
+        ax.set_xlabel("time from fault (ms)" if flight.fault_t_s is not None else "time (ms)")
+        ax.grid(alpha=0.3)
+        ax.set_ylim(bottom=0.0)
+        _axes_marks(ax, flight, t0, scale=1e3, label=ax is ax0)
+        ax.legend(fontsize=8, loc="upper right")
+    title = "FDI residuals"
+    if flight.fault_t_s is not None:
+        title += f": {flight.fault_text} at t = {flight.fault_t_s:.2f} s"
+    title += f"; identified: rotor {identified}" if identified else "; nothing identified"
+    fig.suptitle(title)
+    fig.tight_layout()
+    out = Path(out)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return {"out": str(out), "fault_t_s": flight.fault_t_s, "identified_rotor": identified,
+            "samples": int(sel.sum())}
+
+
+def plot_attitude(log: Path, out: Path, before_s: float = 2.0, after_s: float = 8.0) -> dict:
+    """Roll, pitch, yaw, body rates and rotor thrusts/tilt through the failure and the recovery."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    flight = _read(Path(log), {"truth/vehicle_state", "truth/motor_thrusts"})
+    if not flight.truth:
+        raise PlotError(f"{log}: no 'truth/vehicle_state' messages")
+    t = np.array([m.t_s for m in flight.truth])
+    eul = np.degrees(np.array([quat_to_euler(np.array(m.q_ned_frd)) for m in flight.truth]))
+    eul[:, 2] = np.degrees(np.unwrap(np.radians(eul[:, 2])))
+    rates = np.degrees(np.array([m.omega_frd_rad_s for m in flight.truth]))
+    alt = -np.array([m.pos_ned_m[2] for m in flight.truth])
+    t0 = flight.fault_t_s if flight.fault_t_s is not None else 0.0
+    has_fault = flight.fault_t_s is not None
+    sel = _window(t, t0, before_s, after_s, has_fault)
+    x = t[sel] - t0
+
+    fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
+    for i, (name, colour) in enumerate((("roll", "#1f77b4"), ("pitch", "#ff7f0e"), ("yaw", "#2ca02c"))):
+        axes[0].plot(x, eul[sel, i], color=colour, label=name)
+        axes[1].plot(x, rates[sel, i], color=colour, label=f"{name} rate")
+    axes[0].set_ylabel("attitude (deg)")
+    axes[1].set_ylabel("body rate (deg/s)")
+    axes[2].plot(x, alt[sel], color="black", label="height of the centre of mass")
+    axes[2].set_ylabel("height (m)")
+    if flight.thrusts:
+        tt = np.array([m.t_s for m in flight.thrusts])
+        th = np.array([m.thrust_n for m in flight.thrusts])
+        tilt = np.degrees(np.array([m.tilt_rad for m in flight.thrusts]))
+        st = _window(tt, t0, before_s, after_s, has_fault)
+        for k in range(6):
+            axes[3].plot(tt[st] - t0, th[st, k], color=ROTOR_COLOURS[k], label=f"rotor {k + 1}")
+        tilted = np.flatnonzero(np.abs(tilt[st]).max(axis=0) > 0.1) if st.any() else []
+        ax_tilt = axes[3].twinx()
+        for k in tilted:
+            ax_tilt.plot(tt[st] - t0, tilt[st, k], color=ROTOR_COLOURS[k], ls=":", lw=2,
+                         label=f"rotor {k + 1} tilt")
+        ax_tilt.set_ylabel("servo tilt (deg), dotted")
+        if len(tilted):
+            ax_tilt.legend(fontsize=8, loc="lower right")
+    axes[3].set_ylabel("rotor thrust (N)")
+    axes[3].set_xlabel("time from fault (s)" if has_fault else "time (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        _axes_marks(ax, flight, t0, label=ax is axes[0])
+        ax.legend(fontsize=8, loc="upper right", ncol=3)
+    title = "Attitude through failure and recovery" if has_fault else "Attitude"
+    if has_fault:
+        title += f": {flight.fault_text} at t = {flight.fault_t_s:.2f} s"
+    fig.suptitle(title)
+    fig.tight_layout()
+    out = Path(out)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    after = sel & (t >= t0) if has_fault else sel
+    return {"out": str(out), "fault_t_s": flight.fault_t_s,
+            "max_abs_roll_pitch_deg": float(np.abs(eul[after, :2]).max()) if after.any() else math.nan}

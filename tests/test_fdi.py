@@ -1,0 +1,197 @@
+"""Fault injection, the FDI observer bank and reconfiguration in the closed loop."""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from onboard import params
+from onboard.fdi.bank import FdiBank
+from onboard.log import read_log
+from onboard.msgs import FaultEvent, FaultKind, FdiStatus, FlightOutcome
+from onboard.runner import Bus
+from onboard.sim.scenarios import FaultPlan, run_scenario
+
+BIN = Path(sys.executable).parent
+AIRFRAME = params.load("airframe")
+
+
+@pytest.mark.parametrize("rotor", [1, 2, 3, 4, 5, 6])
+def test_fault_hover_identifies_reconfigures_and_lands(rotor):
+    r = run_scenario("fault-hover", seed=10 + rotor, wind_m_s=3.0, faults=[FaultPlan(rotor=rotor, at_t_s=15.0)])
+    assert r.outcome == FlightOutcome.LANDED
+    assert r.fault == {"rotor": rotor, "t_s": pytest.approx(15.0), "kind": "loss", "factor": 0.0}
+    f = r.fdi
+    assert f["identified_rotor"] == rotor and f["false_alarms"] == 0
+    assert 0.0 < f["detection_latency_s"] <= f["identification_latency_s"] <= 0.12
+    assert f["reconfigured_t_s"] == pytest.approx(15.0 + f["identification_latency_s"])
+    assert r.altitude_loss_m <= 0.5
+    after = r.extra["after_fault"]
+    assert after["max_horizontal_drift_m"] <= 1.0 and after["max_heading_error_deg"] <= 10.0
+    assert r.landing_error_m <= 0.3
+
+
+@pytest.mark.parametrize("scenario,wind,seed", [("hover", 0.0, 1), ("hover", 6.0, 2), ("waypoints", 3.0, 3),
+                                                ("waypoints", 6.0, 4), ("waypoints", 6.0, 5)])
+def test_nominal_flights_raise_no_alarm(scenario, wind, seed):
+    bus = Bus()
+    worst = [0.0]
+    bus.subscribe("fdi/status", lambda _t, m: worst.__setitem__(0, max(worst[0], m.residuals[0] / m.thresholds[0])))
+    r = run_scenario(scenario, seed=seed, wind_m_s=wind, bus=bus)
+    assert r.outcome == FlightOutcome.LANDED
+    assert r.fdi["false_alarms"] == 0 and r.fdi["detected_t_s"] is None and r.fdi["withdrawn_detections"] == 0
+    assert 0.0 < worst[0] < 0.7  # the bank ran, and stayed clear of its threshold
+
+
+def test_model_errors_during_hard_manoeuvres_raise_no_alarm():
+    # the simulated vehicle is 15 % heavier in inertia than the bank believes, and turns at full speed
+    j = np.array(AIRFRAME["inertia_kg_m2"]) * 1.15
+    real = AIRFRAME.with_values(inertia_kg_m2=j.tolist())
+    r = run_scenario("waypoints", seed=6, wind_m_s=3.0, airframe=real, model_airframe=AIRFRAME)
+    assert r.outcome == FlightOutcome.LANDED and r.fdi["detected_t_s"] is None
+    f = run_scenario("fault-hover", seed=6, airframe=real, model_airframe=AIRFRAME,
+                     faults=[FaultPlan(rotor=5, at_t_s=15.0)])
+    assert f.fdi["identified_rotor"] == 5
+
+
+@pytest.mark.parametrize("factor", [0.2, 0.5, 0.7, 0.85])
+@pytest.mark.parametrize("rotor", [2, 4])
+def test_partial_loss_is_never_blamed_on_the_wrong_rotor(rotor, factor):
+    r = run_scenario("fault-hover", seed=rotor, wind_m_s=3.0,
+                     faults=[FaultPlan(rotor=rotor, at_t_s=15.0, kind=FaultKind.LOE, factor=factor)])
+    assert r.fault["kind"] == "loe" and r.fault["factor"] == factor
+    assert r.fdi["identified_rotor"] in (None, rotor)
+    assert r.outcome == FlightOutcome.LANDED
+    if factor <= 0.5:  # half the thrust gone or more: the total-loss hypothesis explains it best
+        assert r.fdi["identified_rotor"] == rotor
+
+
+def test_without_fdi_the_hexarotor_is_lost():
+    with_fdi = run_scenario("fault-hover", seed=3, faults=[FaultPlan(rotor=2, at_t_s=15.0)])
+    without = run_scenario("fault-hover", seed=3, faults=[FaultPlan(rotor=2, at_t_s=15.0)], fdi_enabled=False)
+    assert without.fdi is None and without.fault["rotor"] == 2
+    assert without.outcome == FlightOutcome.CRASHED and with_fdi.outcome == FlightOutcome.LANDED
+    a, b = with_fdi.extra["after_fault"], without.extra["after_fault"]
+    # the standard hexarotor spins up in yaw and drifts away; the reconfigured one holds
+    assert b["max_yaw_rate_deg_s"] > 5 * a["max_yaw_rate_deg_s"] and b["max_yaw_rate_deg_s"] > 10.0
+    assert b["max_horizontal_drift_m"] > 10 * a["max_horizontal_drift_m"]
+
+
+def test_fault_when_descending_through_an_altitude():
+    r = run_scenario("hover", seed=7, faults=[FaultPlan(rotor=6, below_alt_m=4.0)])
+    assert r.fault["rotor"] == 6 and r.fdi["identified_rotor"] == 6
+    assert r.outcome == FlightOutcome.LANDED
+    # injected on the way down, during the landing, near 4 m (the CoM is gear_height above the ground)
+    assert 15.0 < r.fault["t_s"] < r.extra["touchdown_t_s"] - 3.0  # after take-off (5 s) and hold (10 s)
+
+
+def test_fault_plans_refuse_bad_input():
+    with pytest.raises(ValueError, match="rotor number"):
+        FaultPlan(rotor=7, at_t_s=1.0)
+    with pytest.raises(ValueError, match="exactly one trigger"):
+        FaultPlan(rotor=1)
+    with pytest.raises(ValueError, match="exactly one trigger"):
+        FaultPlan(rotor=1, at_t_s=1.0, below_alt_m=3.0)
+    with pytest.raises(ValueError, match="thrust factor"):
+        FaultPlan(rotor=1, at_t_s=1.0, kind=FaultKind.LOE, factor=1.0)
+
+
+def test_faults_and_fdi_decisions_are_on_the_bus_and_in_the_log(tmp_path):
+    from onboard.log import FlightLogWriter
+
+    path = tmp_path / "f.mcap"
+    bus = Bus()
+    with FlightLogWriter(path) as w:
+        bus.subscribe_all(w.write)
+        r = run_scenario("fault-hover", seed=1, faults=[FaultPlan(rotor=4, at_t_s=12.0)], bus=bus, duration_s=14.0)
+    faults = [m for t, m in read_log(path, topics=["faults"])]
+    assert faults == [FaultEvent(pytest.approx(12.0), 4, FaultKind.LOSS, 0.0)]
+    events = [m.text for _, m in read_log(path, topics=["events"])]
+    assert any("rotor 4: total loss injected" in e for e in events)
+    assert any("rotor 4 identified" in e for e in events)
+    assert any(e.startswith("allocation switched to rotor 4 failed, rotor") for e in events)
+    status = [m for _, m in read_log(path, topics=["fdi/status"])]
+    assert all(isinstance(m, FdiStatus) and len(m.residuals) == 7 for m in status)
+    rate = params.load("fdi")["fdi_rate_hz"]
+    dts = np.diff([m.t_s for m in status])
+    assert np.allclose(dts, 1.0 / rate)  # every FDI period, for live plots
+    last = status[-1]
+    assert last.detected and last.detected_rotor == 4 and last.handled_rotor == 4
+    before = [m for m in status if m.t_s < 12.0]
+    assert before and not any(m.detected for m in before)
+    assert r.fdi["identified_rotor"] == 4
+
+
+def test_bank_rejects_rates_that_do_not_fit():
+    fdi = params.load("fdi").with_values(fdi_rate_hz=300)
+    with pytest.raises(params.ParamError, match="fdi_rate_hz = 300 Hz must divide physics_rate_hz = 500 Hz"):
+        FdiBank.check_rates(fdi, 500, 50)
+
+
+def test_bank_is_idle_on_the_ground():
+    bank = FdiBank(AIRFRAME, params.load("fdi"))
+    thrust = np.full(6, 9.0)  # nothing like the gyro says: it would be a failure if airborne
+    for k in range(100):
+        d = bank.step(k * 0.004, np.array([0.5, -0.3, 0.1]), thrust, np.zeros(6), airborne=False, altitude_m=0.2)
+    assert not bank.active and d.detected_t_s is None
+
+
+def _cli(*args, tmp_path):
+    return subprocess.run([str(BIN / "ftground"), *args], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+
+
+def test_cli_fault_hover_and_plots(tmp_path):
+    log = tmp_path / "f.mcap"
+    p = _cli("sim", "run", "fault-hover", "--fault-rotor", "5", "--fault-at-s", "12", "--duration-s", "14",
+             "--json", "--log", str(log), tmp_path=tmp_path)
+    assert p.returncode == 1, p.stderr  # time limit before the landing: outcome timeout
+    report = json.loads(p.stdout.strip().splitlines()[-1])
+    assert report["outcome"] == "timeout" and report["fdi"]["identified_rotor"] == 5
+    assert report["fault"]["t_s"] == pytest.approx(12.0)
+    for kind in ("residuals", "attitude"):
+        out = tmp_path / f"{kind}.png"
+        q = _cli("log", "plot", kind, str(log), "--out", str(out), tmp_path=tmp_path)
+        assert q.returncode == 0, q.stderr
+        import matplotlib.image
+
+        img = matplotlib.image.imread(out)
+        assert img.shape[0] > 300 and img.shape[1] > 600
+        assert img[..., :3].std() > 0.05  # not a blank canvas
+    bad = _cli("log", "plot", "residuals", str(tmp_path / "none.mcap"), "--out", str(tmp_path / "x.png"),
+               tmp_path=tmp_path)
+    assert bad.returncode == 2 and bad.stderr.strip().startswith("error:") and "Traceback" not in bad.stderr
+
+
+def test_cli_refuses_fault_options_that_make_no_sense(tmp_path):
+    p = _cli("sim", "run", "hover", "--fault-at-s", "5", tmp_path=tmp_path)
+    assert p.returncode == 2 and "--fault-rotor" in p.stderr
+    p = _cli("sim", "run", "fault-hover", "--fault-kind", "melt", tmp_path=tmp_path)
+    assert p.returncode == 2 and "--fault-kind" in p.stderr
+    p = _cli("sim", "run", "fault-hover", "--fault-at-s", "5", "--fault-below-m", "3", tmp_path=tmp_path)
+    assert p.returncode == 2 and "not both" in p.stderr
+    p = _cli("sim", "run", "fault-hover", "--fault-rotor", "7", tmp_path=tmp_path)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+
+
+def test_link_injects_and_clears_faults():
+    from onboard.links.sim import SimFlightLink
+    from onboard.sim.vehicle import SimVehicle
+
+    v = SimVehicle(AIRFRAME, params.load("controller"), params.load("sim"), np.random.default_rng(0))
+    link = SimFlightLink(v)
+    ev = link.inject_fault(2, FaultKind.LOE, 0.4)
+    assert ev == FaultEvent(0.0, 2, FaultKind.LOE, 0.4) and v.ws.thrust_factor.tolist() == [1, 0.4, 1, 1, 1, 1]
+    link.inject_fault(5, FaultKind.LOSS, 0.9)  # a total loss ignores any factor
+    assert v.ws.thrust_factor[4] == 0.0
+    cleared = link.clear_fault(2)
+    assert cleared.cleared and cleared.rotor == 2 and v.ws.thrust_factor.tolist() == [1, 1, 1, 1, 0, 1]
+    link.clear_fault()
+    assert v.ws.thrust_factor.tolist() == [1.0] * 6
+    with pytest.raises(ValueError, match="strictly between 0 and 1"):
+        link.inject_fault(1, FaultKind.LOE, 1.0)
+    with pytest.raises(ValueError, match="rotor number"):
+        link.inject_fault(0, FaultKind.LOSS)
