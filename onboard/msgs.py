@@ -212,6 +212,25 @@ class MarkerObservation(_Sized):
 
 
 @dataclass(frozen=True, slots=True)
+class PadObservation(_Sized):
+    """The whole pad seen in one image: its origin and orientation in the camera frame.
+
+    ``t_s`` is the image's timestamp (not the time of processing). ``marker_ids`` are
+    the markers the pose was computed from; ``mode`` is how the frame was searched
+    ("search": full frame, "track": a predicted region).
+    """
+
+    t_s: float
+    t_cam_pad_m: Vec3
+    q_cam_pad: Quat
+    marker_ids: tuple[int, ...]
+    range_m: float
+    reprojection_error_px: float
+    mode: str
+    _lengths: typing.ClassVar = {"t_cam_pad_m": 3, "q_cam_pad": 4}
+
+
+@dataclass(frozen=True, slots=True)
 class LandingStatus(_Sized):
     t_s: float
     phase: LandingPhase
@@ -335,5 +354,5 @@ MESSAGE_TYPES: dict[str, type] = {
     cls.__name__: cls
     for cls in (VehicleState, ImuSample, GnssFix, MotorCommands, MotorThrusts, AllocationStatus,
                 PositionSetpoint, VelocitySetpoint, Wind, FaultEvent, FdiStatus, MarkerObservation,
-                LandingStatus, Event, FlightReport)
+                PadObservation, LandingStatus, Event, FlightReport)
 }

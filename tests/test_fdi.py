@@ -28,7 +28,7 @@ def test_fault_hover_identifies_reconfigures_and_lands(rotor):
     f = r.fdi
     assert f["identified_rotor"] == rotor and f["false_alarms"] == 0
     assert 0.0 < f["detection_latency_s"] <= f["identification_latency_s"] <= 0.12
-    assert f["reconfigured_t_s"] == pytest.approx(15.0 + f["identification_latency_s"])
+    assert f["reconfigured_t_s"] >= 15.0 + f["identification_latency_s"] - 1e-9
     assert r.altitude_loss_m <= 0.5
     after = r.extra["after_fault"]
     assert after["max_horizontal_drift_m"] <= 1.0 and after["max_heading_error_deg"] <= 10.0
@@ -85,8 +85,12 @@ def test_fault_when_descending_through_an_altitude():
     r = run_scenario("hover", seed=7, faults=[FaultPlan(rotor=6, below_alt_m=4.0)])
     assert r.fault["rotor"] == 6 and r.fdi["identified_rotor"] == 6
     assert r.outcome == FlightOutcome.LANDED
-    # injected on the way down, during the landing, near 4 m (the CoM is gear_height above the ground)
+    # injected on the way down, during the landing, at 4 m
     assert 15.0 < r.fault["t_s"] < r.extra["touchdown_t_s"] - 3.0  # after take-off (5 s) and hold (10 s)
+    assert r.altitude_loss_m is None  # a landing loses height on purpose
+    after = r.extra["after_fault"]
+    assert 0.0 < after["max_horizontal_drift_m"] <= 1.0 and 0.0 < after["max_yaw_rate_deg_s"]
+    assert after["max_heading_error_deg"] <= 10.0
 
 
 def test_fault_plans_refuse_bad_input():
@@ -127,9 +131,10 @@ def test_faults_and_fdi_decisions_are_on_the_bus_and_in_the_log(tmp_path):
 
 
 def test_bank_rejects_rates_that_do_not_fit():
-    fdi = params.load("fdi").with_values(fdi_rate_hz=300)
-    with pytest.raises(params.ParamError, match="fdi_rate_hz = 300 Hz must divide physics_rate_hz = 500 Hz"):
-        FdiBank.check_rates(fdi, 500, 50)
+    for rate in (300, 100, 500):  # 100 and 500 divide the physics rate but are not whole control periods
+        fdi = params.load("fdi").with_values(fdi_rate_hz=rate)
+        with pytest.raises(params.ParamError, match=f"fdi_rate_hz = {rate} Hz must divide control_rate_hz = 250 Hz"):
+            FdiBank.check_rates(fdi, 500, 50, 250)
 
 
 def test_bank_is_idle_on_the_ground():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import typer
 
 from ftground.cli import analyze, log, sim
+from ftground.cli import pad
 
 app = typer.Typer(
     name="ftground",
@@ -17,6 +18,7 @@ app = typer.Typer(
 app.add_typer(sim.app, name="sim")
 app.add_typer(analyze.app, name="analyze")
 app.add_typer(log.app, name="log")
+app.add_typer(pad.app, name="pad")
 
 if __name__ == "__main__":
     app()

@@ -238,11 +238,13 @@ class FdiBank:
         self.t_s = 0.0
 
     @classmethod
-    def check_rates(cls, fdi: ParamSet, physics_hz: int, runner_hz: int) -> None:
+    def check_rates(cls, fdi: ParamSet, physics_hz: int, runner_hz: int, control_hz: int) -> None:
+        """The bank runs on whole control periods: its rate divides the control rate, the runner's divides it."""
         rate = fdi["fdi_rate_hz"]
-        if physics_hz % rate or rate % runner_hz:
-            raise ParamError(f"{fdi.path}: fdi_rate_hz = {rate} Hz must divide physics_rate_hz = {physics_hz} Hz "
-                             f"and be a multiple of runner_rate_hz = {runner_hz} Hz")
+        if physics_hz % rate or control_hz % rate or rate % runner_hz:
+            raise ParamError(f"{fdi.path}: fdi_rate_hz = {rate} Hz must divide control_rate_hz = {control_hz} Hz "
+                             f"(and so physics_rate_hz = {physics_hz} Hz) and be a multiple of runner_rate_hz = "
+                             f"{runner_hz} Hz")
 
     @property
     def residuals(self) -> np.ndarray:

@@ -25,7 +25,9 @@ class SimFlightLink:
 
     def fdi_sample(self) -> FdiSample:
         v = self.vehicle
-        return FdiSample(v.t_s, v.imu[:3], v.fs.thrust_cmd, v.fs.tilt_cmd, v.airborne, float(-v.fs.pos_est[2]))
+        # copies: a sample must not change when the vehicle advances
+        return FdiSample(v.imu_t_s, v.imu[:3].copy(), v.fs.thrust_cmd.copy(), v.fs.tilt_cmd.copy(), v.airborne,
+                         float(-v.fs.pos_est[2]))
 
     def takeoff(self, altitude_m: float) -> None:
         self.vehicle.takeoff(altitude_m)

@@ -56,7 +56,7 @@ params:
     description: "Descent rate of a plain (non-vision) landing above land_slow_alt_m."}
   land_slow_speed_m_s: {value: 0.35, unit: m/s, min: 0.05, max: 2.0,
     description: "Descent rate of a plain landing below land_slow_alt_m."}
-  land_slow_alt_m: {value: 2.0, unit: m, min: 0.0, max: 20.0,
+  land_slow_alt_m: {value: 2.0, unit: m, min: 0.5, max: 20.0,
     description: "Height (of the estimate) below which a plain landing descends slowly."}
   land_detect_time_s: {value: 0.5, unit: s, min: 0.05, max: 5.0,
     description: "How long low thrust and no vertical motion must last before the FC declares landed and disarms."}

@@ -5,7 +5,7 @@
 # This file is the definition of every FDI parameter (units, ranges).
 params:
   fdi_rate_hz: {value: 250, unit: Hz, min: 50, max: 2000,
-    description: "Rate of the observer bank; must divide physics_rate_hz and be a multiple of runner_rate_hz."}
+    description: "Rate of the observer bank; must divide control_rate_hz and be a multiple of runner_rate_hz."}
   observer_gain_1_s: {value: 40.0, unit: 1/s, min: 1.0, max: 500.0,
     description: "Output-injection bandwidth of each observer: how fast its rate estimate is pulled to the gyro."}
   residual_time_constant_s: {value: 0.008, unit: s, min: 0.0, max: 1.0,

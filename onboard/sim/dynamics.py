@@ -4,8 +4,9 @@ State of the rigid body, one array ``rb`` of 13 values: position NED (m), veloci
 NED (m/s), attitude ``q_ned_frd`` (w, x, y, z), body rates FRD (rad/s); the slices
 ``POS``, ``VEL``, ``Q``, ``OMEGA`` name them. The rigid body is integrated with the
 classic fourth-order Runge-Kutta method at the physics rate with the rotor thrusts
-and tilts held over the step; the motors (first order) and servos (rate limited)
-are advanced exactly before each step.
+and tilts held over the step: before each step the motors (first-order lag,
+discretised exactly) and servos (rate limited) are advanced to the step's end and
+that value is held, a lead of half a step (1 ms at 500 Hz) on the continuous lag.
 
 Each rotor pushes along its *current* axis, so a tilted rotor also pushes sideways;
 the rotors sit ``rotor_height_m`` above the centre of mass, which the allocation's

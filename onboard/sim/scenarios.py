@@ -7,7 +7,8 @@ report (every field but the wall-clock ones, ``wall_s`` and ``realtime_factor``)
 Metrics (all from the simulator's truth):
 
 - ``max_position_error_m``: the largest distance from the planned path: during a
-  hold, the distance to the held point (after ``SETTLE_S`` to settle); on a leg
+  hold, the distance to the held point (after ``SETTLE_S`` to settle, or half the
+  hold at a waypoint when that is shorter); on a leg
   between two points, the cross-track distance from the straight segment.
   ``extra.max_hold_error_m`` and ``extra.max_cross_track_m`` give the two parts.
 - ``landing_error_m``: horizontal distance of the first touchdown from the landing target.
@@ -49,7 +50,8 @@ class FaultPlan:
 
     ``kind`` LOSS is a total loss (thrust factor 0), LOE a partial loss of
     effectiveness with thrust factor ``factor`` (0 < factor < 1). Exactly one of
-    ``at_t_s`` (s) and ``below_alt_m`` (m above the take-off point, on the way down) is set.
+    ``at_t_s`` (s) and ``below_alt_m`` (height of the centre of mass above the take-off
+    point, m, crossed on the way down) is set.
     """
 
     rotor: int
@@ -143,16 +145,18 @@ def _plan(scn: Scenario, start: np.ndarray) -> list[tuple[str, np.ndarray, Waypo
 
 @dataclass
 class _AfterFault:
-    """Truth metrics from the first fault until the landing starts.
+    """Truth metrics from the first fault until touchdown.
 
-    Drift and error are measured from the planned path (the held point, or the leg
-    being flown), so they mean the same in a hover and on a mission; the altitude
-    loss is the largest drop below the height at the fault.
+    Drift and error are measured from the planned path (the held point, the leg being
+    flown, or the vertical line of the landing), so they mean the same in a hover, on a
+    mission and in a landing; the altitude loss is the largest drop below the height at
+    the fault before the landing starts (``None`` when the fault came during the landing).
     """
 
     t_s: float
     pos_ned_m: np.ndarray
     yaw_rad: float
+    during_landing: bool = False
     altitude_loss_m: float = 0.0
     max_drift_m: float = 0.0
     max_error_m: float = 0.0
@@ -160,8 +164,10 @@ class _AfterFault:
     max_yaw_rate_rad_s: float = 0.0
     max_tilt_rad: float = 0.0
 
-    def update(self, pos: np.ndarray, path_error: np.ndarray, yaw_rad: float, yaw_rate: float, tilt: float) -> None:
-        self.altitude_loss_m = max(self.altitude_loss_m, float(pos[2] - self.pos_ned_m[2]))
+    def update(self, pos: np.ndarray, path_error: np.ndarray, yaw_rad: float, yaw_rate: float, tilt: float,
+               descending: bool = False) -> None:
+        if not descending:  # a landing loses height on purpose
+            self.altitude_loss_m = max(self.altitude_loss_m, float(pos[2] - self.pos_ned_m[2]))
         ex, ey, ez = path_error.tolist()
         self.max_drift_m = max(self.max_drift_m, math.hypot(ex, ey))
         self.max_error_m = max(self.max_error_m, math.sqrt(ex * ex + ey * ey + ez * ez))
@@ -221,7 +227,7 @@ class _Flight:
         self.bank: FdiBank | None = None
         sub_rate = None
         if fdi_enabled:
-            FdiBank.check_rates(fdi, sim["physics_rate_hz"], sim["runner_rate_hz"])
+            FdiBank.check_rates(fdi, sim["physics_rate_hz"], sim["runner_rate_hz"], controller["control_rate_hz"])
             self.bank = FdiBank(model_airframe or airframe, fdi)
             sub_rate = fdi["fdi_rate_hz"]
         elif scn.faults:
@@ -258,7 +264,7 @@ class _Flight:
     # ------------------------------------------------------------------ faults and FDI, every sub-tick
     def _faults_due(self) -> None:
         v = self.vehicle
-        alt = -float(v.ws.rb[2]) - v.C.gear_height_m
+        alt = -float(v.ws.rb[2])  # height of the centre of mass above the take-off point (CONVENTIONS.md)
         for plan in list(self.pending):
             due = (plan.at_t_s is not None and v.t_s >= plan.at_t_s - 1e-9) or (
                 plan.below_alt_m is not None and v.airborne and v.ws.rb[5] > 0.0 and alt <= plan.below_alt_m)
@@ -273,7 +279,7 @@ class _Flight:
             self.event("fault", f"rotor {plan.rotor}: {what} injected")
             if self.after is None:
                 yaw = quat_to_euler(v.ws.rb[6:10])[2]
-                self.after = _AfterFault(v.t_s, v.ws.rb[0:3].copy(), yaw)
+                self.after = _AfterFault(v.t_s, v.ws.rb[0:3].copy(), yaw, during_landing=self.landing)
 
     def _fdi(self) -> None:
         bank = self.bank
@@ -321,10 +327,10 @@ class _Flight:
                     v.advance(self.sub_steps)
                     if self.bank is not None:
                         self._fdi()
-                    if self.after is not None and not self.landing:
+                    if self.after is not None and v.touchdown() is None:
                         rb = v.ws.rb
                         self.after.update(rb[0:3], self._path_error(rb[0:3]), quat_to_euler(rb[6:10])[2],
-                                          float(rb[12]), v.tilt_rad)
+                                          float(rb[12]), v.tilt_rad, descending=self.landing)
                 v.update_modes(v.block_steps * v.dt_s)
                 t = v.t_s
                 pos = v.ws.rb[0:3]
@@ -341,7 +347,8 @@ class _Flight:
                     est = v.fs.pos_est
                     self.holding = kind == "hold" or reached_t is not None
                     if self.holding:
-                        if t - (reached_t if reached_t is not None else leg_start_t) > SETTLE_S:
+                        settle = SETTLE_S if kind == "hold" else min(SETTLE_S, 0.5 * (wp.hold_s if wp else 1.0))
+                        if t - (reached_t if reached_t is not None else leg_start_t) > settle:
                             tr.hold(pos, target)
                     else:
                         tr.leg(pos, self.prev_target, target)
@@ -372,10 +379,12 @@ class _Flight:
                                             PositionSetpoint(t, tuple(target.tolist()), float(v.sp.yaw_rad[0])))
                         else:
                             self.landing = True
+                            self.holding = False
+                            self.target = np.array([self.land_target[0], self.land_target[1], 0.0])
                             self.link.land(self.land_target)
                             self.event("mode", "land")
                 elif v.mode == FlightMode.LAND:
-                    tr.leg(pos, self.prev_target, np.array([self.prev_target[0], self.prev_target[1], 0.0]))
+                    tr.leg(pos, self.prev_target, self.target)
 
                 _publish(bus, v)
                 if bus.wanted("truth/wind"):
@@ -448,7 +457,7 @@ class _Flight:
             crash_reason=crash_reason,
             fault=fault,
             fdi=fdi,
-            altitude_loss_m=a.altitude_loss_m if a else None,
+            altitude_loss_m=a.altitude_loss_m if (a and not a.during_landing) else None,
             max_position_error_after_fault_m=a.max_error_m if a else None,
             extra={
                 "max_hold_error_m": tr.max_hold_error_m,

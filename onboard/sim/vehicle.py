@@ -202,6 +202,7 @@ class SimVehicle:
         self.sp.pos_ned_m[:2] = self.fs.pos_est[:2]
         self.sp.pos_ned_m[2] = -altitude_m
         self.sp.vel_ff_ned_m_s[:] = 0.0
+        self.sp.yaw_rate_rad_s[0] = 0.0
         self.sp.limits[fc.L_CLIMB] = self.controller["takeoff_speed_m_s"]
         self.disarmed_after_landing = False
         self._set_flags(True, True, True)
@@ -211,6 +212,7 @@ class SimVehicle:
         """Fly to and hold a position (NED, m) at up to ``speed_m_s`` horizontally."""
         self.sp.pos_ned_m[:] = pos_ned_m
         self.sp.vel_ff_ned_m_s[:] = 0.0
+        self.sp.yaw_rate_rad_s[0] = 0.0  # a yaw rate of velocity mode must not outlive it
         c = self.controller
         self.sp.limits[:] = (min(speed_m_s or c["max_speed_xy_m_s"], c["max_speed_xy_m_s"]),
                              c["max_climb_m_s"], c["max_descent_m_s"])
@@ -234,6 +236,7 @@ class SimVehicle:
         """Plain landing: hold ``target_ne_m`` (default: here), descend at the landing speed, disarm on the ground."""
         self.sp.pos_ned_m[:2] = self.fs.pos_est[:2] if target_ne_m is None else target_ne_m
         self.sp.vel_ff_ned_m_s[:] = 0.0
+        self.sp.yaw_rate_rad_s[0] = 0.0
         self._land_quiet_s = 0.0
         self._set_flags(True, True, False)
         self._enter(FlightMode.LAND)
@@ -306,8 +309,13 @@ class SimVehicle:
                             tuple(fs.q_est.tolist()), tuple(fs.gyro_filt.tolist()),
                             self.mode != FlightMode.DISARMED, self.mode, not self._airborne)
 
+    @property
+    def imu_t_s(self) -> float:
+        """Time of the newest IMU sample: the last control tick, one control period before ``t_s``."""
+        return (self.step_count - self.ctrl_div) * self.dt_s
+
     def imu_sample(self) -> ImuSample:
-        return ImuSample(self.t_s, tuple(self.imu[:3].tolist()), tuple(self.imu[3:].tolist()))
+        return ImuSample(self.imu_t_s, tuple(self.imu[:3].tolist()), tuple(self.imu[3:].tolist()))
 
     def motor_commands(self) -> MotorCommands:
         return MotorCommands(self.t_s, tuple(self.fs.thrust_cmd.tolist()), tuple(self.fs.tilt_cmd.tolist()))

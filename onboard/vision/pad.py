@@ -1,0 +1,221 @@
+"""The landing pad's layout: which ArUco markers, how big, where (one file, ``pad.yaml``).
+
+Written by the pad generator (``ftground pad generate``), read by the detector and
+by the simulated camera. Pad frame (CONVENTIONS.md): origin at the pad's centre, x to
+the right of the printed sheet, y toward its top (the orientation mark), z out of the
+pad, toward the sky. Laid with its top toward north, the pad frame is east-north-up.
+
+The default pad is the paper's: a 640 mm outer marker with a 108 mm inner marker at
+its centre on an 800 mm board, both from DICT_4X4_50. The outer id is 16: its four
+central cells are white, so the inner marker sits on white and decodes (measured with
+OpenCV 5.1: on black cells it merges and is almost never found). The inner marker
+fits inside those four cells with a white ring of at least half a cell around it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+DICTIONARIES = {name: getattr(cv2.aruco, name) for name in dir(cv2.aruco)
+                if name.startswith("DICT_") and not name.startswith("DICT_APRILTAG")}
+# the AprilTag families are valid ArUco dictionaries too
+DICTIONARIES.update({name: getattr(cv2.aruco, name) for name in dir(cv2.aruco) if name.startswith("DICT_APRILTAG")})
+
+
+class PadError(ValueError):
+    """A pad layout (file or options) that cannot work, with the reason."""
+
+
+def aruco_dictionary(name: str) -> cv2.aruco.Dictionary:
+    if name not in DICTIONARIES:
+        known = ", ".join(sorted(n for n in DICTIONARIES if not n.startswith("DICT_ARUCO_MIP")))
+        raise PadError(f"unknown ArUco dictionary '{name}' (known: {known})")
+    return cv2.aruco.getPredefinedDictionary(DICTIONARIES[name])
+
+
+def marker_cells(dictionary: str, marker_id: int) -> np.ndarray:
+    """The marker's cells including its black border, ``True`` = white, rows top to bottom."""
+    d = aruco_dictionary(dictionary)
+    n_ids = d.bytesList.shape[0]
+    if not 0 <= marker_id < n_ids:
+        raise PadError(f"marker id {marker_id} is out of range for {dictionary} (0..{n_ids - 1})")
+    n = d.markerSize + 2
+    return cv2.aruco.generateImageMarker(d, marker_id, n) > 127
+
+
+@dataclass(frozen=True)
+class MarkerSpec:
+    """One marker of the pad: its id, side (m, outer black border included) and centre in the pad frame (m)."""
+
+    marker_id: int
+    size_m: float
+    center_m: tuple[float, float] = (0.0, 0.0)
+    role: str = "outer"  # "outer" or "inner"
+
+    def corners_pad_m(self) -> np.ndarray:
+        """(4, 3) corners in the pad frame in OpenCV's order: top-left, top-right, bottom-right, bottom-left."""
+        h = self.size_m / 2.0
+        cx, cy = self.center_m
+        return np.array([[cx - h, cy + h, 0.0], [cx + h, cy + h, 0.0], [cx + h, cy - h, 0.0],
+                         [cx - h, cy - h, 0.0]])
+
+    def object_points_m(self) -> np.ndarray:
+        """(4, 3) corners in the marker's own frame, the order ``SOLVEPNP_IPPE_SQUARE`` requires."""
+        h = self.size_m / 2.0
+        return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+
+
+@dataclass(frozen=True)
+class PadLayout:
+    """The whole pad: dictionary, markers (outer first), board side (m)."""
+
+    dictionary: str = "DICT_4X4_50"
+    markers: tuple[MarkerSpec, ...] = field(default_factory=lambda: (
+        MarkerSpec(16, 0.640, role="outer"), MarkerSpec(0, 0.108, role="inner")))
+    board_size_m: float = 0.800
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    # ------------------------------------------------------------------ checks
+    def validate(self) -> None:
+        """Refuse layouts whose markers could not all be found (reasons in the message)."""
+        d = aruco_dictionary(self.dictionary)
+        if not self.markers:
+            raise PadError("a pad needs at least one marker")
+        ids = [m.marker_id for m in self.markers]
+        if len(set(ids)) != len(ids):
+            raise PadError(f"marker ids must differ, got {ids}")
+        for m in self.markers:
+            marker_cells(self.dictionary, m.marker_id)  # id in range
+            if not m.size_m > 0.0:
+                raise PadError(f"marker {m.marker_id}: size must be positive, got {m.size_m} m")
+            if m.role not in ("outer", "inner"):
+                raise PadError(f"marker {m.marker_id}: role must be 'outer' or 'inner', got '{m.role}'")
+            half = self.board_size_m / 2.0
+            if max(abs(m.center_m[0]), abs(m.center_m[1])) + m.size_m / 2.0 > half + 1e-9:
+                raise PadError(f"marker {m.marker_id} ({m.size_m * 1e3:.0f} mm) does not fit on the "
+                               f"{self.board_size_m * 1e3:.0f} mm board")
+        outers = [m for m in self.markers if m.role == "outer"]
+        if len(outers) != 1:
+            raise PadError(f"a pad has exactly one outer marker, got {len(outers)}")
+        outer = outers[0]
+        cell = outer.size_m / (d.markerSize + 2)
+        cells = marker_cells(self.dictionary, outer.marker_id)
+        for inner in (m for m in self.markers if m.role == "inner"):
+            if inner.size_m >= outer.size_m:
+                raise PadError(f"the inner marker ({inner.size_m * 1e3:.0f} mm) must be smaller than the outer "
+                               f"one ({outer.size_m * 1e3:.0f} mm)")
+            # the inner marker needs white under it and a white ring of half an inner cell around it
+            inner_cell = inner.size_m / (d.markerSize + 2)
+            ring = 0.5 * inner_cell
+            x0, y0 = outer.center_m
+            lo_x = inner.center_m[0] - inner.size_m / 2 - ring - (x0 - outer.size_m / 2)
+            hi_x = inner.center_m[0] + inner.size_m / 2 + ring - (x0 - outer.size_m / 2)
+            lo_y = (y0 + outer.size_m / 2) - (inner.center_m[1] + inner.size_m / 2 + ring)
+            hi_y = (y0 + outer.size_m / 2) - (inner.center_m[1] - inner.size_m / 2 - ring)
+            c0, c1 = int(np.floor(lo_x / cell + 1e-9)), int(np.ceil(hi_x / cell - 1e-9))
+            r0, r1 = int(np.floor(lo_y / cell + 1e-9)), int(np.ceil(hi_y / cell - 1e-9))
+            n = cells.shape[0]
+            if c0 < 0 or r0 < 0 or c1 > n or r1 > n:
+                raise PadError(f"the inner marker {inner.marker_id} must lie inside the outer marker")
+            if not cells[r0:r1, c0:c1].all():
+                white = self._white_ids(d)
+                raise PadError(
+                    f"the inner marker {inner.marker_id} would sit on black cells of outer marker "
+                    f"{outer.marker_id} and would not decode; with a centred inner marker use an outer id whose "
+                    f"central cells are white ({self.dictionary}: {', '.join(map(str, white)) or 'none'})")
+
+    def _white_ids(self, d: cv2.aruco.Dictionary) -> list[int]:
+        n = d.markerSize + 2
+        mid = slice(n // 2 - 1, n // 2 + 1) if n % 2 == 0 else slice(n // 2, n // 2 + 1)
+        return [i for i in range(d.bytesList.shape[0]) if marker_cells(self.dictionary, i)[mid, mid].all()]
+
+    # ------------------------------------------------------------------ accessors
+    @property
+    def outer(self) -> MarkerSpec:
+        return next(m for m in self.markers if m.role == "outer")
+
+    @property
+    def inners(self) -> tuple[MarkerSpec, ...]:
+        return tuple(m for m in self.markers if m.role == "inner")
+
+    def marker(self, marker_id: int) -> MarkerSpec | None:
+        return next((m for m in self.markers if m.marker_id == marker_id), None)
+
+    @property
+    def cell_counts(self) -> int:
+        """Cells along a marker side, black border included."""
+        return aruco_dictionary(self.dictionary).markerSize + 2
+
+    # ------------------------------------------------------------------ the picture
+    def texture(self, px_per_m: float, quiet_zone: bool = True) -> np.ndarray:
+        """Top view of the board (uint8 grey, 255 white), ``px_per_m`` pixels per metre.
+
+        Row 0 is the top of the printed sheet (pad +y). Cell edges are anti-aliased so
+        that any resolution gives the right area of black.
+        """
+        n_px = max(8, int(round(self.board_size_m * px_per_m)))
+        scale = n_px / self.board_size_m
+        ss = 4  # supersampling for the cell edges
+        img = np.full((n_px * ss, n_px * ss), 255, np.uint8)
+        half = self.board_size_m / 2.0
+        for m in self.markers:  # outer first, inner markers painted on top
+            cells = marker_cells(self.dictionary, m.marker_id)
+            n = cells.shape[0]
+            x0 = (m.center_m[0] - m.size_m / 2 + half) * scale * ss
+            y0 = (half - (m.center_m[1] + m.size_m / 2)) * scale * ss
+            side = m.size_m * scale * ss
+            for r in range(n):
+                for c in range(n):
+                    v = 255 if cells[r, c] else 0
+                    xa, xb = int(round(x0 + c * side / n)), int(round(x0 + (c + 1) * side / n))
+                    ya, yb = int(round(y0 + r * side / n)), int(round(y0 + (r + 1) * side / n))
+                    img[ya:yb, xa:xb] = v
+        return cv2.resize(img, (n_px, n_px), interpolation=cv2.INTER_AREA)
+
+    # ------------------------------------------------------------------ the file
+    def to_dict(self) -> dict:
+        return {
+            "dictionary": self.dictionary,
+            "board_size_m": self.board_size_m,
+            "markers": [{"id": m.marker_id, "role": m.role, "size_m": m.size_m,
+                         "center_m": [float(m.center_m[0]), float(m.center_m[1])]} for m in self.markers],
+            "frame": "pad: origin at the centre, x right, y toward the top of the sheet, z up; metres",
+        }
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text("# Landing pad layout, written by `ftground pad generate`; read by the detector.\n"
+                              + yaml.safe_dump(self.to_dict(), sort_keys=False))
+
+    @classmethod
+    def from_dict(cls, data: dict, where: str = "pad layout") -> "PadLayout":
+        try:
+            markers = tuple(
+                MarkerSpec(int(m["id"]), float(m["size_m"]), tuple(float(v) for v in m.get("center_m", (0, 0))),
+                           str(m.get("role", "outer")))
+                for m in data["markers"])
+            return cls(str(data["dictionary"]), markers, float(data["board_size_m"]))
+        except PadError as exc:
+            raise PadError(f"{where}: {exc}") from None
+        except (KeyError, TypeError, ValueError) as exc:
+            raise PadError(f"{where}: malformed pad layout ({type(exc).__name__}: {exc}); expected keys "
+                           "dictionary, board_size_m, markers[id, role, size_m, center_m]") from None
+
+    @classmethod
+    def load(cls, path: str | Path) -> "PadLayout":
+        path = Path(path)
+        try:
+            data = yaml.safe_load(path.read_text())
+        except FileNotFoundError:
+            raise PadError(f"{path}: file not found") from None
+        except yaml.YAMLError:
+            raise PadError(f"{path}: not valid YAML") from None
+        if not isinstance(data, dict):
+            raise PadError(f"{path}: expected a mapping with dictionary, board_size_m and markers")
+        return cls.from_dict(data, str(path))
