@@ -41,6 +41,8 @@ class CameraModel:
         dist = np.asarray(self.dist, dtype=float).reshape(-1)
         R = np.asarray(self.R_b_c, dtype=float).reshape(3, 3)
         t = np.asarray(self.t_b_c_m, dtype=float).reshape(3)
+        if not all(np.all(np.isfinite(a)) for a in (K, dist, R, t)):
+            raise ValueError("camera matrix, distortion and mounting must be finite numbers")
         if self.width <= 0 or self.height <= 0:
             raise ValueError(f"image size must be positive, got {self.width} x {self.height}")
         if not (K[0, 0] > 0 and K[1, 1] > 0) or K[2, 2] != 1.0 or K[1, 0] or K[2, 0] or K[2, 1]:
@@ -91,8 +93,11 @@ class CameraModel:
         """The same lens at another resolution (intrinsics scaled; distortion unchanged)."""
         sx, sy = width / self.width, height / self.height
         K = self.K.copy()
-        K[0, :] *= sx
-        K[1, :] *= sy
+        K[0, 0] *= sx
+        K[1, 1] *= sy
+        # pixel centres are at integers: the image edge at -0.5 stays at -0.5
+        K[0, 2] = (K[0, 2] + 0.5) * sx - 0.5
+        K[1, 2] = (K[1, 2] + 0.5) * sy - 0.5
         return CameraModel(width, height, K, self.dist.copy(), self.R_b_c.copy(), self.t_b_c_m.copy(), self.name)
 
     def __eq__(self, other: object) -> bool:
