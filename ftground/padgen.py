@@ -41,6 +41,8 @@ PAGE_MARGIN_MM = 8.0
 TILE_CHOICES = ("none", "a4", "a3")
 #: the file names written into the output folder
 FILE_NAMES = {"pdf": "pad.pdf", "svg": "pad.svg", "png": "pad.png", "yaml": "pad.yaml"}
+#: longest side (px) of the PNG preview: a larger sheet gets fewer px/mm (the board's texture is drawn 4x finer)
+PNG_MAX_PX = 4000
 #: a single PDF page may not exceed 14 400 pt (200 in, 5.08 m) in most readers
 PDF_MAX_PAGE_MM = 14400.0 / PT_PER_MM
 
@@ -280,8 +282,8 @@ def build_sheet(layout: PadLayout, yaml_name: str = FILE_NAMES["yaml"]) -> Sheet
         (6.0, True, "PRINT AT 100 % (actual size, no fit to page): the scale bar must measure 100 mm"),
         (4.5, False, f"ArUco {layout.dictionary} ({d.markerSize}x{d.markerSize} bits)   |   "
                      + "   |   ".join(describe(m) for m in layout.markers)),
-        (4.5, False, f"board {_mm(board)} x {_mm(board)} mm: cut along the corner marks, keep the board white.   "
-                     f"Layout for the detector (metres): {yaml_name}   (ftground pad generate)"),
+        (4.5, False, (f"board {_mm(board)} x {_mm(board)} mm: cut along the corner marks, keep the board white.   "
+                      f"Layout for the detector (metres): {yaml_name}   (ftground pad generate)")),
     ]
     text_w = max(text_width_mm(t, s, b) for s, b, t in lines)
     side = 8.0 + extra
@@ -350,7 +352,7 @@ def _f(v: float) -> str:
 
 
 def _grey_hex(g: float) -> str:
-    v = int(round(255 * min(1.0, max(0.0, g))))
+    v = round(255 * min(1.0, max(0.0, g)))
     return f"#{v:02x}{v:02x}{v:02x}"
 
 
@@ -358,8 +360,8 @@ def sheet_svg(sheet: Sheet) -> str:
     """The sheet as SVG text: ``width``/``height`` in mm and a viewBox in mm, so 1 user unit = 1 mm."""
     W, H = sheet.width_mm, sheet.height_mm
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
-           f'<svg xmlns="http://www.w3.org/2000/svg" version="1.1" width="{_f(W)}mm" height="{_f(H)}mm" '
-           f'viewBox="0 0 {_f(W)} {_f(H)}">',
+           (f'<svg xmlns="http://www.w3.org/2000/svg" version="1.1" width="{_f(W)}mm" height="{_f(H)}mm" '
+            f'viewBox="0 0 {_f(W)} {_f(H)}">'),
            f"<title>Landing pad {_x(sheet.layout.dictionary)} "
            + " / ".join(f"id {m.marker_id} {_mm(m.size_m * 1e3)} mm" for m in sheet.layout.markers)
            + " - print at 100 %</title>",
@@ -591,23 +593,27 @@ def sheet_pdf(sheet: Sheet, tiles: TileLayout | None = None) -> bytes:
 
 # --------------------------------------------------------------------------- PNG
 
+def _check_px_per_mm(px_per_mm: float) -> None:
+    if not (math.isfinite(px_per_mm) and 0.05 <= px_per_mm <= 20.0):
+        raise PadError(f"the preview resolution must be between 0.05 and 20 px/mm, got {px_per_mm}")
+
+
 def sheet_png(sheet: Sheet, px_per_mm: float = 2.0) -> np.ndarray:
     """A grey preview (uint8, 255 white) of the sheet, ``px_per_mm`` pixels per mm; the board is
     :meth:`PadLayout.texture`, the rest drawn with OpenCV (Hershey font, so text widths differ a little)."""
-    if not (math.isfinite(px_per_mm) and 0.05 <= px_per_mm <= 20.0):
-        raise PadError(f"the preview resolution must be between 0.05 and 20 px/mm, got {px_per_mm}")
+    _check_px_per_mm(px_per_mm)
     s = px_per_mm
-    W, H = int(round(sheet.width_mm * s)), int(round(sheet.height_mm * s))
+    W, H = round(sheet.width_mm * s), round(sheet.height_mm * s)
     img = np.full((H, W), 255, np.uint8)
     tex = sheet.layout.texture(px_per_m=s * 1e3)
-    x0, y0 = int(round(sheet.board_x_mm * s)), int(round(sheet.board_y_mm * s))
+    x0, y0 = round(sheet.board_x_mm * s), round(sheet.board_y_mm * s)
     th, tw = tex.shape
     img[y0:y0 + th, x0:x0 + tw] = tex[:max(0, min(th, H - y0)), :max(0, min(tw, W - x0))]
     shift = 4
     q = float(1 << shift)
 
     def pts(points) -> np.ndarray:
-        return np.array([[int(round(x * s * q)), int(round(y * s * q))] for x, y in points], np.int32)
+        return np.array([[round(x * s * q), round(y * s * q)] for x, y in points], np.int32)
 
     font = cv2.FONT_HERSHEY_SIMPLEX
     cap_px = cv2.getTextSize("H", font, 1.0, 1)[0][1]
@@ -615,7 +621,7 @@ def sheet_png(sheet: Sheet, px_per_mm: float = 2.0) -> np.ndarray:
         if "-marker-" in g.name:
             continue  # the markers come from the texture
         for it in g.items:
-            v = int(round(255 * it.grey))
+            v = round(255 * it.grey)
             if isinstance(it, Rect):
                 corners = ((it.x_mm, it.y_mm), (it.x_mm + it.w_mm, it.y_mm), (it.x_mm + it.w_mm, it.y_mm + it.h_mm),
                            (it.x_mm, it.y_mm + it.h_mm))
@@ -625,17 +631,17 @@ def sheet_png(sheet: Sheet, px_per_mm: float = 2.0) -> np.ndarray:
             elif isinstance(it, Line):
                 a, b = pts([(it.x1_mm, it.y1_mm), (it.x2_mm, it.y2_mm)])
                 cv2.line(img, tuple(int(t) for t in a), tuple(int(t) for t in b), v,
-                         max(1, int(round(it.width_mm * s))), cv2.LINE_AA, shift)
+                         max(1, round(it.width_mm * s)), cv2.LINE_AA, shift)
             elif isinstance(it, Text):
                 scale = 0.72 * it.size_mm * s / cap_px  # Helvetica's capitals are 0.72 em tall
-                thick = max(1, int(round(scale * (3.0 if it.bold else 1.6))))
+                thick = max(1, round(scale * (3.0 if it.bold else 1.6)))
                 (tw_px, _), _ = cv2.getTextSize(it.text, font, scale, thick)
                 want = it.width_mm * s
                 if tw_px > want * 1.15:  # Hershey runs wider than Helvetica: keep the line in its place
                     scale *= want * 1.15 / tw_px
                     (tw_px, _), _ = cv2.getTextSize(it.text, font, scale, thick)
                 left = it.x_mm * s - {"start": 0.0, "middle": 0.5, "end": 1.0}[it.anchor] * tw_px
-                cv2.putText(img, it.text, (int(round(left)), int(round(it.y_mm * s))), font, scale, v, thick,
+                cv2.putText(img, it.text, (round(left), round(it.y_mm * s)), font, scale, v, thick,
                             cv2.LINE_AA)
     return img
 
@@ -673,7 +679,8 @@ def generate(layout: PadLayout, out_dir: str | Path, tile: str = "none", overlap
 
     ``tile`` is ``none`` (one PDF page the size of the sheet) or ``a4``/``a3`` (the PDF
     holds the sheet cut into pages at true scale, ``overlap_mm`` shared by neighbours);
-    the SVG and PNG always show the whole sheet. ``out_dir`` is created if missing.
+    the SVG and PNG always show the whole sheet; the PNG's resolution is lowered if its
+    longest side would pass :data:`PNG_MAX_PX`. ``out_dir`` is created if missing.
     Everything is drawn before anything is written, so a refused option leaves no files.
     Raises :class:`PadError` for bad options, ``OSError`` for folders that cannot be written.
     """
@@ -683,7 +690,13 @@ def generate(layout: PadLayout, out_dir: str | Path, tile: str = "none", overlap
         raise PadError(f"unknown tile option '{tile}' (choose {', '.join(TILE_CHOICES)})")
     if out_dir.exists() and not out_dir.is_dir():
         raise PadError(f"{out_dir}: is a file, not a folder (--out needs a folder)")
+    _check_px_per_mm(png_px_per_mm)
     sheet = build_sheet(layout)
+    warnings = list(sheet.warnings)
+    longest = max(sheet.width_mm, sheet.height_mm)
+    if png_px_per_mm * longest > PNG_MAX_PX:
+        png_px_per_mm = math.floor(PNG_MAX_PX / longest * 1000.0) / 1000.0
+        warnings.append(f"the PNG preview is drawn at {png_px_per_mm:g} px/mm to stay within {PNG_MAX_PX} px")
     tiles = None if tile == "none" else tile_layout(sheet.width_mm, sheet.height_mm, tile, overlap_mm)
     pdf = sheet_pdf(sheet, tiles)
     svg = sheet_svg(sheet).encode("utf-8")
@@ -697,7 +710,6 @@ def generate(layout: PadLayout, out_dir: str | Path, tile: str = "none", overlap
     files["png"].write_bytes(png.tobytes())
     layout.save(files["yaml"])
     sizes = {k: p.stat().st_size for k, p in files.items()}
-    warnings = list(sheet.warnings)
     if tiles is not None:
         warnings = [w for w in warnings if "larger than a PDF page" not in w]
     return GenerateResult(out_dir, files, sizes, 1 if tiles is None else tiles.pages, tile, tiles,

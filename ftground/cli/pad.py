@@ -42,10 +42,9 @@ def generate(
     Print the PDF or SVG at 100 % (actual size, no "fit to page") and check the 100 mm scale bar with a ruler: the distances the detector measures scale with the print.
     """
 
-    from onboard.vision.pad import PadError
-
     from ftground.padgen import generate as write_pad
     from ftground.padgen import layout_from_options
+    from onboard.vision.pad import PadError
 
     with user_errors():
         try:

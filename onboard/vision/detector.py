@@ -32,7 +32,7 @@ import numpy as np
 from onboard.flight.rotations import dcm_to_quat
 from onboard.msgs import MarkerObservation, PadObservation
 from onboard.vision.camera import CameraModel
-from onboard.vision.pad import PadLayout, aruco_dictionary
+from onboard.vision.pad import PadLayout, aruco_dictionary, marker_cells
 
 
 @dataclass(frozen=True)
@@ -112,11 +112,16 @@ class PadDetector:
         self._ids = {m.marker_id: m for m in layout.markers}
         # near/mid range on a half-resolution frame; far range on the full frame; tracked regions
         self._coarse = cv2.aruco.ArucoDetector(d, _params(5, 15, 10, 4, 0.03))
-        self._fine = cv2.aruco.ArucoDetector(d, _params(5, 5, 10, 4, 0.01))
-        self._track = cv2.aruco.ArucoDetector(d, _params(5, 25, 10, 8, 0.02))
+        fine = _params(5, 5, 10, 4, 0.03)
+        fine.maxMarkerPerimeterRate = 0.15  # what the half-resolution pass can miss: small markers only
+        self._fine = cv2.aruco.ArucoDetector(d, fine)
+        self._track_params = _params(5, 25, 10, 8, 0.02)
+        self._track = cv2.aruco.ArucoDetector(d, self._track_params)
+        self._inner_ratio = min((m.size_m for m in layout.inners), default=layout.outer.size_m) / layout.outer.size_m
         self._last_box: tuple[float, float, float, float] | None = None
         self._misses = 0
         self._crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
+        self._grid_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def reset(self) -> None:
         """Forget the tracked region (the next frame is searched in full)."""
@@ -153,9 +158,9 @@ class PadDetector:
         result = PadDetection(t_s, mode=mode)
         if quads:
             for mid, q in quads.items():
-                quads[mid] = self._refine(image, q)
+                quads[mid] = self._refine(image, mid, q)
             result.markers = [self._marker_pose(mid, q, t_s, expected_normal_cam) for mid, q in quads.items()]
-            result.pad = self._pad_pose(quads, t_s, expected_normal_cam, mode)
+            result.pad = self._pad_pose(image, quads, t_s, expected_normal_cam, mode)
             pts = np.concatenate(list(quads.values()))
             self._last_box = (float(pts[:, 0].min()), float(pts[:, 1].min()), float(pts[:, 0].max()),
                               float(pts[:, 1].max()))
@@ -200,8 +205,22 @@ class PadDetector:
         # the box holds the pad: rescale so that a cell of the outer marker is about cell_px
         side = max(box[2] - box[0], box[3] - box[1], 1.0) * self.layout.outer.size_m / self.layout.board_size_m
         crop, scale = self._rescale(crop, side / self.layout.cell_counts)
-        corners, ids, _ = self._track.detectMarkers(crop)
+        inner = side * scale * self._inner_ratio
+        smallest = inner if inner >= 12.0 else side * scale  # the inner marker only once it can decode
+        corners, ids = self._detect_sized(crop, smallest)
         return self._keep(corners, ids, scale=scale, offset=(xa, ya))
+
+    def _detect_sized(self, crop: np.ndarray, smallest_side_px: float):
+        """Detect in a tracked crop, ignoring quads much smaller than the smallest marker expected there.
+
+        The ground's texture makes hundreds of tiny candidate quads; skipping them is
+        what makes tracking cheap (measured 5.6 ms -> 0.8 ms on a 200 px crop at 3 m).
+        """
+        rate = 4.0 * 0.5 * smallest_side_px / max(crop.shape)
+        self._track_params.minMarkerPerimeterRate = float(np.clip(rate, 0.01, 2.0))
+        self._track.setDetectorParameters(self._track_params)
+        corners, ids, _ = self._track.detectMarkers(crop)
+        return corners, ids
 
     def _rescale(self, crop: np.ndarray, cell_px: float) -> tuple[np.ndarray, float]:
         c = self.config
@@ -221,6 +240,8 @@ class PadDetector:
             centre = q.mean(axis=0)
             grown = centre + 1.1 * (q - centre)
             ratio = outer.size_m / inner.size_m
+            if outer.marker_id in self._ids and not self._fits(centre + ratio * (q - centre), image.shape):
+                continue  # the outer marker is not wholly in the frame: it cannot decode
             span = centre + ratio * 1.15 * (q - centre)
             x0, y0 = span.min(axis=0)
             x1, y1 = span.max(axis=0)
@@ -232,13 +253,217 @@ class PadDetector:
             cv2.fillConvexPoly(work, np.round(grown - (xa, ya)).astype(np.int32), dark)
             inner_side = float(np.linalg.norm(q[0] - q[2])) / math.sqrt(2.0)
             work, scale = self._rescale(work, inner_side * ratio / self.layout.cell_counts)
-            corners, ids, _ = self._track.detectMarkers(work)
+            corners, ids = self._detect_sized(work, inner_side * ratio * scale)
             found = self._keep(corners, ids, scale=scale, offset=(xa, ya))
             if outer.marker_id in found:
                 return {outer.marker_id: found[outer.marker_id]}
         return {}
 
-    def _refine(self, image: np.ndarray, quad: np.ndarray) -> np.ndarray:
+    def _grid_points(self, mid: int) -> tuple[np.ndarray, np.ndarray]:
+        """Cell-grid vertices of a marker that are real corners: (k, 2) in cell units and (k, 3) in the pad frame.
+
+        Only X-junctions (two cells of each colour, diagonally) are used: a gradient
+        corner detector finds them without bias under blur, unlike L-corners. The
+        marker's four outer corners come from the edge fit instead.
+        """
+        if mid in self._grid_cache:
+            return self._grid_cache[mid]
+        spec = self._ids[mid]
+        cells = marker_cells(self.layout.dictionary, mid)
+        n = cells.shape[0]
+        pad = np.ones((n + 2, n + 2), bool)
+        pad[1:-1, 1:-1] = cells
+        uv, xyz = [], []
+        corners = spec.corners_pad_m()
+        for r in range(n + 1):
+            for c in range(n + 1):
+                q = pad[r:r + 2, c:c + 2]  # cells around vertex (row r, column c) of the marker grid
+                if not (q[0, 0] == q[1, 1] and q[0, 1] == q[1, 0] and q[0, 0] != q[0, 1]):
+                    continue
+                uv.append((c, r))
+                # bilinear in the marker's square: top-left corner + column/row fractions
+                fx, fy = c / n, r / n
+                xyz.append(corners[0] + fx * (corners[1] - corners[0]) + fy * (corners[3] - corners[0]))
+        out = (np.array(uv, dtype=np.float64), np.array(xyz, dtype=np.float64))
+        self._grid_cache[mid] = out
+        return out
+
+    def _grid_correspondences(self, image: np.ndarray, mid: int, quad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Refined image positions of the marker's grid corners, and their pad-frame coordinates."""
+        uv, xyz = self._grid_points(mid)
+        n = self.layout.cell_counts
+        src = np.array([[0, 0], [n, 0], [n, n], [0, n]], dtype=np.float64)
+        H = cv2.getPerspectiveTransform(src.astype(np.float32), quad.astype(np.float32))
+        pred = cv2.perspectiveTransform(uv.reshape(-1, 1, 2), H).reshape(-1, 2)
+        cell = float(np.linalg.norm(quad[0] - quad[2])) / math.sqrt(2.0) / n
+        win = int(np.clip(cell * 0.35, 2, 12))
+        h, w = image.shape
+        inside = ((pred[:, 0] > win + 1) & (pred[:, 1] > win + 1) & (pred[:, 0] < w - win - 2)
+                  & (pred[:, 1] < h - win - 2))
+        four = (quad.astype(np.float64), self._ids[mid].corners_pad_m())
+        if cell < 6.0 or not inside.any():
+            return four
+        pts = pred[inside].reshape(-1, 1, 2).astype(np.float32).copy()
+        cv2.cornerSubPix(image, pts, (win, win), (-1, -1), self._crit)
+        pts = pts.reshape(-1, 2).astype(np.float64)
+        moved = np.linalg.norm(pts - pred[inside], axis=1)
+        good = moved < 0.3 * cell
+        return np.concatenate([four[0], pts[good]]), np.concatenate([four[1], xyz[inside][good]])
+
+    @staticmethod
+    def _shift_edges(quad: np.ndarray, d: float) -> np.ndarray:
+        """The quad with every side moved inward by ``d`` pixels (corners re-intersected)."""
+        centre = quad.mean(axis=0)
+        normals = []
+        for i in range(4):
+            a, b = quad[i], quad[(i + 1) % 4]
+            e = (b - a) / np.linalg.norm(b - a)
+            nrm = np.array([-e[1], e[0]])
+            normals.append(nrm if nrm @ ((a + b) / 2 - centre) > 0 else -nrm)  # outward
+        out = quad.copy()
+        for i in range(4):
+            n1, n2 = normals[(i - 1) % 4], normals[i]
+            out[i] = quad[i] + np.linalg.solve(np.vstack([n1, n2]), [-d, -d])
+        return out
+
+    def _edge_corners(self, image: np.ndarray, quad: np.ndarray) -> np.ndarray | None:
+        """Corners as intersections of lines fitted to the marker's four outer edges.
+
+        Each edge is sampled across its normal at many points; the edge sits where the
+        profile crosses half-way between the dark border and the white outside, which
+        a symmetric blur does not move (a gradient corner detector pulls a blurred
+        L-corner inward, which shrinks the marker and biases the range: 4 % at 30 m).
+        Returns None when the edges cannot be measured (too small, out of the image).
+        """
+        q = quad.astype(np.float64)
+        side = float(np.mean(np.linalg.norm(q - np.roll(q, -1, axis=0), axis=1)))
+        cell = side / self.layout.cell_counts
+        if side < 12.0:
+            return None
+        reach = float(np.clip(0.45 * cell, 1.5, 6.0))  # stay within the border cell and its white surround
+        n_along = int(np.clip(side / 2.0, 8, 40))
+        offsets = np.linspace(-reach, reach, int(2 * reach * 4) + 1)
+        centre = q.mean(axis=0)
+        lines = []
+        h, w = image.shape
+        for i in range(4):
+            a, b = q[i], q[(i + 1) % 4]
+            d = (b - a) / np.linalg.norm(b - a)
+            normal = np.array([-d[1], d[0]])
+            if normal @ ((a + b) / 2 - centre) < 0:
+                normal = -normal  # outward: dark (border) to bright (outside)
+            t = np.linspace(0.15, 0.85, n_along)
+            base = a[None, :] + t[:, None] * (b - a)[None, :]
+            pts = base[:, None, :] + offsets[None, :, None] * normal[None, None, :]
+            if pts[..., 0].min() < 0 or pts[..., 1].min() < 0 or pts[..., 0].max() > w - 1 or pts[..., 1].max() > h - 1:
+                return None
+            prof = cv2.remap(image, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32),
+                             cv2.INTER_LINEAR).astype(np.float64)
+            lo, hi = prof[:, :2].mean(axis=1), prof[:, -2:].mean(axis=1)
+            mid = 0.5 * (lo + hi)
+            above = prof >= mid[:, None]
+            k = np.argmax(above, axis=1)  # first sample on the bright side
+            ok = (hi - lo > 20.0) & above.any(axis=1) & (k > 0)
+            rows = np.flatnonzero(ok)
+            kk = k[rows]
+            y0, y1 = prof[rows, kk - 1], prof[rows, kk]
+            frac = np.where(y1 != y0, (mid[rows] - y0) / np.where(y1 != y0, y1 - y0, 1.0), 0.5)
+            x = offsets[kk - 1] + frac * (offsets[kk] - offsets[kk - 1])
+            edge = base[rows] + x[:, None] * normal[None, :]
+            if len(edge) < 5:
+                return None
+            e = np.array(edge, dtype=np.float32)
+            vx, vy, x0, y0 = cv2.fitLine(e, cv2.DIST_HUBER, 0, 0.01, 0.01).ravel()
+            lines.append((np.array([x0, y0], dtype=np.float64), np.array([vx, vy], dtype=np.float64)))
+        out = np.empty((4, 2))
+        for i in range(4):
+            (p1, d1), (p2, d2) = lines[(i - 1) % 4], lines[i]  # corner i joins edge i-1 and edge i
+            A = np.column_stack([d1, -d2])
+            if abs(np.linalg.det(A)) < 1e-6:
+                return None
+            s_, _ = np.linalg.solve(A, p2 - p1)
+            out[i] = p1 + s_ * d1
+        if np.max(np.linalg.norm(out - q, axis=1)) > 0.5 * cell + 1.0:
+            return None  # the fit wandered off: keep the detector's corners
+        return out
+
+    def _band_width(self, image: np.ndarray, mid: int, quad: np.ndarray) -> float | None:
+        """Width (px) of the marker's black border band, measured where a white data cell lies behind it.
+
+        A profile across the border there crosses white-black-white. Gamma, exposure and
+        blur move both crossings away from the black by the same amount, so the band
+        looks ``2 d`` too wide while each outer edge looks ``d`` too far out; with the
+        marker's side this gives ``d`` (see :meth:`_refine`). None when no side has a
+        white cell behind its border or nothing could be measured.
+        """
+        cells = marker_cells(self.layout.dictionary, mid)
+        n = cells.shape[0]
+        q = quad.astype(np.float64)
+        side = float(np.mean(np.linalg.norm(q - np.roll(q, -1, axis=0), axis=1)))
+        cell = side / n
+        if cell < 4.0:
+            return None
+        h, w = image.shape
+        # the data cells along each side, in the order the side runs (TL->TR, TR->BR, BR->BL, BL->TL)
+        behind = [cells[1, 1:n - 1], cells[1:n - 1, n - 2], cells[n - 2, 1:n - 1][::-1], cells[1:n - 1, 1][::-1]]
+        offsets = np.linspace(-0.6, 1.7, int(2.3 * cell * 3) + 2) * cell  # along the inward normal
+        centre = q.mean(axis=0)
+        widths = []
+        for i in range(4):
+            a, b = q[i], q[(i + 1) % 4]
+            d = (b - a) / np.linalg.norm(b - a)
+            inward = np.array([-d[1], d[0]])
+            if inward @ (centre - (a + b) / 2) < 0:
+                inward = -inward
+            ts = [t for k, white in enumerate(behind[i]) if white
+                  for t in np.linspace((k + 1.25) / n, (k + 1.75) / n, 4)]
+            if not ts:
+                continue
+            t = np.array(ts)
+            base = a[None, :] + t[:, None] * (b - a)[None, :]
+            pts = base[:, None, :] + offsets[None, :, None] * inward[None, None, :]
+            if pts[..., 0].min() < 0 or pts[..., 1].min() < 0 or pts[..., 0].max() > w - 1 or pts[..., 1].max() > h - 1:
+                continue
+            prof = cv2.remap(image, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32),
+                             cv2.INTER_LINEAR).astype(np.float64)
+            dark = prof.min(axis=1)
+            bright = 0.5 * (prof[:, :2].mean(axis=1) + prof[:, -2:].mean(axis=1))
+            level = 0.5 * (dark + bright)
+            below = prof < level[:, None]
+            m = prof.shape[1]
+            k0 = np.argmax(below, axis=1)
+            k1 = m - 1 - np.argmax(below[:, ::-1], axis=1)
+            ok = (bright - dark >= 20.0) & below.any(axis=1) & (k0 > 0) & (k1 < m - 1)
+            r = np.flatnonzero(ok)
+            if r.size == 0:
+                continue
+            a0, a1 = prof[r, k0[r] - 1], prof[r, k0[r]]
+            b0, b1 = prof[r, k1[r]], prof[r, k1[r] + 1]
+            x_in = offsets[k0[r] - 1] + (a0 - level[r]) / (a0 - a1) * (offsets[k0[r]] - offsets[k0[r] - 1])
+            x_out = offsets[k1[r]] + (level[r] - b0) / (b1 - b0) * (offsets[k1[r] + 1] - offsets[k1[r]])
+            wdt = x_out - x_in
+            widths.extend(wdt[(wdt > 0.4 * cell) & (wdt < 1.6 * cell)].tolist())
+        return float(np.median(widths)) if len(widths) >= 3 else None
+
+    @staticmethod
+    def _fits(quad: np.ndarray, shape) -> bool:
+        h, w = shape
+        return bool((quad[:, 0] >= 0).all() and (quad[:, 1] >= 0).all() and (quad[:, 0] < w).all()
+                    and (quad[:, 1] < h).all())
+
+    def _refine(self, image: np.ndarray, mid: int, quad: np.ndarray) -> np.ndarray:
+        """Sub-pixel corners: edge-line intersections, corrected for the black growth the band width shows."""
+        edges = self._edge_corners(image, quad)
+        if edges is not None:
+            band = self._band_width(image, mid, edges)
+            n = self.layout.cell_counts
+            if band is not None:
+                side = float(np.mean(np.linalg.norm(edges - np.roll(edges, -1, axis=0), axis=1)))
+                cell = (side - band) / (n - 1)  # side = n c + 2 d and band = c + 2 d
+                grow = 0.5 * (band - cell)
+                if abs(grow) < 0.3 * cell:
+                    edges = self._shift_edges(edges, grow)
+            return edges
         side = float(np.linalg.norm(quad[0] - quad[2])) / math.sqrt(2.0)
         win = int(np.clip(side / 12.0, 2, self.config.subpix_window_px))
         pts = quad.reshape(-1, 1, 2).astype(np.float32).copy()
@@ -266,25 +491,30 @@ class PadDetector:
                                  tuple(float(v) for v in tvecs[k].ravel()), tuple(dcm_to_quat(R).tolist()),
                                  float(np.ravel(errs)[k]))
 
-    def _pad_pose(self, quads: dict[int, np.ndarray], t_s: float, normal: np.ndarray | None,
+    def _pad_pose(self, image: np.ndarray, quads: dict[int, np.ndarray], t_s: float, normal: np.ndarray | None,
                   mode: str) -> PadObservation:
-        obj = np.concatenate([self._ids[mid].corners_pad_m() for mid in quads])
-        img = np.concatenate(list(quads.values()))
-        if len(quads) == 1:
-            mid = next(iter(quads))
-            spec = self._ids[mid]
-            n, rvecs, tvecs, errs = cv2.solvePnPGeneric(spec.object_points_m(), img, self.camera.K, self.camera.dist,
-                                                        flags=cv2.SOLVEPNP_IPPE_SQUARE)
-            k = self._choose(rvecs, tvecs, errs, normal)
-            R = cv2.Rodrigues(rvecs[k])[0]
-            t = tvecs[k].ravel() - R @ np.array([spec.center_m[0], spec.center_m[1], 0.0])
-            err = float(np.ravel(errs)[k])
-        else:
-            n, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, img, self.camera.K, self.camera.dist,
-                                                        flags=cv2.SOLVEPNP_IPPE)
-            k = self._choose(rvecs, tvecs, errs, normal)
-            R = cv2.Rodrigues(rvecs[k])[0]
-            t = tvecs[k].ravel()
-            err = float(np.ravel(errs)[k])
+        """Pose of the pad from every refined grid corner of every marker seen (``SOLVEPNP_IPPE``).
+
+        The four outer corners alone give the pose too (IPPE_SQUARE), but the marker's
+        inner cell corners are many more points at known places: using them all cuts
+        the depth error, which dominates at range.
+        """
+        img_pts, obj_pts = [], []
+        for mid, q in quads.items():
+            px, xyz = self._grid_correspondences(image, mid, q)
+            img_pts.append(px)
+            obj_pts.append(xyz)
+        img = np.concatenate(img_pts)
+        obj = np.concatenate(obj_pts)
+        n, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, img, self.camera.K, self.camera.dist,
+                                                    flags=cv2.SOLVEPNP_IPPE)
+        k = self._choose(rvecs, tvecs, errs, normal)
+        rvec, tvec = rvecs[k], tvecs[k]
+        if len(obj) > 4:  # polish both unknowns on all points (IPPE is a closed form on the homography)
+            rvec, tvec = cv2.solvePnPRefineLM(obj, img, self.camera.K, self.camera.dist, rvec.copy(), tvec.copy())
+        R = cv2.Rodrigues(rvec)[0]
+        t = tvec.ravel()
+        proj, _ = cv2.projectPoints(obj, rvec, tvec, self.camera.K, self.camera.dist)
+        err = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
         return PadObservation(t_s, tuple(float(v) for v in t), tuple(dcm_to_quat(R).tolist()),
                               tuple(sorted(quads)), float(np.linalg.norm(t)), err, mode)
