@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import typer
 
-from ftground.cli import analyze, log, sim
-from ftground.cli import pad
+from ftground.cli import analyze, log, pad, sim, vision
 
 app = typer.Typer(
     name="ftground",
-    help="Ground tools for the fault-tolerant hexarotor: simulate flights, analyse the airframe, "
-    "and (in later releases) plan missions, print the pad, calibrate the camera and watch a vehicle.",
+    help="Ground tools for the fault-tolerant hexarotor: simulate flights with rotor failures, analyse the "
+    "airframe, plot flight logs, print the landing pad and run the pad detector on images (in later releases: "
+    "missions, camera calibration and watching a vehicle).",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -19,6 +19,7 @@ app.add_typer(sim.app, name="sim")
 app.add_typer(analyze.app, name="analyze")
 app.add_typer(log.app, name="log")
 app.add_typer(pad.app, name="pad")
+app.add_typer(vision.app, name="vision")
 
 if __name__ == "__main__":
     app()

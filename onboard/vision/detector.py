@@ -5,7 +5,8 @@ Strategy (facts measured with OpenCV 5.1 are in ``shared/notes/vision-facts.md``
 - one ``detectMarkers`` call never returns both markers of a same-dictionary nested
   pad: once the inner marker decodes, the enclosing candidate is skipped. So when
   the inner marker is found, its quad (grown by 10 %) is painted with the image's
-  dark level and the region the outer marker must occupy is searched again;
+  white level (it sits on white cells of the outer marker, which the pad layout
+  guarantees) and the region the outer marker must occupy is searched again;
 - *searching* (no prediction): the full frame at half resolution first (fast, finds
   the pad from close up to mid range), then, if nothing was found, the full frame at
   full resolution with a small adaptive-threshold window (finds it far away);
@@ -155,12 +156,18 @@ class PadDetector:
             quads = self._search(image)
         if quads and self.layout.outer.marker_id not in quads:
             quads.update(self._outer_behind_inner(image, quads))
+        quads = self._consistent(quads)
         result = PadDetection(t_s, mode=mode)
+        for mid, q in quads.items():
+            quads[mid] = self._refine(image, mid, q)
         if quads:
-            for mid, q in quads.items():
-                quads[mid] = self._refine(image, mid, q)
             result.markers = [self._marker_pose(mid, q, t_s, expected_normal_cam) for mid, q in quads.items()]
             result.pad = self._pad_pose(image, quads, t_s, expected_normal_cam, mode)
+            if result.pad.t_cam_pad_m[2] <= 0.0:  # behind the camera: not a real pose
+                result.pad = None
+                result.markers = []
+                quads = {}
+        if quads:
             pts = np.concatenate(list(quads.values()))
             self._last_box = (float(pts[:, 0].min()), float(pts[:, 1].min()), float(pts[:, 0].max()),
                               float(pts[:, 1].max()))
@@ -169,6 +176,32 @@ class PadDetector:
             self._misses += 1
         result.elapsed_ms = (time.perf_counter() - t0) * 1e3
         return result
+
+    def _consistent(self, quads: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
+        """Drop decodes that cannot be the pad: too small to have been read, or an inner marker
+        that is not where (and as big as) the outer marker says it must be."""
+        min_side = 2.0 * self.layout.cell_counts  # below 2 px per cell nothing decodes honestly
+        out = {mid: q for mid, q in quads.items() if self._side(q) >= min_side}
+        outer = self.layout.outer
+        if outer.marker_id in out:
+            q_out = out[outer.marker_id]
+            n = outer.size_m / 2.0
+            src = np.array([[-n, n], [n, n], [n, -n], [-n, -n]], dtype=np.float32)
+            src += np.array(outer.center_m, dtype=np.float32)
+            H = cv2.getPerspectiveTransform(src, q_out.astype(np.float32))
+            for mid in [m for m in out if m != outer.marker_id]:
+                spec = self._ids[mid]
+                expect = cv2.perspectiveTransform(spec.corners_pad_m()[:, :2].reshape(-1, 1, 2).astype(np.float32),
+                                                  H).reshape(4, 2)
+                side = self._side(expect)
+                if (np.linalg.norm(out[mid].mean(axis=0) - expect.mean(axis=0)) > 0.5 * side
+                        or not 0.65 < self._side(out[mid]) / side < 1.5):
+                    del out[mid]
+        return out
+
+    @staticmethod
+    def _side(quad: np.ndarray) -> float:
+        return float(np.mean(np.linalg.norm(quad - np.roll(quad, -1, axis=0), axis=1)))
 
     # ------------------------------------------------------------------ finding quads
     def _keep(self, corners, ids, scale: float = 1.0, offset=(0.0, 0.0)) -> dict[int, np.ndarray]:
@@ -245,18 +278,30 @@ class PadDetector:
             span = centre + ratio * 1.15 * (q - centre)
             x0, y0 = span.min(axis=0)
             x1, y1 = span.max(axis=0)
-            crop, xa, ya = self._crop(image, (x0, y0, x1, y1), 0.05)
+            crop, xa, ya = self._crop(image, (x0, y0, x1, y1), 0.15)
             if crop.size == 0:
                 continue
+            # the pad puts the inner marker on white cells of the outer one (PadLayout.validate), so
+            # painting it white restores the outer marker's own pattern for its second pass
             work = crop.copy()
-            dark = int(np.percentile(work, 2))
-            cv2.fillConvexPoly(work, np.round(grown - (xa, ya)).astype(np.int32), dark)
+            bright = int(np.percentile(work, 98))
+            cv2.fillConvexPoly(work, np.round(grown - (xa, ya)).astype(np.int32), bright)
             inner_side = float(np.linalg.norm(q[0] - q[2])) / math.sqrt(2.0)
-            work, scale = self._rescale(work, inner_side * ratio / self.layout.cell_counts)
-            corners, ids = self._detect_sized(work, inner_side * ratio * scale)
-            found = self._keep(corners, ids, scale=scale, offset=(xa, ya))
-            if outer.marker_id in found:
-                return {outer.marker_id: found[outer.marker_id]}
+            outer_cell = inner_side * ratio / self.layout.cell_counts
+            # OpenCV's candidate selection is sensitive to the scale of a tight crop (measured: a
+            # marker found at 0.6x and 1.0x but not at 0.8x); a few scales make it dependable
+            for cell_px in (self.config.cell_px, 0.6 * self.config.cell_px, 1.4 * self.config.cell_px):
+                scale = float(np.clip(cell_px / max(outer_cell, 1e-3), self.config.min_downscale,
+                                      self.config.max_upscale))
+                interp = cv2.INTER_CUBIC if scale > 1.0 else cv2.INTER_AREA
+                scaled = work if abs(scale - 1.0) < 0.05 else cv2.resize(work, None, fx=scale, fy=scale,
+                                                                         interpolation=interp)
+                if scaled is work:
+                    scale = 1.0
+                corners, ids = self._detect_sized(scaled, inner_side * ratio * scale)
+                found = self._keep(corners, ids, scale=scale, offset=(xa, ya))
+                if outer.marker_id in found:
+                    return {outer.marker_id: found[outer.marker_id]}
         return {}
 
     def _grid_points(self, mid: int) -> tuple[np.ndarray, np.ndarray]:
