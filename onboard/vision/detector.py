@@ -120,6 +120,7 @@ class PadDetector:
         self._track = cv2.aruco.ArucoDetector(d, self._track_params)
         self._inner_ratio = min((m.size_m for m in layout.inners), default=layout.outer.size_m) / layout.outer.size_m
         self._last_box: tuple[float, float, float, float] | None = None
+        self._last_quads: dict[int, np.ndarray] = {}
         self._misses = 0
         self._crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
         self._grid_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -127,6 +128,7 @@ class PadDetector:
     def reset(self) -> None:
         """Forget the tracked region (the next frame is searched in full)."""
         self._last_box = None
+        self._last_quads = {}
         self._misses = 0
 
     # ------------------------------------------------------------------ the frame
@@ -149,7 +151,9 @@ class PadDetector:
         box = predicted_box_px or (self._last_box if self._misses < self.config.track_frames else None)
         quads: dict[int, np.ndarray] = {}
         mode = "track" if box is not None else "search"
-        if box is not None:
+        if box is not None and self._misses == 0 and self.layout.outer.marker_id in self._last_quads:
+            quads = self._track_nested(image, box)
+        if box is not None and not quads:
             quads = self._detect_region(image, box)
         if not quads:
             mode = "search"
@@ -167,6 +171,7 @@ class PadDetector:
                 result.pad = None
                 result.markers = []
                 quads = {}
+        self._last_quads = dict(quads)
         if quads:
             pts = np.concatenate(list(quads.values()))
             self._last_box = (float(pts[:, 0].min()), float(pts[:, 1].min()), float(pts[:, 0].max()),
@@ -263,6 +268,49 @@ class PadDetector:
         interp = cv2.INTER_CUBIC if scale > 1.0 else cv2.INTER_AREA
         return cv2.resize(crop, None, fx=scale, fy=scale, interpolation=interp), scale
 
+    def _pad_to_image(self, outer_quad: np.ndarray) -> np.ndarray:
+        """Homography from pad-frame (x, y) in metres to image pixels, from the outer marker's corners."""
+        outer = self.layout.outer
+        return cv2.getPerspectiveTransform(outer.corners_pad_m()[:, :2].astype(np.float32),
+                                           outer_quad.astype(np.float32))
+
+    def _track_nested(self, image: np.ndarray, box) -> dict[int, np.ndarray]:
+        """Tracking with last frame's outer marker: hide the inner markers where they were, find the
+        outer in one pass, then each inner marker in a small crop where the outer puts it."""
+        outer = self.layout.outer
+        H_last = self._pad_to_image(self._last_quads[outer.marker_id])
+        crop, xa, ya = self._crop(image, box, self.config.roi_margin)
+        if crop.shape[0] < 8 or crop.shape[1] < 8:
+            return {}
+        work = crop.copy()
+        bright = int(np.percentile(work[::4, ::4], 98))  # a sparse sample is enough for a level
+        for inner in self.layout.inners:
+            q = cv2.perspectiveTransform(inner.corners_pad_m()[:, :2].reshape(-1, 1, 2).astype(np.float32),
+                                         H_last).reshape(4, 2)
+            c = q.mean(axis=0)
+            cv2.fillConvexPoly(work, np.round(c + 1.2 * (q - c) - (xa, ya)).astype(np.int32), bright)
+        side = max(box[2] - box[0], box[3] - box[1], 1.0) * outer.size_m / self.layout.board_size_m
+        work, scale = self._rescale(work, side / self.layout.cell_counts)
+        corners, ids = self._detect_sized(work, side * scale)
+        found = self._keep(corners, ids, scale=scale, offset=(xa, ya))
+        if outer.marker_id not in found:
+            return {}
+        out = {outer.marker_id: found[outer.marker_id]}
+        H = self._pad_to_image(out[outer.marker_id])
+        for inner in self.layout.inners:
+            q = cv2.perspectiveTransform(inner.corners_pad_m()[:, :2].reshape(-1, 1, 2).astype(np.float32),
+                                         H).reshape(4, 2)
+            inner_side = self._side(q)
+            if inner_side < 2.5 * self.layout.cell_counts or not self._fits(q, image.shape):
+                continue  # too small to decode, or not wholly in view
+            sub, xb, yb = self._crop(image, (q[:, 0].min(), q[:, 1].min(), q[:, 0].max(), q[:, 1].max()), 0.5)
+            sub, s2 = self._rescale(sub, inner_side / self.layout.cell_counts)
+            corners, ids = self._detect_sized(sub, inner_side * s2)
+            got = self._keep(corners, ids, scale=s2, offset=(xb, yb))
+            if inner.marker_id in got:
+                out[inner.marker_id] = got[inner.marker_id]
+        return out
+
     def _outer_behind_inner(self, image: np.ndarray, quads: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
         """Find the outer marker once an inner one decoded: hide the inner quad, search where the outer must be."""
         outer = self.layout.outer
@@ -284,7 +332,7 @@ class PadDetector:
             # the pad puts the inner marker on white cells of the outer one (PadLayout.validate), so
             # painting it white restores the outer marker's own pattern for its second pass
             work = crop.copy()
-            bright = int(np.percentile(work, 98))
+            bright = int(np.percentile(work[::4, ::4], 98))  # a sparse sample is enough for a level
             cv2.fillConvexPoly(work, np.round(grown - (xa, ya)).astype(np.int32), bright)
             inner_side = float(np.linalg.norm(q[0] - q[2])) / math.sqrt(2.0)
             outer_cell = inner_side * ratio / self.layout.cell_counts
@@ -356,15 +404,21 @@ class PadDetector:
         return np.concatenate([four[0], pts[good]]), np.concatenate([four[1], xyz[inside][good]])
 
     @staticmethod
-    def _shift_edges(quad: np.ndarray, d: float) -> np.ndarray:
-        """The quad with every side moved inward by ``d`` pixels (corners re-intersected)."""
+    def _sides(quad: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """For each side i (corner i to corner i + 1): its start, end and outward unit normal."""
         centre = quad.mean(axis=0)
-        normals = []
+        out = []
         for i in range(4):
             a, b = quad[i], quad[(i + 1) % 4]
             e = (b - a) / np.linalg.norm(b - a)
             nrm = np.array([-e[1], e[0]])
-            normals.append(nrm if nrm @ ((a + b) / 2 - centre) > 0 else -nrm)  # outward
+            out.append((a, b, nrm if nrm @ ((a + b) / 2 - centre) > 0 else -nrm))
+        return out
+
+    @classmethod
+    def _shift_edges(cls, quad: np.ndarray, d: float) -> np.ndarray:
+        """The quad with every side moved inward by ``d`` pixels (corners re-intersected)."""
+        normals = [n for _, _, n in cls._sides(quad)]
         out = quad.copy()
         for i in range(4):
             n1, n2 = normals[(i - 1) % 4], normals[i]
@@ -386,17 +440,11 @@ class PadDetector:
         if side < 12.0:
             return None
         reach = float(np.clip(0.45 * cell, 1.5, 6.0))  # stay within the border cell and its white surround
-        n_along = int(np.clip(side / 2.0, 8, 40))
-        offsets = np.linspace(-reach, reach, int(2 * reach * 4) + 1)
-        centre = q.mean(axis=0)
+        n_along = int(np.clip(side / 3.0, 8, 24))
+        offsets = np.linspace(-reach, reach, int(2 * reach * 3) + 1)
         lines = []
         h, w = image.shape
-        for i in range(4):
-            a, b = q[i], q[(i + 1) % 4]
-            d = (b - a) / np.linalg.norm(b - a)
-            normal = np.array([-d[1], d[0]])
-            if normal @ ((a + b) / 2 - centre) < 0:
-                normal = -normal  # outward: dark (border) to bright (outside)
+        for a, b, normal in self._sides(q):  # outward: dark (border) to bright (outside)
             t = np.linspace(0.15, 0.85, n_along)
             base = a[None, :] + t[:, None] * (b - a)[None, :]
             pts = base[:, None, :] + offsets[None, :, None] * normal[None, None, :]
@@ -452,14 +500,9 @@ class PadDetector:
         # the data cells along each side, in the order the side runs (TL->TR, TR->BR, BR->BL, BL->TL)
         behind = [cells[1, 1:n - 1], cells[1:n - 1, n - 2], cells[n - 2, 1:n - 1][::-1], cells[1:n - 1, 1][::-1]]
         offsets = np.linspace(-0.6, 1.7, int(2.3 * cell * 3) + 2) * cell  # along the inward normal
-        centre = q.mean(axis=0)
         widths = []
-        for i in range(4):
-            a, b = q[i], q[(i + 1) % 4]
-            d = (b - a) / np.linalg.norm(b - a)
-            inward = np.array([-d[1], d[0]])
-            if inward @ (centre - (a + b) / 2) < 0:
-                inward = -inward
+        for i, (a, b, outward) in enumerate(self._sides(q)):
+            inward = -outward
             ts = [t for k, white in enumerate(behind[i]) if white
                   for t in np.linspace((k + 1.25) / n, (k + 1.75) / n, 4)]
             if not ts:
