@@ -86,6 +86,8 @@ class PadLayout:
     def validate(self) -> None:
         """Refuse layouts whose markers could not all be found (reasons in the message)."""
         d = aruco_dictionary(self.dictionary)
+        if not (np.isfinite(self.board_size_m) and self.board_size_m > 0.0):
+            raise PadError(f"the board size must be a positive number of metres, got {self.board_size_m}")
         if not self.markers:
             raise PadError("a pad needs at least one marker")
         ids = [m.marker_id for m in self.markers]
@@ -93,7 +95,7 @@ class PadLayout:
             raise PadError(f"marker ids must differ, got {ids}")
         for m in self.markers:
             marker_cells(self.dictionary, m.marker_id)  # id in range
-            if not m.size_m > 0.0:
+            if not (np.isfinite(m.size_m) and m.size_m > 0.0):
                 raise PadError(f"marker {m.marker_id}: size must be positive, got {m.size_m} m")
             if m.role not in ("outer", "inner"):
                 raise PadError(f"marker {m.marker_id}: role must be 'outer' or 'inner', got '{m.role}'")
@@ -105,36 +107,38 @@ class PadLayout:
         if len(outers) != 1:
             raise PadError(f"a pad has exactly one outer marker, got {len(outers)}")
         outer = outers[0]
-        cell = outer.size_m / (d.markerSize + 2)
-        cells = marker_cells(self.dictionary, outer.marker_id)
         for inner in (m for m in self.markers if m.role == "inner"):
             if inner.size_m >= outer.size_m:
                 raise PadError(f"the inner marker ({inner.size_m * 1e3:.0f} mm) must be smaller than the outer "
                                f"one ({outer.size_m * 1e3:.0f} mm)")
-            # the inner marker needs white under it and a white ring of half an inner cell around it
-            inner_cell = inner.size_m / (d.markerSize + 2)
-            ring = 0.5 * inner_cell
-            x0, y0 = outer.center_m
-            lo_x = inner.center_m[0] - inner.size_m / 2 - ring - (x0 - outer.size_m / 2)
-            hi_x = inner.center_m[0] + inner.size_m / 2 + ring - (x0 - outer.size_m / 2)
-            lo_y = (y0 + outer.size_m / 2) - (inner.center_m[1] + inner.size_m / 2 + ring)
-            hi_y = (y0 + outer.size_m / 2) - (inner.center_m[1] - inner.size_m / 2 - ring)
-            c0, c1 = int(np.floor(lo_x / cell + 1e-9)), int(np.ceil(hi_x / cell - 1e-9))
-            r0, r1 = int(np.floor(lo_y / cell + 1e-9)), int(np.ceil(hi_y / cell - 1e-9))
-            n = cells.shape[0]
-            if c0 < 0 or r0 < 0 or c1 > n or r1 > n:
+            placed = self._inner_cells(outer, inner, outer.marker_id)
+            if placed is None:
                 raise PadError(f"the inner marker {inner.marker_id} must lie inside the outer marker")
-            if not cells[r0:r1, c0:c1].all():
-                white = self._white_ids(d)
+            if not placed:
+                good = [i for i in range(d.bytesList.shape[0]) if self._inner_cells(outer, inner, i)]
                 raise PadError(
                     f"the inner marker {inner.marker_id} would sit on black cells of outer marker "
-                    f"{outer.marker_id} and would not decode; with a centred inner marker use an outer id whose "
-                    f"central cells are white ({self.dictionary}: {', '.join(map(str, white)) or 'none'})")
+                    f"{outer.marker_id} and would not decode; outer ids of {self.dictionary} with white cells "
+                    f"under it: {', '.join(map(str, good)) or 'none'}")
 
-    def _white_ids(self, d: cv2.aruco.Dictionary) -> list[int]:
-        n = d.markerSize + 2
-        mid = slice(n // 2 - 1, n // 2 + 1) if n % 2 == 0 else slice(n // 2, n // 2 + 1)
-        return [i for i in range(d.bytesList.shape[0]) if marker_cells(self.dictionary, i)[mid, mid].all()]
+    def _inner_cells(self, outer: MarkerSpec, inner: MarkerSpec, outer_id: int) -> bool | None:
+        """Whether the outer marker ``outer_id`` is white under ``inner`` and a ring of half an inner cell
+        around it (None: the inner marker is not inside the outer one)."""
+        cells = marker_cells(self.dictionary, outer_id)
+        n = cells.shape[0]
+        cell = outer.size_m / n
+        ring = 0.5 * inner.size_m / n
+        x0, y0 = outer.center_m
+        half = inner.size_m / 2 + ring
+        lo_x = inner.center_m[0] - half - (x0 - outer.size_m / 2)
+        hi_x = inner.center_m[0] + half - (x0 - outer.size_m / 2)
+        lo_y = (y0 + outer.size_m / 2) - (inner.center_m[1] + half)
+        hi_y = (y0 + outer.size_m / 2) - (inner.center_m[1] - half)
+        c0, c1 = int(np.floor(lo_x / cell + 1e-9)), int(np.ceil(hi_x / cell - 1e-9))
+        r0, r1 = int(np.floor(lo_y / cell + 1e-9)), int(np.ceil(hi_y / cell - 1e-9))
+        if c0 < 0 or r0 < 0 or c1 > n or r1 > n:
+            return None
+        return bool(cells[r0:r1, c0:c1].all())
 
     # ------------------------------------------------------------------ accessors
     @property
@@ -154,7 +158,7 @@ class PadLayout:
         return aruco_dictionary(self.dictionary).markerSize + 2
 
     # ------------------------------------------------------------------ the picture
-    def texture(self, px_per_m: float, quiet_zone: bool = True) -> np.ndarray:
+    def texture(self, px_per_m: float) -> np.ndarray:
         """Top view of the board (uint8 grey, 255 white), ``px_per_m`` pixels per metre.
 
         Row 0 is the top of the printed sheet (pad +y). Cell edges are anti-aliased so
@@ -162,7 +166,7 @@ class PadLayout:
         """
         n_px = max(8, int(round(self.board_size_m * px_per_m)))
         scale = n_px / self.board_size_m
-        ss = 4  # supersampling for the cell edges
+        ss = 4 if n_px <= 2048 else (2 if n_px <= 4096 else 1)  # supersampling for the edges, memory-bounded
         img = np.full((n_px * ss, n_px * ss), 255, np.uint8)
         half = self.board_size_m / 2.0
         for m in self.markers:  # outer first, inner markers painted on top
@@ -196,10 +200,15 @@ class PadLayout:
     @classmethod
     def from_dict(cls, data: dict, where: str = "pad layout") -> "PadLayout":
         try:
-            markers = tuple(
-                MarkerSpec(int(m["id"]), float(m["size_m"]), tuple(float(v) for v in m.get("center_m", (0, 0))),
-                           str(m.get("role", "outer")))
-                for m in data["markers"])
+            markers = []
+            for m in data["markers"]:
+                if isinstance(m["id"], bool) or not isinstance(m["id"], int):
+                    raise PadError(f"{where}: marker id must be an integer, got {m['id']!r}")
+                centre = tuple(float(v) for v in m.get("center_m", (0, 0)))
+                if len(centre) != 2:
+                    raise PadError(f"{where}: center_m of marker {m['id']} needs 2 values (x, y in metres)")
+                markers.append(MarkerSpec(m["id"], float(m["size_m"]), centre, str(m.get("role", "outer"))))
+            markers = tuple(markers)
             return cls(str(data["dictionary"]), markers, float(data["board_size_m"]))
         except PadError as exc:
             raise PadError(f"{where}: {exc}") from None
