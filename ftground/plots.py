@@ -183,3 +183,82 @@ def plot_attitude(log: Path, out: Path, before_s: float = 2.0, after_s: float = 
     after = sel & (t >= t0) if has_fault else sel
     return {"out": str(out), "fault_t_s": flight.fault_t_s,
             "max_abs_roll_pitch_deg": float(np.abs(eul[after, :2]).max()) if after.any() else math.nan}
+
+
+def plot_landing(log: Path, out: Path) -> dict:
+    """A precision landing: top view with the pad, height against time with the phases, estimate against truth."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    truth, status, pad = [], [], None
+    for topic, msg in read_log(Path(log), topics={"truth/vehicle_state", "landing/status", "truth/pad"}):
+        if topic == "truth/vehicle_state":
+            truth.append(msg)
+        elif topic == "landing/status":
+            status.append(msg)
+        elif pad is None:
+            pad = msg
+    if not status or pad is None:
+        raise PlotError(f"{log}: no precision landing in this log (no 'landing/status' or 'truth/pad' messages)")
+    t0 = status[0].t_s
+    tt = np.array([m.t_s for m in truth])
+    keep = tt >= t0 - 2.0
+    pos = np.array([m.pos_ned_m for m in truth])[keep]
+    tt = tt[keep]
+    pn, pe = pad.pos_ned_m[0], pad.pos_ned_m[1]
+    ts = np.array([m.t_s for m in status])
+    # the estimate: vehicle minus pad from vision; the truth at the same times
+    est = np.array([[np.nan] * 3 if m.pad_pos_ned_m is None else [-v for v in m.pad_pos_ned_m] for m in status])
+    true_rel = np.column_stack([np.interp(ts, tt, pos[:, i]) for i in range(3)]) - np.array([pn, pe, 0.0])
+    fig = plt.figure(figsize=(13, 8))
+    ax_top = fig.add_subplot(1, 2, 1)
+    half = pad.size_m / 2
+    ax_top.add_patch(Rectangle((pe - half, pn - half), 2 * half, 2 * half, fill=False, lw=2, color="black",
+                               label=f"pad ({pad.size_m:.2f} m)"))
+    ax_top.plot(pos[:, 1], pos[:, 0], color="#1f77b4", lw=1, label="vehicle (truth)")
+    ax_top.plot(est[:, 1] + pe, est[:, 0] + pn, ".", ms=2, color="#ff7f0e", label="vision estimate")
+    ax_top.plot(pos[-1, 1], pos[-1, 0], "x", ms=12, mew=3, color="#d62728",
+                label=f"last position, {100 * math.hypot(pos[-1, 0] - pn, pos[-1, 1] - pe):.1f} cm off")
+    ax_top.set_xlabel("east (m)")
+    ax_top.set_ylabel("north (m)")
+    ax_top.set_aspect("equal")
+    span = max(1.0, float(np.nanmax(np.abs(np.column_stack([pos[:, 0] - pn, pos[:, 1] - pe])))) * 1.1)
+    ax_top.set_xlim(pe - span, pe + span)
+    ax_top.set_ylim(pn - span, pn + span)
+    ax_top.grid(alpha=0.3)
+    ax_top.legend(fontsize=8, loc="upper left")
+    ax_top.set_title("Top view")
+    ax_h = fig.add_subplot(2, 2, 2)
+    ax_h.plot(tt - t0, -pos[:, 2], color="black", label="height (truth)")
+    ax_h.plot(ts - t0, -est[:, 2], ".", ms=2, color="#ff7f0e", label="height (vision)")
+    phases = [(m.t_s, m.phase.value) for k, m in enumerate(status) if k == 0 or m.phase != status[k - 1].phase]
+    colours = {"align": "#c6dbef", "descend": "#c7e9c0", "handover": "#fdd0a2", "final": "#dadaeb",
+               "hold": "#fcbba1", "reacquire": "#fc9272", "abort": "#fb6a4a", "touchdown": "#d9d9d9",
+               "disarm": "#d9d9d9"}
+    for k, (tp, name) in enumerate(phases):
+        end = phases[k + 1][0] if k + 1 < len(phases) else ts[-1]
+        ax_h.axvspan(tp - t0, end - t0, color=colours.get(name, "#eeeeee"), alpha=0.6)
+        ax_h.text(tp - t0, 1.0, f" {name}", rotation=90, va="top", fontsize=7, transform=ax_h.get_xaxis_transform())
+    ax_h.set_ylabel("height above the pad (m)")
+    ax_h.grid(alpha=0.3)
+    ax_h.legend(fontsize=8, loc="upper right")
+    ax_h.set_title("Descent and phases")
+    ax_e = fig.add_subplot(2, 2, 4, sharex=ax_h)
+    err = est - true_rel
+    ax_e.plot(ts - t0, 100 * np.hypot(err[:, 0], err[:, 1]), color="#9467bd", label="estimate error, horizontal")
+    ax_e.plot(ts - t0, 100 * np.abs(err[:, 2]), color="#8c564b", label="estimate error, vertical")
+    ax_e.plot(ts - t0, 100 * np.hypot(true_rel[:, 0], true_rel[:, 1]), color="#1f77b4", lw=1,
+              label="vehicle off the pad centre (truth)")
+    ax_e.set_ylabel("cm")
+    ax_e.set_xlabel("time since the landing started (s)")
+    ax_e.set_yscale("symlog", linthresh=1.0)
+    ax_e.grid(alpha=0.3)
+    ax_e.legend(fontsize=8, loc="upper right")
+    fig.suptitle("Precision landing")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return {"out": str(out), "touchdown_error_m": float(math.hypot(pos[-1, 0] - pn, pos[-1, 1] - pe))}

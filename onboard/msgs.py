@@ -231,7 +231,21 @@ class PadObservation(_Sized):
 
 
 @dataclass(frozen=True, slots=True)
+class PadTruth(_Sized):
+    """Where the simulator put the pad (truth, for plots and reports; the vehicle never sees it)."""
+
+    t_s: float
+    pos_ned_m: Vec3
+    yaw_rad: float
+    size_m: float
+    _lengths: typing.ClassVar = {"pos_ned_m": 3}
+
+
+@dataclass(frozen=True, slots=True)
 class LandingStatus(_Sized):
+    """The landing controller's phase and its estimate: ``pad_pos_ned_m`` is the pad relative to the
+    vehicle (pad minus vehicle, NED, m, from vision), ``horizontal_error_m`` its horizontal length."""
+
     t_s: float
     phase: LandingPhase
     pad_pos_ned_m: Optional[Vec3]
@@ -274,6 +288,7 @@ class FlightReport:
     fdi: Optional[dict] = None  # what the observer bank concluded, and when (None: FDI off)
     altitude_loss_m: Optional[float] = None  # largest drop below the altitude at the fault
     max_position_error_after_fault_m: Optional[float] = None  # from the planned path, fault to landing
+    landing: Optional[dict] = None  # precision landing: phases, aborts, restarts, time_to_land_s, vision_fraction
     extra: dict = field(default_factory=dict)
 
 
@@ -354,5 +369,5 @@ MESSAGE_TYPES: dict[str, type] = {
     cls.__name__: cls
     for cls in (VehicleState, ImuSample, GnssFix, MotorCommands, MotorThrusts, AllocationStatus,
                 PositionSetpoint, VelocitySetpoint, Wind, FaultEvent, FdiStatus, MarkerObservation,
-                PadObservation, LandingStatus, Event, FlightReport)
+                PadObservation, PadTruth, LandingStatus, Event, FlightReport)
 }

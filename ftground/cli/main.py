@@ -5,6 +5,7 @@ from __future__ import annotations
 import typer
 
 from ftground.cli import analyze, log, pad, sim, vision
+from ftground.cli import mission
 
 app = typer.Typer(
     name="ftground",
@@ -20,6 +21,7 @@ app.add_typer(analyze.app, name="analyze")
 app.add_typer(log.app, name="log")
 app.add_typer(pad.app, name="pad")
 app.add_typer(vision.app, name="vision")
+app.add_typer(mission.app, name="mission")
 
 if __name__ == "__main__":
     app()

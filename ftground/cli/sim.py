@@ -56,8 +56,19 @@ def run(
                                    "loss of effectiveness, see --fault-factor)."),
     fault_factor: float = typer.Option(0.5, "--fault-factor", min=0.0, max=1.0,
                                        help="For --fault-kind loe: the fraction of its thrust the rotor keeps."),
+    fault_alt_m: Optional[float] = typer.Option(None, "--fault-alt-m", min=0.01,
+                                                help="Same as --fault-below-m (the fault-landing scenario's name for it)."),
     no_fdi: bool = typer.Option(False, "--no-fdi", help="Fly without fault detection: nothing reconfigures, as on "
                                 "a standard hexarotor."),
+    pad_offset_m: Optional[str] = typer.Option(None, "--pad-offset-m", help="NORTH,EAST in metres: the pad lies this "
+                                               "far from where the mission's last waypoint expects it "
+                                               "(precision-landing scenarios)."),
+    camera: str = typer.Option("mild", "--camera-degradation", help="How bad the camera frames are: clean, mild "
+                               "(some blur, noise, JPEG) or random (a bad day, drawn per frame)."),
+    blind_below_m: Optional[float] = typer.Option(None, "--blind-below-m", min=0.1,
+                                                  help="Blind the camera (over-exposed) once the vision height "
+                                                  "drops below this many metres ..."),
+    blind_s: float = typer.Option(2.0, "--blind-s", min=0.0, help="... for this many seconds."),
     log: Optional[Path] = typer.Option(None, "--log", help="Write every topic of the flight to this MCAP file."),
     json_out: bool = typer.Option(False, "--json", help="End with the flight report as one JSON line."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
@@ -78,17 +89,36 @@ def run(
     kinds = [k.value for k in FaultKind]
     if fault_kind not in kinds:
         fail(f"--fault-kind must be one of {', '.join(kinds)}, got '{fault_kind}'")
+    if fault_alt_m is not None:
+        if fault_below_m is not None and fault_below_m != fault_alt_m:
+            fail("give --fault-alt-m or --fault-below-m, not both")
+        fault_below_m = fault_alt_m
     if fault_at_s is not None and fault_below_m is not None:
         fail("give --fault-at-s or --fault-below-m, not both")
+    from onboard.sim.vision_landing import DEGRADATIONS, Blinding
+
+    if camera not in DEGRADATIONS:
+        fail(f"--camera-degradation must be one of {', '.join(DEGRADATIONS)}, got '{camera}'")
+    offset = (0.0, 0.0)
+    if pad_offset_m is not None:
+        try:
+            offset = tuple(float(v) for v in pad_offset_m.split(","))
+            assert len(offset) == 2 and all(abs(v) < 1e4 for v in offset)
+        except (ValueError, AssertionError):
+            fail(f"--pad-offset-m must be NORTH,EAST in metres, got '{pad_offset_m}'")
+    blinding = None if blind_below_m is None else Blinding(blind_below_m, blind_s)
     faults = None
     default = SCENARIOS[scenario].faults
-    if fault_rotor is not None or fault_at_s is not None or fault_below_m is not None or fault_kind != "loss":
+    if (fault_rotor is not None or fault_at_s is not None or fault_below_m is not None or fault_kind != "loss"):
         rotor = fault_rotor if fault_rotor is not None else (default[0].rotor if default else None)
         if rotor is None:
             fail(f"scenario '{scenario}' has no fault of its own: say which rotor fails with --fault-rotor")
         at = fault_at_s
         if at is None and fault_below_m is None:
-            at = default[0].at_t_s if default and default[0].at_t_s is not None else 15.0
+            if default and default[0].below_alt_m is not None:
+                fault_below_m = default[0].below_alt_m
+            else:
+                at = default[0].at_t_s if default and default[0].at_t_s is not None else 15.0
         kind = FaultKind(fault_kind)
         if kind == FaultKind.LOE and not 0.0 < fault_factor < 1.0:
             fail(f"--fault-factor must be strictly between 0 and 1 for a loss of effectiveness, got {fault_factor}")
@@ -115,6 +145,7 @@ def run(
                 task = bar.add_task("sim", total=1.0, t=0.0)
                 report = run_scenario(scenario, seed=seed, wind_m_s=wind_m_s, duration_s=duration_s,
                                       airframe=af, faults=faults, fdi_enabled=not no_fdi, bus=bus,
+                                      pad_offset_m=offset, camera_degradation=camera, blinding=blinding,
                                       progress=lambda t, d: bar.update(task, completed=t / d, t=t))
         finally:
             if writer is not None:
@@ -141,6 +172,8 @@ def _rows(table: Table, d: dict, indent: str) -> None:
         if isinstance(value, dict):
             table.add_row(f"{indent}{key}", "")
             _rows(table, value, indent + "  ")
+        elif isinstance(value, list) and value and isinstance(value[0], dict):
+            table.add_row(f"{indent}{key}", "; ".join(" ".join(_fmt(v) for v in item.values()) for item in value))
         else:
             table.add_row(f"{indent}{key}", _fmt(value))
 

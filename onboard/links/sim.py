@@ -44,6 +44,9 @@ class SimFlightLink:
     def land(self, target_ne_m=None) -> None:
         self.vehicle.land(target_ne_m)
 
+    def disarm(self, after_landing: bool = False) -> None:
+        self.vehicle.disarm(landed=after_landing)
+
     def reconfigure(self, state: FailureState) -> None:
         self.vehicle.set_failure_state(state)
 

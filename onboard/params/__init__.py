@@ -34,6 +34,7 @@ DEFINITIONS = {
     "controller": PARAMS_DIR / "controller.yaml",
     "sim": PARAMS_DIR / "sim.yaml",
     "fdi": PARAMS_DIR / "fdi.yaml",
+    "landing": PARAMS_DIR / "landing.yaml",
 }
 
 

@@ -8,9 +8,9 @@ params:
     description: "Horizontal position gain: velocity setpoint per metre of position error."}
   pos_p_z_1_s: {value: 1.2, unit: 1/s, min: 0.0, max: 10.0,
     description: "Vertical position gain."}
-  vel_p_xy_1_s: {value: 2.2, unit: 1/s, min: 0.0, max: 20.0,
+  vel_p_xy_1_s: {value: 3.5, unit: 1/s, min: 0.0, max: 20.0,
     description: "Horizontal velocity gain: acceleration setpoint per m/s of velocity error."}
-  vel_i_xy_1_s2: {value: 0.6, unit: 1/s^2, min: 0.0, max: 20.0,
+  vel_i_xy_1_s2: {value: 1.2, unit: 1/s^2, min: 0.0, max: 20.0,
     description: "Horizontal velocity integral gain (trims out wind and a tilted rotor's side force)."}
   vel_d_xy: {value: 0.05, unit: "1", min: 0.0, max: 2.0,
     description: "Horizontal velocity derivative gain (acceleration setpoint per m/s^2 of error rate)."}

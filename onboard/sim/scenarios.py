@@ -39,7 +39,10 @@ from onboard.msgs import (Event, FaultEvent, FaultKind, FlightMode, FlightOutcom
 from onboard.params import ParamError, ParamSet
 from onboard.runner import Bus
 from onboard.sim.vehicle import SimVehicle
+from onboard.sim.vision_landing import Blinding, VisionLanding
 from onboard.sim.wind import WindModel
+from onboard.vision.camera import sr305_camera
+from onboard.vision.pad import PadLayout
 
 SETTLE_S = 2.0
 
@@ -92,6 +95,7 @@ class Scenario:
     land_ne_m: tuple[float, float] = (0.0, 0.0)
     duration_s: float = 120.0
     faults: tuple[FaultPlan, ...] = ()
+    precision_landing: bool = False  # land on the pad with vision (the pad lies at land_ne_m)
 
 
 SCENARIOS: dict[str, Scenario] = {
@@ -103,6 +107,19 @@ SCENARIOS: dict[str, Scenario] = {
         waypoints=(Waypoint((20.0, 0.0, -10.0)), Waypoint((20.0, 20.0, -10.0)),
                    Waypoint((0.0, 20.0, -10.0)), Waypoint((0.0, 0.0, -10.0))),
         duration_s=90.0),
+    "mission-land": Scenario(
+        "mission-land", "take off to 10 m, two waypoints, the last one 6 m above the pad (30 m north, 10 m east), "
+        "then a vision landing on the pad",
+        takeoff_alt_m=10.0, hold_after_takeoff_s=1.0,
+        waypoints=(Waypoint((15.0, 0.0, -10.0)), Waypoint((30.0, 10.0, -6.0), speed_m_s=3.0, hold_s=2.0)),
+        land_ne_m=(30.0, 10.0), duration_s=150.0, precision_landing=True),
+    "fault-landing": Scenario(
+        "fault-landing", "mission-land, and rotor 1 (--fault-rotor) fails when descending through 4 m "
+        "(--fault-alt-m): abort, recover, restart the landing",
+        takeoff_alt_m=10.0, hold_after_takeoff_s=1.0,
+        waypoints=(Waypoint((15.0, 0.0, -10.0)), Waypoint((30.0, 10.0, -6.0), speed_m_s=3.0, hold_s=2.0)),
+        land_ne_m=(30.0, 10.0), duration_s=180.0, precision_landing=True,
+        faults=(FaultPlan(rotor=1, below_alt_m=4.0),)),
     "fault-hover": Scenario(
         "fault-hover", "take off to 10 m, hold; rotor 1 (--fault-rotor) fails at 15 s (--fault-at-s); "
         "detect, identify, reconfigure, hold 10 s more, land",
@@ -181,7 +198,9 @@ def run_scenario(scenario: str | Scenario, seed: int = 0, wind_m_s: float | None
                  duration_s: float | None = None, airframe: ParamSet | None = None,
                  controller: ParamSet | None = None, sim: ParamSet | None = None, fdi: ParamSet | None = None,
                  faults: Sequence[FaultPlan] | None = None, fdi_enabled: bool = True,
-                 model_airframe: ParamSet | None = None, bus: Bus | None = None,
+                 model_airframe: ParamSet | None = None, landing: ParamSet | None = None,
+                 pad_offset_m: tuple[float, float] = (0.0, 0.0), camera_degradation: str = "mild",
+                 blinding: Blinding | None = None, bus: Bus | None = None,
                  progress: Callable[[float, float], None] | None = None) -> FlightReport:
     """Fly ``scenario`` in lockstep and return its flight report.
 
@@ -190,7 +209,10 @@ def run_scenario(scenario: str | Scenario, seed: int = 0, wind_m_s: float | None
     With ``fdi_enabled`` the observer bank runs at ``fdi_rate_hz`` and an identified
     failure switches the allocation to the reconfiguration table's state.
     ``model_airframe`` is what the FDI bank believes the vehicle to be (default: the
-    simulated ``airframe`` itself); give it a different one to study model errors. Every topic
+    simulated ``airframe`` itself); give it a different one to study model errors.
+    For a precision landing, ``pad_offset_m`` (north, east) moves the pad away from where
+    the mission's last waypoint expects it, ``camera_degradation`` is clean, mild or
+    random, and ``blinding`` over-exposes the camera for a while during the descent. Every topic
     goes to ``bus`` if given (attach a log writer to it). ``progress(t_s, duration_s)``
     is called about once per simulated second.
     """
@@ -206,6 +228,12 @@ def run_scenario(scenario: str | Scenario, seed: int = 0, wind_m_s: float | None
     flight = _Flight(scn, seed, wind_m_s, airframe or params_mod.load("airframe"),
                      controller or params_mod.load("controller"), sim or params_mod.load("sim"),
                      fdi or params_mod.load("fdi"), fdi_enabled, bus or Bus(), model_airframe)
+    if scn.precision_landing:
+        pad_ne = (scn.land_ne_m[0] + pad_offset_m[0], scn.land_ne_m[1] + pad_offset_m[1])
+        flight.vision = VisionLanding(sr305_camera(), PadLayout(), pad_ne, landing or params_mod.load("landing"),
+                                      flight.link, flight.vehicle, np.random.default_rng(flight.seeds[2]),
+                                      camera_degradation, blinding, flight.bus)
+        flight.land_target = np.array(pad_ne)
     return flight.run(progress)
 
 
@@ -218,7 +246,7 @@ class _Flight:
         if wind_m_s is not None:
             sim = sim.with_values(wind_speed_m_s=float(wind_m_s))
         self.scn, self.seed, self.sim, self.controller, self.bus = scn, seed, sim, controller, bus
-        seeds = np.random.SeedSequence(seed).spawn(2)
+        seeds = self.seeds = np.random.SeedSequence(seed).spawn(3)
         self.vehicle = SimVehicle(airframe, controller, sim, np.random.default_rng(seeds[0]),
                                   reconfiguration=table_from_airframe(airframe))
         self.link = SimFlightLink(self.vehicle)
@@ -245,6 +273,7 @@ class _Flight:
         self.target = self.start.copy()
         self.prev_target = self.start.copy()
         self.holding = False
+        self.vision: VisionLanding | None = None
 
     # ------------------------------------------------------------------ helpers
     def event(self, kind: str, text: str) -> None:
@@ -333,6 +362,10 @@ class _Flight:
                                           float(rb[12]), v.tilt_rad, descending=self.landing)
                 v.update_modes(v.block_steps * v.dt_s)
                 t = v.t_s
+                if self.vision is not None and leg_i >= len(self.legs) - 1:
+                    d = self.bank.decision if self.bank is not None else None
+                    self.vision.tick(t, d is not None and d.detected_t_s is not None,
+                                     d is not None and d.handled_rotor is not None)
                 pos = v.ws.rb[0:3]
                 tr.max_tilt_rad = max(tr.max_tilt_rad, v.tilt_rad)
                 px, py, pz = pos.tolist()
@@ -381,9 +414,13 @@ class _Flight:
                             self.landing = True
                             self.holding = False
                             self.target = np.array([self.land_target[0], self.land_target[1], 0.0])
-                            self.link.land(self.land_target)
-                            self.event("mode", "land")
-                elif v.mode == FlightMode.LAND:
+                            if self.vision is not None:
+                                self.vision.start(t)
+                                self.event("mode", "precision landing (vision)")
+                            else:
+                                self.link.land(self.land_target)
+                                self.event("mode", "land")
+                elif v.mode in (FlightMode.LAND, FlightMode.VELOCITY):
                     tr.leg(pos, self.prev_target, self.target)
 
                 _publish(bus, v)
@@ -458,6 +495,7 @@ class _Flight:
             fault=fault,
             fdi=fdi,
             altitude_loss_m=a.altitude_loss_m if (a and not a.during_landing) else None,
+            landing=None if self.vision is None else self.vision.report(td.t_s if td else None),
             max_position_error_after_fault_m=a.max_error_m if a else None,
             extra={
                 "max_hold_error_m": tr.max_hold_error_m,

@@ -241,9 +241,13 @@ class SimVehicle:
         self._set_flags(True, True, False)
         self._enter(FlightMode.LAND)
 
-    def disarm(self) -> None:
+    def disarm(self, landed: bool = False) -> None:
+        """Motors off; ``landed`` says the companion computer declared touchdown (a flight outcome)."""
         self._set_flags(False, False, False)
         self._enter(FlightMode.DISARMED)
+        if landed:
+            self.disarmed_after_landing = True
+            self._airborne = False
 
     def update_modes(self, dt: float) -> None:
         """The flight computer's mode logic (take-off done, landing speed, land detector), every runner tick."""

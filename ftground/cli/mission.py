@@ -1,0 +1,214 @@
+"""`ftground mission`: check and convert mission files (.plan, QGC WPL 110, YAML; onboard/landing/mission.py)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from ftground.cli.common import fail, print_json, user_errors
+from onboard.landing import mission as mm
+
+app = typer.Typer(
+    help="Missions: a take-off, waypoints and the precision landing at the pad, in QGroundControl .plan, "
+    "QGC WPL 110 (.waypoints, .txt) or YAML (.yaml, .yml) files. Altitudes are m above home (the take-off point), "
+    "distances m, speeds m/s, times s, latitude/longitude degrees; local positions are m north/east of the "
+    "take-off point (CONVENTIONS.md).",
+    no_args_is_help=True,
+    add_completion=False,
+)
+
+_LIMITS = mm.MissionLimits()
+FORMAT_NAMES = {"plan": "QGroundControl .plan", "wpl": "QGC WPL 110", "yaml": "YAML"}
+
+
+def _parse_home(text: str) -> mm.Home:
+    parts = text.split(",")
+    try:
+        if len(parts) != 3:
+            raise ValueError
+        lat, lon, alt = (float(p) for p in parts)
+        home = mm.Home(lat, lon, alt)
+        mm.Mission((), home)  # range checks
+    except (ValueError, mm.MissionError) as exc:
+        detail = f": {exc}" if isinstance(exc, mm.MissionError) else ""
+        raise mm.MissionError(f"--home {text!r} is not LAT,LON,ALT (degrees, degrees, m above sea level){detail}") \
+            from None
+    return home
+
+
+def _load(path: Path) -> tuple[mm.Mission, str]:
+    text, fmt = mm.read_mission_text(path)
+    return mm.parse_mission(text, fmt, str(path)), fmt
+
+
+def _item_row(mission: mm.Mission, it: mm.MissionItem) -> dict[str, Any]:
+    north, east = mission.local_ne_m(it)
+    north, east = round(north, mm.LOCAL_DECIMALS) + 0.0, round(east, mm.LOCAL_DECIMALS) + 0.0
+    row: dict[str, Any] = {"kind": it.kind.value, "alt_m": it.alt_m, "north_m": north, "east_m": east,
+                           "distance_m": math.hypot(north, east)}
+    if isinstance(it.position, mm.GlobalPosition):
+        row.update(lat_deg=it.position.lat_deg, lon_deg=it.position.lon_deg)
+    if it.kind == mm.ItemKind.WAYPOINT:
+        row.update(speed_m_s=it.speed_m_s, acceptance_m=it.acceptance_radius_m, hold_s=it.hold_s)
+    if it.kind == mm.ItemKind.LAND:
+        row["precision"] = it.precision
+    return row
+
+
+def _opt(x: float | None, fmt: str = "{:g}", none: str = "default") -> str:
+    return none if x is None else fmt.format(x)
+
+
+@app.command("validate")
+def validate_cmd(
+    file: Path = typer.Argument(..., help="Mission file: .plan, .waypoints/.txt (QGC WPL 110) or .yaml/.yml; "
+                                "a file starting 'QGC WPL' is read as such whatever its name."),
+    max_alt_m: float = typer.Option(_LIMITS.max_alt_m, "--max-alt-m", help="Highest allowed altitude, m above home."),
+    min_alt_m: float = typer.Option(_LIMITS.min_alt_m, "--min-alt-m",
+                                    help="Lowest allowed take-off and waypoint altitude, m above home."),
+    max_distance_m: float = typer.Option(_LIMITS.max_distance_m, "--max-distance-m",
+                                         help="Farthest allowed position, m horizontally from home."),
+    max_items: int = typer.Option(_LIMITS.max_items, "--max-items", help="Most items allowed (speed changes of a "
+                                  ".plan are not items: they become waypoint speeds)."),
+    speed_m_s: float = typer.Option(mm.DEFAULT_SPEED_M_S, "--speed-m-s",
+                                    help="Speed (m/s) assumed for waypoints without one, for the time estimate."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object (valid, error, items, ranges, "
+                                  "flight time) as the last line."),
+) -> None:
+    """Check a mission file against the limits and print its items, ranges and an estimated flight time.
+
+    Checks: the file's format; a take-off as item 1 and a landing as the last item; altitudes between
+    --min-alt-m and --max-alt-m; every position within --max-distance-m of home; at most --max-items items;
+    speeds 0.5..12 m/s, acceptance radii 0.1..50 m, holds 0..600 s where given. Item numbers are 1-based,
+    as QGroundControl shows them.
+
+    The flight time is rough: climb at 1.2 m/s, legs at the waypoints' speeds, holds, descent at 0.5 m/s;
+    no acceleration, wind or alignment over the pad.
+
+    Exit status: 0 valid, 2 invalid (one line on stderr says which item and why).
+    """
+    limits = mm.MissionLimits(min_alt_m=min_alt_m, max_alt_m=max_alt_m, max_distance_m=max_distance_m,
+                              max_items=max_items)
+    with user_errors():
+        try:
+            mission, fmt = _load(file)
+        except mm.MissionError as exc:
+            if json_out:
+                print_json({"file": str(file), "valid": False, "error": str(exc)})
+            fail(str(exc))
+    error: str | None = None
+    try:
+        mm.validate(mission, limits)
+    except mm.MissionError as exc:
+        error = f"{file}: {exc}"
+    rows = [_item_row(mission, it) for it in mission.items]
+    summary: dict[str, Any] = {"file": str(file), "format": fmt, "valid": error is None, "error": error,
+                               "frame": mission.frame.value,
+                               "home": None if mission.home is None else list(mission.home), "items": rows}
+    alts = [r["alt_m"] for r in rows if r["alt_m"] is not None]
+    summary["min_alt_m"] = min(alts) if alts else None
+    summary["max_alt_m"] = max(alts) if alts else None
+    summary["max_distance_m"] = max((r["distance_m"] for r in rows), default=None)
+    summary["path_length_m"] = summary["flight_time_s"] = None
+    if error is None:
+        plan = mission.to_local(default_speed_m_s=speed_m_s)
+        summary["path_length_m"] = plan.path_length_m()
+        summary["flight_time_s"] = plan.flight_time_s(default_speed_m_s=speed_m_s)
+    if json_out:
+        print_json(summary)
+    else:
+        _print_summary(mission, fmt, summary)
+    if error is not None:
+        fail(error)
+
+
+def _print_summary(mission: mm.Mission, fmt: str, s: dict[str, Any]) -> None:
+    console = Console(highlight=False)
+    where = "local (m from the take-off point)" if mission.frame == mm.MissionFrame.LOCAL else "latitude/longitude"
+    console.print(f"{s['file']}: {FORMAT_NAMES[fmt]}, {len(mission.items)} items, positions {where}")
+    if mission.home is not None:
+        h = mission.home
+        console.print(f"home: {h.lat_deg:.7f} deg, {h.lon_deg:.7f} deg, {h.alt_amsl_m:g} m above sea level")
+    table = Table("#", "kind", "north m", "east m", "alt m", "speed m/s", "accept m", "hold s", "from home m")
+    for i, r in enumerate(s["items"], 1):
+        pos = r["kind"] != "takeoff"
+        wp = r["kind"] == "waypoint"
+        kind = r["kind"] if r["kind"] != "land" else ("land (pad)" if r["precision"] else "land (plain)")
+        table.add_row(str(i), kind,
+                      f"{r['north_m']:.2f}" if pos else "", f"{r['east_m']:.2f}" if pos else "",
+                      _opt(r["alt_m"], "{:.2f}", ""),
+                      _opt(r.get("speed_m_s"), "{:g}") if wp else "",
+                      _opt(r.get("acceptance_m"), "{:g}") if wp else "",
+                      f"{r['hold_s']:g}" if wp else "",
+                      f"{r['distance_m']:.1f}" if pos else "")
+    console.print(table)
+    console.print("default: the vehicle's own speed / acceptance radius; land (pad): precision landing on the pad")
+    if s["min_alt_m"] is not None:
+        console.print(f"altitude {s['min_alt_m']:g}..{s['max_alt_m']:g} m above home, "
+                      f"up to {s['max_distance_m']:.1f} m from home")
+    if s["flight_time_s"] is not None:
+        t = s["flight_time_s"]
+        console.print(f"path {s['path_length_m']:.0f} m, about {int(t // 60)} min {t % 60:02.0f} s of flight "
+                      "(rough: constant speeds, no wind)")
+        console.print("valid")
+
+
+@app.command("convert")
+def convert_cmd(
+    src: Path = typer.Argument(..., metavar="IN", help="Mission file to read (.plan, .waypoints/.txt, .yaml/.yml)."),
+    dst: Path = typer.Argument(..., metavar="OUT", help="File to write; its extension picks the format: .plan, "
+                               ".waypoints/.txt (QGC WPL 110) or .yaml/.yml. Replaced if it exists."),
+    home: Optional[str] = typer.Option(None, "--home", metavar="LAT,LON,ALT",
+                                       help="Home of a local mission: latitude and longitude in degrees, altitude "
+                                       "in m above sea level, e.g. 47.397742,8.545594,488. Needed to write a local "
+                                       "mission without a home as .plan or .waypoints."),
+    frame: Optional[str] = typer.Option(None, "--frame", help="Positions of a YAML output: local (m north/east of "
+                                        "the take-off point) or global (latitude/longitude; needs a home). "
+                                        "Default: as in IN. .plan and .waypoints are always latitude/longitude."),
+    no_limits: bool = typer.Option(False, "--no-limits", help="Convert even a mission outside the default limits "
+                                   "of `ftground mission validate` (the format is always checked)."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object (in, out, formats, items) as the "
+                                  "last line."),
+) -> None:
+    """Convert a mission file from one format to another (by OUT's extension).
+
+    Speeds become DO_CHANGE_SPEED items in .plan and .waypoints files, and waypoint speeds again when read.
+    Altitudes stay m above home. Exit status: 0 written, 2 bad input (one line on stderr).
+    """
+    with user_errors():
+        out_fmt = mm.format_for_path(dst)
+        if out_fmt is None:
+            fail(f"{dst}: unknown mission file extension {dst.suffix!r} (use .plan, .waypoints, .txt, .yaml or .yml)")
+        mission, in_fmt = _load(src)
+        if home is not None:
+            if mission.frame == mm.MissionFrame.GLOBAL:
+                fail(f"{src}: positions are already latitude/longitude around the file's home; --home only places "
+                     "a local mission")
+            mission = mission.with_home(_parse_home(home))
+        if not no_limits:
+            try:
+                mm.validate(mission)
+            except mm.MissionError as exc:
+                fail(f"{src}: {exc} (--no-limits converts anyway)")
+        if frame is not None:
+            if frame not in ("local", "global"):
+                fail(f"--frame {frame!r} is not local or global")
+            if out_fmt != "yaml":
+                fail(f"--frame applies to a YAML output; {FORMAT_NAMES[out_fmt]} is always latitude/longitude")
+        if mission.home is None and (out_fmt in ("plan", "wpl") or frame == "global"):
+            what = FORMAT_NAMES[out_fmt] if out_fmt != "yaml" else "latitudes/longitudes"
+            fail(f"{src} is a local mission without a home: give --home LAT,LON,ALT (degrees, degrees, "
+                 f"m above sea level) to write {what}")
+        if frame is not None:
+            mission = mission.in_frame(frame)
+        mm.save_mission(mission, dst)
+    if json_out:
+        print_json({"in": str(src), "out": str(dst), "in_format": in_fmt, "out_format": out_fmt,
+                    "items": len(mission.items), "frame": mission.frame.value if out_fmt == "yaml" else "global"})
+        return
+    typer.echo(f"wrote {dst} ({FORMAT_NAMES[out_fmt]}, {len(mission.items)} items)")

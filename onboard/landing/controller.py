@@ -1,0 +1,276 @@
+"""Precision-landing controller: a state machine sending bounded velocity setpoints (pure, no I/O).
+
+It runs on the companion computer at the runner rate and sees only what a companion
+computer sees: the vision estimate of the vehicle relative to the pad (NED, m), how old
+the last accepted observation is, the flight computer's own velocity, and the FDI
+status. It never sees the simulator's truth.
+
+Phases (``onboard.msgs.LandingPhase``):
+
+- ALIGN: hold the height, move over the pad; aligned for ``align_time_s`` -> DESCEND;
+- DESCEND: descend at a speed proportional to the height (bounded), slower the worse the
+  alignment, stopped while the error exceeds ``stop_error_factor`` alignment radii;
+- HANDOVER: below ``handover_height_m`` until the inner marker is in the observations;
+- FINAL: below ``final_height_m``, slowly at ``final_speed_m_s``;
+- TOUCHDOWN: the descent stalled near the pad for ``touchdown_time_s``; then DISARM;
+- HOLD / REACQUIRE: target lost (no observation for ``lost_timeout_s``): hold, then climb up
+  to ``reacquire_climb_m`` until it is seen again; after ``max_retries`` the fallback
+  (a plain landing where it is, or hold);
+- ABORT: FDI reports a failure during the landing: stop the descent, climb
+  ``abort_climb_m``, wait until the failure is handled and the vehicle has flown
+  steadily for ``recover_time_s``, then restart at ALIGN. Below
+  ``min_restart_height_m`` there is no time for that: continue straight down slowly.
+
+Heights are of the centre of mass above the pad (-p_down of the estimate).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from onboard.msgs import LandingPhase
+from onboard.params import ParamError, ParamSet
+
+FALLBACKS = ("land", "hold")
+
+
+@dataclass(frozen=True)
+class LandingInput:
+    """What the controller sees at one step (SI units, NED)."""
+
+    t_s: float
+    rel_pos_ned_m: np.ndarray | None  # vehicle minus pad, from the vision estimator; None before any
+    observation_age_s: float  # since the last accepted observation (inf if none)
+    vel_ned_m_s: np.ndarray  # the flight computer's estimate
+    inner_seen: bool  # the last observation included an inner marker
+    failure_detected: bool  # FDI: inconsistent with the nominal vehicle
+    failure_handled: bool  # FDI: the allocation switched to the failure state
+    rate_norm_rad_s: float  # body-rate magnitude (a steadiness check after a failure)
+
+
+@dataclass(frozen=True)
+class LandingOutput:
+    """What to send: a velocity setpoint (NED, m/s), or a request for a plain landing, or disarm."""
+
+    phase: LandingPhase
+    vel_ned_m_s: np.ndarray | None  # None: send nothing new
+    plain_land: bool = False
+    disarm: bool = False
+
+
+@dataclass
+class LandingRecord:
+    """What happened, for the flight report."""
+
+    phases: list[tuple[str, float]] = field(default_factory=list)  # (phase, start time)
+    aborts: int = 0
+    restarts: int = 0
+    retries: int = 0
+    fallback: str | None = None
+    touchdown_t_s: float | None = None
+
+
+class LandingController:
+    """The landing state machine; call :meth:`step` at a fixed rate."""
+
+    def __init__(self, params: ParamSet):
+        if params["fallback"] not in FALLBACKS:
+            raise ParamError(f"{params.path}: 'fallback' must be one of {', '.join(FALLBACKS)}, "
+                             f"got '{params['fallback']}'")
+        self.p = params
+        self.phase = LandingPhase.ALIGN
+        self.record = LandingRecord()
+        self._t_phase = 0.0
+        self._t_start: float | None = None
+        self._aligned_s = 0.0
+        self._stalled_s = 0.0
+        self._steady_s = 0.0
+        self._hold_height_m: float | None = None
+        self._climb_to_m: float | None = None
+        self._failure_seen = False
+        self._straight_down = False
+        self._last_dt = 0.0
+        self._t_prev: float | None = None
+
+    # ------------------------------------------------------------------ helpers
+    def _enter(self, phase: LandingPhase, t: float) -> None:
+        if phase != self.phase or not self.record.phases:
+            self.record.phases.append((phase.value, t))
+        self.phase = phase
+        self._t_phase = t
+
+    def align_radius_m(self, height_m: float) -> float:
+        return self.p["align_radius_m"] + self.p["align_radius_per_m"] * max(height_m, 0.0)
+
+    def _horizontal(self, rel: np.ndarray) -> np.ndarray:
+        """Velocity toward the pad (N, E), proportional and bounded."""
+        v = -self.p["gain_h_1_s"] * rel[:2]
+        n = float(np.hypot(v[0], v[1]))
+        vmax = self.p["max_speed_h_m_s"]
+        return v * (vmax / n) if n > vmax else v
+
+    def _hold_z(self, height: float, target: float) -> float:
+        """Down velocity that holds ``target`` height."""
+        return float(np.clip(-self.p["gain_z_1_s"] * (target - height), -self.p["reacquire_speed_m_s"],
+                             self.p["max_descent_m_s"]))
+
+    # ------------------------------------------------------------------ the machine
+    def step(self, x: LandingInput) -> LandingOutput:
+        p = self.p
+        t = x.t_s
+        dt = 0.0 if self._t_prev is None else t - self._t_prev
+        self._t_prev = t
+        if self._t_start is None:
+            self._t_start = t
+            self._enter(LandingPhase.ALIGN, t)
+        if self.phase in (LandingPhase.TOUCHDOWN, LandingPhase.DISARM):
+            self._enter(LandingPhase.DISARM, t)
+            return LandingOutput(LandingPhase.DISARM, None, disarm=True)
+        if self.record.fallback is not None:
+            return LandingOutput(self.phase, None if p["fallback"] == "land" else np.zeros(3))
+
+        have = x.rel_pos_ned_m is not None and x.observation_age_s <= p["lost_timeout_s"]
+        height = None if x.rel_pos_ned_m is None else -float(x.rel_pos_ned_m[2])
+
+        # a rotor failure during the landing
+        if x.failure_detected and not self._failure_seen:
+            self._failure_seen = True
+            self.record.aborts += 1
+            if height is not None and height < p["min_restart_height_m"]:
+                self._straight_down = True  # no time to recover: keep going down, slowly
+            else:
+                self._climb_to_m = (height or 0.0) + p["abort_climb_m"]
+                self._steady_s = 0.0
+                self._enter(LandingPhase.ABORT, t)
+        if self._straight_down:
+            v = np.zeros(3)
+            if have:
+                v[:2] = self._horizontal(x.rel_pos_ned_m)
+            v[2] = p["final_speed_m_s"]
+            phase = LandingPhase.FINAL
+            if height is not None and self._touched_down(height, x, dt):
+                return self._touchdown(t)
+            if self.phase != phase:
+                self._enter(phase, t)
+            return LandingOutput(phase, v)
+        if self.phase == LandingPhase.ABORT:
+            v = np.zeros(3)
+            if height is not None:
+                v[2] = self._hold_z(height, self._climb_to_m)
+                if have:
+                    v[:2] = self._horizontal(x.rel_pos_ned_m) * 0.5
+            steady = x.failure_handled and x.rate_norm_rad_s < 0.3
+            self._steady_s = self._steady_s + dt if steady else 0.0
+            if self._steady_s >= p["recover_time_s"]:
+                self.record.restarts += 1
+                self._aligned_s = 0.0
+                self._enter(LandingPhase.ALIGN, t)
+            return LandingOutput(LandingPhase.ABORT, v)
+
+        # near the pad the inner marker leaves the frame before touchdown: that is not a lost
+        # target; finish on the estimate (dead-reckoned with the flight computer's velocity)
+        if not have and height is not None and height < p["final_height_m"] and self.phase in (
+                LandingPhase.FINAL, LandingPhase.DESCEND, LandingPhase.HANDOVER):
+            v = np.zeros(3)
+            v[:2] = self._horizontal(x.rel_pos_ned_m)
+            v[2] = p["final_speed_m_s"]
+            if self.phase != LandingPhase.FINAL:
+                self._enter(LandingPhase.FINAL, t)
+            if self._touched_down(height, x, dt):
+                return self._touchdown(t)
+            return LandingOutput(LandingPhase.FINAL, v)
+        # lost target: hold, then climb to re-acquire, then the fallback
+        if not have:
+            if self.phase not in (LandingPhase.HOLD, LandingPhase.REACQUIRE):
+                self._hold_height_m = height
+                self._enter(LandingPhase.HOLD, t)
+            if self.phase == LandingPhase.HOLD and t - self._t_phase >= p["hold_before_climb_s"]:
+                if self.record.retries >= p["max_retries"]:
+                    return self._fallback(t)
+                self.record.retries += 1
+                self._climb_to_m = (self._hold_height_m or 0.0) + p["reacquire_climb_m"]
+                self._enter(LandingPhase.REACQUIRE, t)
+            v = np.zeros(3)
+            if self.phase == LandingPhase.REACQUIRE:
+                climbed_enough = height is not None and height >= (self._climb_to_m or 0.0) - 0.05
+                v[2] = 0.0 if climbed_enough else -p["reacquire_speed_m_s"]
+                if t - self._t_phase > p["reacquire_climb_m"] / p["reacquire_speed_m_s"] + 3.0:
+                    self._hold_height_m = height
+                    self._enter(LandingPhase.HOLD, t)  # nothing from up there either: count another retry
+            return LandingOutput(self.phase, v)
+        if self.phase in (LandingPhase.HOLD, LandingPhase.REACQUIRE):
+            self._aligned_s = 0.0
+            self._enter(LandingPhase.ALIGN, t)
+        if t - self._t_start > p["max_landing_s"]:
+            return self._fallback(t)
+
+        rel = x.rel_pos_ned_m
+        err = float(np.hypot(rel[0], rel[1]))
+        radius = self.align_radius_m(height)
+        v = np.zeros(3)
+        v[:2] = self._horizontal(rel)
+        if self.phase == LandingPhase.ALIGN:
+            if self._hold_height_m is None:
+                self._hold_height_m = height
+            v[2] = self._hold_z(height, self._hold_height_m)
+            self._aligned_s = self._aligned_s + dt if err < radius else 0.0
+            if self._aligned_s >= p["align_time_s"]:
+                self._enter(LandingPhase.DESCEND, t)
+            return LandingOutput(LandingPhase.ALIGN, v)
+
+        # descending: the speed shrinks with the height and with the alignment error
+        if height > p["final_height_m"]:
+            speed = float(np.clip(p["descent_speed_per_m"] * height, p["min_descent_m_s"], p["max_descent_m_s"]))
+        else:
+            speed = p["final_speed_m_s"]
+        stop = p["stop_error_factor"] * radius
+        v[2] = speed * max(0.0, 1.0 - max(0.0, err - radius) / max(stop - radius, 1e-6))
+        if height <= p["final_height_m"]:
+            phase = LandingPhase.FINAL
+        elif height <= p["handover_height_m"] and not x.inner_seen:
+            phase = LandingPhase.HANDOVER
+        else:
+            phase = LandingPhase.DESCEND
+        if phase != self.phase:
+            self._enter(phase, t)
+        if self._touched_down(height, x, dt):
+            return self._touchdown(t)
+        self._hold_height_m = height
+        return LandingOutput(phase, v)
+
+    def _touched_down(self, height: float, x: LandingInput, dt: float) -> bool:
+        """Near the pad and the descent has stalled for ``touchdown_time_s``."""
+        if height < self.p["touchdown_height_m"] and abs(x.vel_ned_m_s[2]) < 0.1:
+            self._stalled_s += dt
+        else:
+            self._stalled_s = 0.0
+        return self._stalled_s >= self.p["touchdown_time_s"]
+
+    def _touchdown(self, t: float) -> LandingOutput:
+        self.record.touchdown_t_s = t
+        self._enter(LandingPhase.TOUCHDOWN, t)
+        return LandingOutput(LandingPhase.TOUCHDOWN, np.zeros(3), disarm=True)
+
+    def _fallback(self, t: float) -> LandingOutput:
+        self.record.fallback = self.p["fallback"]
+        self._enter(LandingPhase.HOLD if self.p["fallback"] == "hold" else LandingPhase.FINAL, t)
+        if self.p["fallback"] == "land":
+            return LandingOutput(self.phase, None, plain_land=True)
+        return LandingOutput(self.phase, np.zeros(3))
+
+    def reset_failure_watch(self) -> None:
+        """Let a later failure (after recovery) abort the landing again."""
+        self._failure_seen = False
+
+
+def bounded(v: np.ndarray, max_h: float, max_up: float, max_down: float) -> np.ndarray:
+    """A velocity setpoint within the limits a flight computer accepts (NED, m/s)."""
+    out = np.array(v, dtype=float)
+    n = math.hypot(out[0], out[1])
+    if n > max_h:
+        out[:2] *= max_h / n
+    out[2] = float(np.clip(out[2], -max_up, max_down))
+    return out

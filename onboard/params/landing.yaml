@@ -1,0 +1,58 @@
+# Precision landing: the companion computer's landing controller (onboard/landing/controller.py)
+# and the vision loop that feeds it. Heights are of the vehicle's centre of mass above the
+# pad, from the vision estimate. This file is the definition of every landing parameter.
+params:
+  camera_rate_hz: {value: 25, unit: Hz, min: 1, max: 120,
+    description: "Frames the vision loop processes per second in simulation (the SR305 gives 60; every frame costs about 14 ms to render and detect)."}
+  processing_latency_s: {value: 0.03, unit: s, min: 0.0, max: 0.5,
+    description: "Delay from a frame's exposure to its pad observation reaching the estimator."}
+  max_speed_h_m_s: {value: 1.5, unit: m/s, min: 0.1, max: 10.0,
+    description: "Largest horizontal speed the landing controller commands."}
+  gain_h_1_s: {value: 2.0, unit: 1/s, min: 0.05, max: 5.0,
+    description: "Horizontal gain: commanded speed toward the pad per metre of horizontal error."}
+  gain_z_1_s: {value: 1.0, unit: 1/s, min: 0.05, max: 5.0,
+    description: "Vertical gain while holding a height (align, abort, re-acquire)."}
+  align_radius_m: {value: 0.05, unit: m, min: 0.005, max: 2.0,
+    description: "Horizontal error below which the vehicle counts as aligned over the pad (plus align_radius_per_m times the height)."}
+  align_radius_per_m: {value: 0.02, unit: m/m, min: 0.0, max: 0.5,
+    description: "How much the alignment radius grows per metre of height."}
+  align_time_s: {value: 1.0, unit: s, min: 0.0, max: 10.0,
+    description: "How long the vehicle must stay aligned before the descent starts."}
+  descent_speed_per_m: {value: 0.25, unit: 1/s, min: 0.01, max: 2.0,
+    description: "Descent speed per metre of height (slower near the pad)."}
+  max_descent_m_s: {value: 0.8, unit: m/s, min: 0.05, max: 3.0,
+    description: "Largest descent speed."}
+  min_descent_m_s: {value: 0.15, unit: m/s, min: 0.01, max: 1.0,
+    description: "Smallest descent speed while descending."}
+  stop_error_factor: {value: 3.0, unit: "1", min: 1.0, max: 20.0,
+    description: "The descent stops while the horizontal error exceeds this many alignment radii."}
+  handover_height_m: {value: 2.5, unit: m, min: 0.3, max: 10.0,
+    description: "Height below which the inner marker takes over (the phase is called hand-over until it is seen)."}
+  final_height_m: {value: 0.6, unit: m, min: 0.2, max: 3.0,
+    description: "Height below which the final, slow descent at final_speed_m_s begins."}
+  final_speed_m_s: {value: 0.25, unit: m/s, min: 0.05, max: 1.0,
+    description: "Descent speed of the final phase and of a landing that cannot be restarted."}
+  touchdown_height_m: {value: 0.35, unit: m, min: 0.05, max: 1.0,
+    description: "Height below which a stalled descent counts as touchdown (the centre of mass is about gear_height_m above the pad on the ground)."}
+  touchdown_time_s: {value: 0.4, unit: s, min: 0.05, max: 5.0,
+    description: "How long the descent must be stalled near the pad before touchdown is declared and the motors are disarmed."}
+  lost_timeout_s: {value: 0.5, unit: s, min: 0.05, max: 10.0,
+    description: "Without an accepted observation for this long the target counts as lost: hold."}
+  hold_before_climb_s: {value: 1.0, unit: s, min: 0.0, max: 20.0,
+    description: "After losing the target, hold this long before climbing to re-acquire."}
+  reacquire_climb_m: {value: 2.0, unit: m, min: 0.0, max: 20.0,
+    description: "How far the vehicle climbs, at most, to see the pad again."}
+  reacquire_speed_m_s: {value: 0.5, unit: m/s, min: 0.05, max: 3.0,
+    description: "Climb speed while re-acquiring."}
+  max_retries: {value: 3, unit: "1", min: 0, max: 20,
+    description: "Re-acquisitions allowed before the fallback."}
+  fallback: {value: "land", unit: "1",
+    description: "What to do when the pad stays lost: land (a plain landing where the vehicle is) or hold."}
+  abort_climb_m: {value: 1.0, unit: m, min: 0.0, max: 10.0,
+    description: "After a rotor failure during the landing, climb this much while the vehicle recovers."}
+  recover_time_s: {value: 2.0, unit: s, min: 0.0, max: 20.0,
+    description: "After the reconfiguration, how long the vehicle must fly steadily before the landing restarts."}
+  min_restart_height_m: {value: 1.5, unit: m, min: 0.0, max: 20.0,
+    description: "Below this height a failure cannot be waited out: the vehicle continues straight down at final_speed_m_s."}
+  max_landing_s: {value: 120.0, unit: s, min: 5.0, max: 3600.0,
+    description: "A landing still not done after this long falls back (see fallback)."}
