@@ -69,6 +69,9 @@ def run(
                                                   help="Blind the camera (over-exposed) once the vision height "
                                                   "drops below this many metres ..."),
     blind_s: float = typer.Option(2.0, "--blind-s", min=0.0, help="... for this many seconds."),
+    mission: Optional[Path] = typer.Option(None, "--mission", help="Fly this mission file (.plan, QGC WPL "
+                                           "or YAML) instead of the scenario's own; a precision landing item lands "
+                                           "on a pad at its position. Faults and options still apply."),
     log: Optional[Path] = typer.Option(None, "--log", help="Write every topic of the flight to this MCAP file."),
     json_out: bool = typer.Option(False, "--json", help="End with the flight report as one JSON line."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
@@ -86,6 +89,20 @@ def run(
 
     if scenario not in SCENARIOS:
         fail(f"unknown scenario '{scenario}' (known: {', '.join(SCENARIOS)})")
+    flown = scenario
+    if mission is not None:
+        from onboard.landing.mission import MissionError, load_mission, validate
+        from onboard.sim.scenarios import scenario_from_mission
+
+        try:
+            m = load_mission(mission)
+            validate(m)
+        except MissionError as exc:
+            fail(str(exc))
+        import dataclasses
+
+        flown = dataclasses.replace(scenario_from_mission(m, name=f"{scenario}:{mission.name}"),
+                                    faults=SCENARIOS[scenario].faults)
     kinds = [k.value for k in FaultKind]
     if fault_kind not in kinds:
         fail(f"--fault-kind must be one of {', '.join(kinds)}, got '{fault_kind}'")
@@ -143,7 +160,7 @@ def run(
                           TextColumn("{task.fields[t]:6.1f} s sim"), TimeRemainingColumn(),
                           console=err, disable=not show, transient=True) as bar:
                 task = bar.add_task("sim", total=1.0, t=0.0)
-                report = run_scenario(scenario, seed=seed, wind_m_s=wind_m_s, duration_s=duration_s,
+                report = run_scenario(flown, seed=seed, wind_m_s=wind_m_s, duration_s=duration_s,
                                       airframe=af, faults=faults, fdi_enabled=not no_fdi, bus=bus,
                                       pad_offset_m=offset, camera_degradation=camera, blinding=blinding,
                                       progress=lambda t, d: bar.update(task, completed=t / d, t=t))

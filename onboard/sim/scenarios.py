@@ -128,6 +128,18 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 
+def scenario_from_mission(mission, name: str = "mission", duration_s: float | None = None) -> Scenario:
+    """The scenario that flies a mission (``onboard.landing.mission.Mission``); a precision landing
+    lands on a pad placed at the mission's landing point."""
+    plan = mission.to_local()
+    wps = tuple(Waypoint((w.north_m, w.east_m, w.down_m), w.speed_m_s, w.acceptance_radius_m, w.hold_s)
+                for w in plan.waypoints)
+    time_s = duration_s if duration_s is not None else max(120.0, 2.0 * plan.flight_time_s() + 60.0)
+    return Scenario(name, f"the mission of {name}", takeoff_alt_m=plan.takeoff_alt_m, hold_after_takeoff_s=1.0,
+                    waypoints=wps, land_ne_m=tuple(plan.land_ne_m), duration_s=time_s,
+                    precision_landing=plan.precision_landing)
+
+
 @dataclass
 class _Tracker:
     """Accumulates the report's metrics from the truth at every runner tick."""
