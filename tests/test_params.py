@@ -66,9 +66,14 @@ def test_every_parameter_has_unit_range_and_description(kind: str) -> None:
     for key, spec in params.definitions(kind).items():
         entry = raw[key]
         # stated in the file itself, not filled in by the loader
-        for field in ("value", "unit", "min", "max", "description"):
+        bounds = ("choices",) if spec.kind == "str" else ("min", "max")
+        for field in ("value", "unit", *bounds, "description"):
             assert field in entry, f"{kind}: '{key}' lacks {field}"
         assert isinstance(spec.unit, str) and spec.unit.strip(), f"{kind}: '{key}' has no unit"
+        assert spec.description.strip(), f"{kind}: '{key}' has an empty description"
+        if spec.kind == "str":
+            assert spec.choices and spec.range_text() == f"one of {', '.join(spec.choices)}"
+            continue
         assert spec.min is not None and spec.max is not None, f"{kind}: '{key}' has no range"
         assert spec.min <= spec.max, f"{kind}: '{key}' has min > max"
         assert spec.description.strip(), f"{kind}: '{key}' has an empty description"
@@ -89,6 +94,9 @@ def test_shipped_values_have_their_kind_and_lie_in_range(kind: str) -> None:
                 assert type(v) is int, key
             elif spec.kind in ("float", "floats"):
                 assert type(v) is float and math.isfinite(v), key
+            if spec.kind == "str":
+                assert v in spec.choices, key
+                continue
             assert spec.min <= v <= spec.max, key
 
 
@@ -320,7 +328,7 @@ def test_file_of_another_kind(tmp_path: Path) -> None:
 
 def test_unknown_kind() -> None:
     with pytest.raises(ParamError, match=r"unknown kind of parameter file 'rotor' \(known: airframe, "
-                                         r"controller, sim, fdi\)"):
+                                         r"controller, sim, fdi, landing\)"):
         params.load("rotor")
 
 
@@ -462,4 +470,4 @@ def test_cli_params_check_wrong_kind(tmp_path: Path) -> None:
     proc = _run([str(BIN / "onboard"), "params", "check", str(AIRFRAME), "--kind", "rotor"], tmp_path)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert lines == ["error: unknown kind of parameter file 'rotor' (known: airframe, controller, sim, fdi)"]
+    assert lines == ["error: unknown kind of parameter file 'rotor' (known: airframe, controller, sim, fdi, landing)"]

@@ -32,9 +32,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from onboard.msgs import LandingPhase
-from onboard.params import ParamError, ParamSet
+from onboard.params import ParamSet
 
-FALLBACKS = ("land", "hold")
 
 
 @dataclass(frozen=True)
@@ -77,9 +76,6 @@ class LandingController:
     """The landing state machine; call :meth:`step` at a fixed rate."""
 
     def __init__(self, params: ParamSet):
-        if params["fallback"] not in FALLBACKS:
-            raise ParamError(f"{params.path}: 'fallback' must be one of {', '.join(FALLBACKS)}, "
-                             f"got '{params['fallback']}'")
         self.p = params
         self.phase = LandingPhase.ALIGN
         self.record = LandingRecord()
@@ -103,7 +99,7 @@ class LandingController:
         self._t_phase = t
 
     def align_radius_m(self, height_m: float) -> float:
-        return self.p["align_radius_m"] + self.p["align_radius_per_m"] * max(height_m, 0.0)
+        return self.p["align_radius_m"] + self.p["align_radius_per_height"] * max(height_m, 0.0)
 
     def _horizontal(self, rel: np.ndarray) -> np.ndarray:
         """Velocity toward the pad (N, E), proportional and bounded."""
@@ -223,7 +219,7 @@ class LandingController:
 
         # descending: the speed shrinks with the height and with the alignment error
         if height > p["final_height_m"]:
-            speed = float(np.clip(p["descent_speed_per_m"] * height, p["min_descent_m_s"], p["max_descent_m_s"]))
+            speed = float(np.clip(p["descent_rate_1_s"] * height, p["min_descent_m_s"], p["max_descent_m_s"]))
         else:
             speed = p["final_speed_m_s"]
         stop = p["stop_error_factor"] * radius

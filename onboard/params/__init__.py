@@ -53,8 +53,11 @@ class ParamSpec:
     min: float | None
     max: float | None
     description: str
+    choices: tuple[str, ...] | None = None  # for "str" parameters: the allowed words
 
     def range_text(self) -> str:
+        if self.choices is not None:
+            return f"one of {', '.join(self.choices)}"
         if self.min is None and self.max is None:
             return "any value"
         unit = "" if self.unit == "1" else f" {self.unit}"  # "1": a plain number
@@ -154,8 +157,16 @@ def _specs_from_definition(path: Path, data: dict) -> dict[str, ParamSpec]:
             kind = "float"
         if kind == "ints" and any(isinstance(entry.get(b), float) for b in ("min", "max")):
             kind = "floats"
+        choices = entry.get("choices")
+        if kind == "str" and (not isinstance(choices, list) or not choices
+                              or not all(isinstance(c, str) for c in choices)):
+            raise ParamError(f"{path}: definition of the word parameter '{key}' needs 'choices', "
+                             "a list of the allowed words")
+        if kind != "str" and choices is not None:
+            raise ParamError(f"{path}: only word parameters take 'choices', '{key}' is a {kind}")
         specs[key] = ParamSpec(key, kind, length, str(entry["unit"]), entry.get("min"),
-                               entry.get("max"), str(entry["description"]))
+                               entry.get("max"), str(entry["description"]),
+                               tuple(choices) if choices else None)
     return specs
 
 
@@ -182,8 +193,8 @@ def _check_value(path: Path, spec: ParamSpec, value: Any) -> Any:
             raise wrong_type
         return value
     if spec.kind == "str":
-        if not isinstance(value, str):
-            raise wrong_type
+        if not isinstance(value, str) or (spec.choices is not None and value not in spec.choices):
+            raise ParamError(f"{where} must be {spec.range_text()}, got {value!r}")
         return value
     if not isinstance(value, (list, tuple)) or len(value) != spec.length:
         raise wrong_type
@@ -207,6 +218,9 @@ def _validate(path: Path, kind: str, data: dict, specs: Mapping[str, ParamSpec])
         unit = entry.get("unit")
         if unit is None or str(unit) != spec.unit:
             raise ParamError(f"{path}: '{key}' has unit {unit!r}, expected '{spec.unit}'")
+        if "choices" in entry and tuple(entry["choices"] or ()) != spec.choices:
+            raise ParamError(f"{path}: '{key}' states choices {entry['choices']!r} but its definition "
+                             f"allows {spec.range_text()}; choices are fixed by the definition")
         for bound in ("min", "max"):
             if bound in entry and entry[bound] != getattr(spec, bound):
                 raise ParamError(f"{path}: '{key}' states {bound} {entry[bound]!r} but its definition "

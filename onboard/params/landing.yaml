@@ -13,12 +13,12 @@ params:
   gain_z_1_s: {value: 1.0, unit: 1/s, min: 0.05, max: 5.0,
     description: "Vertical gain while holding a height (align, abort, re-acquire)."}
   align_radius_m: {value: 0.05, unit: m, min: 0.005, max: 2.0,
-    description: "Horizontal error below which the vehicle counts as aligned over the pad (plus align_radius_per_m times the height)."}
-  align_radius_per_m: {value: 0.02, unit: m/m, min: 0.0, max: 0.5,
+    description: "Horizontal error below which the vehicle counts as aligned over the pad (plus align_radius_per_height times the height)."}
+  align_radius_per_height: {value: 0.02, unit: "1", min: 0.0, max: 0.5,
     description: "How much the alignment radius grows per metre of height."}
   align_time_s: {value: 1.0, unit: s, min: 0.0, max: 10.0,
     description: "How long the vehicle must stay aligned before the descent starts."}
-  descent_speed_per_m: {value: 0.25, unit: 1/s, min: 0.01, max: 2.0,
+  descent_rate_1_s: {value: 0.25, unit: 1/s, min: 0.01, max: 2.0,
     description: "Descent speed per metre of height (slower near the pad)."}
   max_descent_m_s: {value: 0.8, unit: m/s, min: 0.05, max: 3.0,
     description: "Largest descent speed."}
@@ -46,7 +46,7 @@ params:
     description: "Climb speed while re-acquiring."}
   max_retries: {value: 3, unit: "1", min: 0, max: 20,
     description: "Re-acquisitions allowed before the fallback."}
-  fallback: {value: "land", unit: "1",
+  fallback: {value: "land", unit: "1", choices: [land, hold],
     description: "What to do when the pad stays lost: land (a plain landing where the vehicle is) or hold."}
   abort_climb_m: {value: 1.0, unit: m, min: 0.0, max: 10.0,
     description: "After a rotor failure during the landing, climb this much while the vehicle recovers."}
