@@ -26,10 +26,16 @@ Calibration
 -----------
 Frames (files, a video, a live camera) -> :func:`detect_board` per frame (corners,
 ids, an edge-blur figure) -> :func:`select_views` (drops blurred and near-duplicate
-views, spreads a video's views over poses) -> :func:`calibrate_views`
-(``cv2.calibrateCameraExtended``, outlier views dropped and the fit redone) ->
-:func:`judge` (good / usable / poor against :data:`BARS`, with advice) ->
-:func:`camera_file_extra` (the quality figures for ``save_opencv``/``save_ros``).
+views, and for a video moving ones; spreads a video's views over poses) ->
+:func:`calibrate_views` (``cv2.calibrateCameraExtended``; outlier views, then, in a
+good fit, single misplaced corners left out and the fit redone) -> :func:`judge`
+(good / usable / poor against :data:`BARS`, with advice) -> :func:`camera_file_extra`
+(the quality figures for ``save_opencv``/``save_ros``). :func:`run_calibration` does
+it all; :func:`write_report` draws the pictures.
+
+Synthetic views for tests and the benchmark: :class:`BoardRenderer`,
+:func:`random_board_poses`, :func:`render_board_views`, :func:`synthetic_camera`,
+:func:`intrinsic_errors`.
 
 Units: pixels for image quantities, metres for the board (mm only at the CLI and on
 the printed label). Every random thing takes a ``numpy.random.Generator``.
@@ -42,11 +48,12 @@ import glob as _glob
 import math
 import re
 import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from types import SimpleNamespace
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from typing import Any
 
 import cv2
 import numpy as np
@@ -174,7 +181,7 @@ class BoardSpec:
             out.append((int(mid), float(c[0, 0]), float(c[0, 1]), self.marker_m))
         return out
 
-    def cv_board(self) -> "cv2.aruco.CharucoBoard":
+    def cv_board(self) -> cv2.aruco.CharucoBoard:
         """OpenCV's board (ChArUco only), legacy layout set as the spec says."""
         if self.kind != "charuco":
             raise CalibrationError("a plain chessboard has no ArUco board")
@@ -218,7 +225,7 @@ class BoardSpec:
         return path
 
     @classmethod
-    def from_dict(cls, data: Any, where: str = "board") -> "BoardSpec":
+    def from_dict(cls, data: Any, where: str = "board") -> BoardSpec:
         if not isinstance(data, dict):
             raise CalibrationError(f"{where}: not a board file (a mapping with kind, squares_x, squares_y, "
                                    "square_m expected)")
@@ -245,7 +252,7 @@ class BoardSpec:
         return spec
 
     @classmethod
-    def load(cls, path: str | Path) -> "BoardSpec":
+    def load(cls, path: str | Path) -> BoardSpec:
         path = Path(path)
         try:
             text = path.read_text(encoding="utf-8")
@@ -265,7 +272,7 @@ class BoardSpec:
 
 
 @lru_cache(maxsize=32)
-def _cv_board(spec: BoardSpec) -> "cv2.aruco.CharucoBoard":
+def _cv_board(spec: BoardSpec) -> cv2.aruco.CharucoBoard:
     from onboard.vision.pad import aruco_dictionary
     b = cv2.aruco.CharucoBoard((spec.squares_x, spec.squares_y), float(spec.square_m), float(spec.marker_m),
                                aruco_dictionary(spec.dictionary))
@@ -353,7 +360,7 @@ def parse_board(text: str | Path, legacy: bool | None = None) -> BoardSpec:
 #: paper sizes tried in order (mm, width x height as printed); the first the sheet fits on is used
 _PAPERS = (("A4 portrait", 210.0, 297.0), ("A4 landscape", 297.0, 210.0),
            ("A3 portrait", 297.0, 420.0), ("A3 landscape", 420.0, 297.0))
-_PAGE_MARGIN_MM = 10.0
+_PAGE_MARGIN_MM = 8.0  # most printers leave 3-6 mm unprinted
 
 
 @dataclass(frozen=True)
@@ -395,14 +402,14 @@ def board_drawing(spec: BoardSpec, x0_mm: float = 0.0, y0_mm: float = 0.0) -> li
 def build_board_sheet(spec: BoardSpec) -> BoardSheet:
     """Lay out the page: the board, a label (what it is, "print at 100 %") and a 100 mm scale bar below it.
 
-    The page is A4 or A3 (portrait or landscape, the first that holds it with 10 mm
+    The page is A4 or A3 (portrait or landscape, the first that holds it with 8 mm
     margins) so that a printer prints it at 100 % without scaling; a larger board gets a
-    page of its own size. Nothing else comes nearer than half a square (at least 6 mm)
-    to the board: the white around it is the detector's quiet zone.
+    page of its own size. Nothing else comes nearer than a quarter of a square (at least
+    5 mm) to the board: the white around it is the detector's quiet zone.
     """
     from ftground.padgen import Group, Line, Rect, Text, text_width_mm
     bw, bh = (v * 1e3 for v in spec.size_m)
-    quiet = max(6.0, 0.5 * spec.square_m * 1e3)
+    quiet = max(5.0, 0.25 * spec.square_m * 1e3)
     if spec.kind == "charuco":
         what = (f"ChArUco board {spec.squares_x} x {spec.squares_y} squares of {_mm(spec.square_m * 1e3)} mm, "
                 f"ArUco markers {_mm(spec.marker_m * 1e3)} mm from {spec.dictionary} (ids 0..{spec.n_markers - 1}), "
@@ -411,36 +418,38 @@ def build_board_sheet(spec: BoardSpec) -> BoardSheet:
         c, r = spec.inner
         what = (f"Chessboard {spec.squares_x} x {spec.squares_y} squares of {_mm(spec.square_m * 1e3)} mm: "
                 f"{c} x {r} inner corners (--board chessboard:{c}x{r}:{_mm(spec.square_m * 1e3)})")
-    lines = [(5.0, True, "PRINT AT 100 % (actual size, no fit to page): the scale bar must measure 100 mm"),
-             (3.6, False, what),
-             (3.6, False, f"board {_mm(bw)} x {_mm(bh)} mm. Glue it flat on a rigid panel; measure a square and "
+    lines = [(4.5, True, "PRINT AT 100 % (actual size, no fit to page): the scale bar must measure 100 mm"),
+             (3.2, False, what),
+             (3.2, False, f"board {_mm(bw)} x {_mm(bh)} mm. Glue it flat on a rigid panel; measure a square and "
                           f"give the measured size if it differs. Board file: {BOARD_FILE_NAMES['yaml']}")]
     bar = "100 mm (scale bar: check it with a ruler)"
-    label_h = sum(sz * 1.5 for sz, _, _ in lines) + 12.0
     warnings: list[str] = []
 
-    def fits(avail_w: float) -> float:
+    def font_scale(avail_w: float) -> float:
         """Font scale so every label line fits ``avail_w`` (1: as designed)."""
         widest = max(text_width_mm(t, sz, b) for sz, b, t in lines)
-        widest = max(widest, 100.0 + 4.0 + text_width_mm(bar, 3.6))
-        return min(1.0, avail_w / widest)
+        return min(1.0, avail_w / widest, (avail_w - 104.0) / text_width_mm(bar, 3.2))
+
+    def label_h(scale: float) -> float:
+        return sum(sz * scale * 1.45 for sz, _, _ in lines) + 5.0 + 2.5
 
     chosen = None
     for paper, pw, ph in _PAPERS:
         avail_w = pw - 2 * _PAGE_MARGIN_MM
-        if bw <= avail_w and bh + quiet + label_h <= ph - 2 * _PAGE_MARGIN_MM and fits(avail_w) >= 0.6:
+        sc = font_scale(avail_w)
+        if bw <= avail_w and sc >= 0.6 and bh + quiet + label_h(sc) <= ph - 2 * _PAGE_MARGIN_MM:
             chosen = (paper, pw, ph)
             break
     if chosen is None:
-        pw = max(bw, 180.0) + 2 * _PAGE_MARGIN_MM
-        ph = bh + quiet + label_h + 2 * _PAGE_MARGIN_MM
+        pw = max(bw, 200.0) + 2 * _PAGE_MARGIN_MM
+        ph = bh + quiet + label_h(font_scale(pw - 2 * _PAGE_MARGIN_MM)) + 2 * _PAGE_MARGIN_MM
         chosen = (f"custom {_mm(pw)} x {_mm(ph)} mm", pw, ph)
         warnings.append(f"the board ({_mm(bw)} x {_mm(bh)} mm) does not fit on A3: the PDF page is "
                         f"{_mm(pw)} x {_mm(ph)} mm; have it printed at 100 % (a plotter or print shop)")
     paper, pw, ph = chosen
-    scale = fits(pw - 2 * _PAGE_MARGIN_MM)
+    scale = font_scale(pw - 2 * _PAGE_MARGIN_MM)
     bx = (pw - bw) / 2.0
-    by = _PAGE_MARGIN_MM + max(0.0, (ph - 2 * _PAGE_MARGIN_MM - bh - quiet - label_h) / 3.0)
+    by = _PAGE_MARGIN_MM + max(0.0, (ph - 2 * _PAGE_MARGIN_MM - bh - quiet - label_h(scale)) / 3.0)
     groups = board_drawing(spec, bx, by)
     lx = min(bx, (pw - max(text_width_mm(t, sz * scale, b) for sz, b, t in lines)) / 2.0)
     lx = max(lx, _PAGE_MARGIN_MM)
@@ -453,8 +462,8 @@ def build_board_sheet(spec: BoardSpec) -> BoardSheet:
     bar_y = y + 5.0
     ticks = [Line(lx + 10.0 * i, bar_y - (2.5 if i % 5 == 0 else 1.5), lx + 10.0 * i, bar_y, 0.25) for i in range(11)]
     groups.append(Group("scale-bar", (Rect(lx, bar_y, 100.0, 2.5), *ticks,
-                                      Text(lx + 104.0, bar_y + 2.5, 3.6 * scale, bar))))
-    # cut-free corner ticks at the board's outer corners, outside the quiet zone: where the board is
+                                      Text(lx + 104.0, bar_y + 2.5, 3.2 * scale, bar))))
+    # grey ticks off the board's outer corners, beyond the quiet zone: where the board is
     gap, length = quiet, 4.0
     ticks = []
     for cx, sx in ((bx, -1), (bx + bw, 1)):
@@ -567,6 +576,7 @@ class Detection:
     reason: str | None = None
     index: int = 0  # frame number (video) or file order
     motion_px: float | None = None  # corner motion since the previous examined frame (video)
+    corners_rejected: int = 0  # corners the calibration left out as misplaced
 
     @property
     def found(self) -> bool:
@@ -591,7 +601,10 @@ def edge_blur_px(gray: np.ndarray, corners_px: np.ndarray, spacing_px: float, ma
 
     For a step of contrast C blurred with sigma s the steepest grey slope is C / (s sqrt(2 pi)),
     so s = C / (sqrt(2 pi) max|grad|), measured in a window of about a third of a square
-    around each corner. A perfectly sharp edge sampled by pixels reads about 0.8 px.
+    around each corner, separately for the board's two edge directions (the two peaks of the
+    gradients' orientations) and the worse one taken: motion blur smears the edges across
+    the motion and leaves the others sharp. A sharp edge sampled by pixels reads about 0.8 px;
+    the window caps the figure near a third of a square.
     """
     h, w = gray.shape[:2]
     r = int(np.clip(0.35 * spacing_px, 3, 15))
@@ -606,18 +619,40 @@ def edge_blur_px(gray: np.ndarray, corners_px: np.ndarray, spacing_px: float, ma
         p = gray[yi - r - 1:yi + r + 2, xi - r - 1:xi + r + 2].astype(np.float32)
         gx = 0.5 * (p[1:-1, 2:] - p[1:-1, :-2])
         gy = 0.5 * (p[2:, 1:-1] - p[:-2, 1:-1])
-        g = float(np.percentile(np.hypot(gx, gy), 98))
+        mag = np.hypot(gx, gy)
         q = p[1:-1, 1:-1]
         contrast = float(np.percentile(q, 95) - np.percentile(q, 5))
-        if contrast > 20.0 and g > 0.0:
-            sig.append(contrast / (math.sqrt(2 * math.pi) * g))
+        if contrast <= 20.0:
+            continue
+        theta = np.arctan2(gy, gx) % math.pi
+        # the two edge directions: the two peaks of the gradient orientations (perspective makes them
+        # other than 90 degrees apart)
+        hist = np.bincount((theta / math.pi * 36).astype(int).ravel() % 36, weights=mag.ravel(), minlength=36)
+        hist = hist + np.roll(hist, 1) + np.roll(hist, -1)
+        first = int(np.argmax(hist))
+        masked = hist.copy()
+        for k in range(-5, 6):  # 25 degrees either side
+            masked[(first + k) % 36] = -1.0
+        second = int(np.argmax(masked))
+        worst = 0.0
+        for b in (first, second):
+            d = (b + 0.5) * math.pi / 36
+            off = np.abs((theta - d + 0.5 * math.pi) % math.pi - 0.5 * math.pi)
+            sel = mag[off < math.radians(12.5)]
+            if sel.size < 4:
+                continue
+            g = float(np.percentile(sel, 95))
+            if g > 0.0:
+                worst = max(worst, contrast / (math.sqrt(2 * math.pi) * g))
+        if worst > 0.0:
+            sig.append(worst)
     return float(np.median(sig)) if sig else float("nan")
 
 
 class BoardDetector:
     """Finds one board in grey frames: ChArUco through ``cv2.aruco.CharucoDetector`` +
     ``matchImagePoints``; a chessboard through ``findChessboardCorners`` (+ ``cornerSubPix``), with
-    ``findChessboardCornersSB`` as the fallback. Frames larger than 2000 px are searched at a lower
+    ``findChessboardCornersSB`` as the fallback where ``checkChessboard`` sees a board. Frames larger than 2000 px are searched at a lower
     resolution and refined at full resolution."""
 
     def __init__(self, spec: BoardSpec):
@@ -645,7 +680,7 @@ class BoardDetector:
         return det
 
     def _detect_charuco(self, gray: np.ndarray, det: Detection) -> bool:
-        corners, ids, m_corners, m_ids = self._charuco.detectBoard(gray)
+        corners, ids, _, m_ids = self._charuco.detectBoard(gray)
         det.markers = 0 if m_ids is None else len(m_ids)
         n = 0 if ids is None else len(ids)
         if det.markers == 0:
@@ -691,9 +726,9 @@ class BoardDetector:
         flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
         ok, c = cv2.findChessboardCorners(small, pattern, flags=flags)
         refined = False
-        if not ok:
+        if not ok and cv2.checkChessboard(small, pattern):  # the slow detector only where a board may be
             ok, c = cv2.findChessboardCornersSB(small, pattern, flags=cv2.CALIB_CB_NORMALIZE_IMAGE
-                                                | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY)
+                                                | cv2.CALIB_CB_ACCURACY)
             refined = ok and scale == 1.0
         if not ok or c is None or len(c) != self.spec.n_corners:
             det.reason = f"no board: no {pattern[0]} x {pattern[1]} inner-corner chessboard found"
@@ -743,24 +778,36 @@ def diagnose_no_board(frames: Sequence[np.ndarray], spec: BoardSpec) -> str:
                         f"0..{spec.n_markers - 1}: the board has more squares than {spec.squares_x} x {spec.squares_y}")
             return (f"markers of {spec.dictionary} are seen but the board's corners are not: check the squares "
                     f"({spec.squares_x} x {spec.squares_y}) and the layout (--legacy)")
-        for name in ("DICT_4X4_50", "DICT_5X5_100", "DICT_6X6_250", "DICT_7X7_250", "DICT_ARUCO_ORIGINAL",
-                     "DICT_APRILTAG_36h11"):
-            if name == spec.dictionary or name not in DICTIONARIES:
-                continue
-            other_det = cv2.aruco.ArucoDetector(aruco_dictionary(name))
-            n = sum(0 if other_det.detectMarkers(f)[1] is None else len(other_det.detectMarkers(f)[1])
-                    for f in frames[:2])
-            if n >= 3:
-                return f"markers of {name} are seen, not of {spec.dictionary}: the board file is for another board"
+    # markers of another dictionary (or of any, for a chessboard board file): another board
+    for name in ("DICT_4X4_50", "DICT_5X5_100", "DICT_6X6_250", "DICT_7X7_250", "DICT_ARUCO_ORIGINAL",
+                 "DICT_APRILTAG_36h11"):
+        if (spec.kind == "charuco" and name == spec.dictionary) or name not in DICTIONARIES:
+            continue
+        other_det = cv2.aruco.ArucoDetector(aruco_dictionary(name))
+        n = 0
+        for f in frames[:2]:
+            ids = other_det.detectMarkers(f)[1]
+            n += 0 if ids is None else len(ids)
+        if n >= 3:
+            if spec.kind == "chessboard":
+                return (f"markers of {name} are seen: the images show a ChArUco board, not a plain chessboard; give "
+                        "its board.yaml or charuco:COLSxROWS:SQUARE_MM:MARKER_MM:DICT")
+            return f"markers of {name} are seen, not of {spec.dictionary}: the board file is for another board"
     # a chessboard of another size (or a plain chessboard photographed for a ChArUco board file)
     for f in frames[:3]:
         try:
-            ok, c, meta = cv2.findChessboardCornersSBWithMeta(f, (3, 3), cv2.CALIB_CB_LARGER
+            ok, _, meta = cv2.findChessboardCornersSBWithMeta(f, (3, 3), cv2.CALIB_CB_LARGER
                                                               | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE)
         except cv2.error:
             ok = False
         if ok and meta is not None:
             rows, cols = meta.shape[:2]
+            if min(rows, cols) < 3 or not cv2.findChessboardCorners(f, (cols, rows), flags=cv2.CALIB_CB_ADAPTIVE_THRESH
+                                                                    | cv2.CALIB_CB_NORMALIZE_IMAGE)[0]:
+                continue  # not confirmed by the classic detector: texture, not a board
+            want = spec.inner if spec.kind == "chessboard" else (spec.squares_x, spec.squares_y)
+            if (cols >= rows) != (want[0] >= want[1]):  # the board was seen turned: name it as the spec does
+                rows, cols = cols, rows
             if spec.kind == "chessboard":
                 return (f"a chessboard of {cols} x {rows} inner corners is seen, not {spec.inner[0]} x "
                         f"{spec.inner[1]}: use --board chessboard:{cols}x{rows}:SQUARE_MM (count the inner corners, "
@@ -818,44 +865,46 @@ def expand_images(patterns: Iterable[str | Path]) -> list[Path]:
 
 
 def frames_from_files(paths: Sequence[Path]) -> Iterator[Frame]:
+    """Grey frames of image files, named by file name (by path where two files share a name)."""
+    unique = len({Path(p).name for p in paths}) == len(paths)
     for i, p in enumerate(paths):
+        p = Path(p)
+        name = p.name if unique else str(p)
         try:
-            img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
-        except cv2.error:
-            img = None
+            size = p.stat().st_size
+            img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) if size else None
+        except (OSError, cv2.error) as exc:
+            yield Frame(name, None, i, f"cannot read: {getattr(exc, 'strerror', None) or exc}")
+            continue
         if img is None:
-            reason = "cannot read: not an image OpenCV can read" if p.stat().st_size else "cannot read: empty file"
-            yield Frame(p.name if _unique_names(paths) else str(p), None, i, reason)
+            yield Frame(name, None, i, "cannot read: not an image OpenCV can read" if size else
+                        "cannot read: empty file")
         else:
-            yield Frame(p.name if _unique_names(paths) else str(p), img, i)
+            yield Frame(name, img, i)
 
 
-@lru_cache(maxsize=4)
-def _unique_names_cached(names: tuple[str, ...]) -> bool:
-    return len(set(Path(n).name for n in names)) == len(names)
-
-
-def _unique_names(paths: Sequence[Path]) -> bool:
-    return _unique_names_cached(tuple(str(p) for p in paths))
-
-
-def open_capture(video: str | Path | None = None, device: int | None = None) -> "cv2.VideoCapture":
-    """A ``cv2.VideoCapture`` of a video file or a camera number; :class:`CalibrationError` if it does not open."""
+def open_capture(video: str | Path | None = None, device: int | None = None) -> cv2.VideoCapture:
+    """A ``cv2.VideoCapture`` of a video file or a camera number; :class:`CalibrationError` if it does not
+    open or gives no frame. FFmpeg's own log lines are silenced (``OPENCV_FFMPEG_LOGLEVEL``, unless set)."""
+    import os
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # read when OpenCV first opens a video
     if video is not None:
         p = Path(video)
         if not p.is_file():
             raise CalibrationError(f"{p}: no such video file")
-        cap = cv2.VideoCapture(str(p))
-        if not cap.isOpened():
-            raise CalibrationError(f"{p}: OpenCV cannot open it as a video")
-        return cap
+        probe = cv2.VideoCapture(str(p))
+        ok = probe.isOpened() and probe.read()[0]
+        probe.release()
+        if not ok:
+            raise CalibrationError(f"{p}: OpenCV cannot open it as a video (not a video, or a codec it lacks)")
+        return cv2.VideoCapture(str(p))
     cap = cv2.VideoCapture(int(device))  # type: ignore[arg-type]
     if not cap.isOpened():
         raise CalibrationError(f"camera {device}: cannot open it (no such device, busy, or no permission)")
     return cap
 
 
-def frames_from_capture(cap: "cv2.VideoCapture", name: str, step: int = 1, duration_s: float | None = None,
+def frames_from_capture(cap: cv2.VideoCapture, name: str, step: int = 1, duration_s: float | None = None,
                         max_frames: int | None = None) -> Iterator[Frame]:
     """Every ``step``-th frame of a capture (grey), until it ends, ``duration_s`` of wall time passed
     (live cameras) or ``max_frames`` frames were yielded."""
@@ -906,7 +955,7 @@ def view_distance(a: np.ndarray, b: np.ndarray) -> float:
     return float(min(np.linalg.norm(a4 - np.roll(b4, k, axis=0), axis=1).mean() for k in (0, 2)))
 
 
-def select_views(detections: Sequence[Detection], spec: BoardSpec, *, max_blur_px: float = 3.0,
+def select_views(detections: Sequence[Detection], spec: BoardSpec, *, max_blur_px: float = 2.5,
                  duplicate_frac: float = 0.02, max_views: int | None = None, still_px: float | None = None
                  ) -> tuple[list[Detection], list[Dropped]]:
     """Keep well-spread, sharp (and, for video, still) views; every other view gets a reason.
@@ -992,7 +1041,7 @@ class CalibrationResult:
     dist_coeffs: int
     seconds: float
     outlier_rounds: int = 0
-    verdict: "Verdict | None" = None
+    verdict: Verdict | None = None
 
     @property
     def image_size(self) -> tuple[int, int]:
@@ -1038,13 +1087,22 @@ def coverage_maps(views: Sequence[Detection], size: tuple[int, int], cell_px: in
 
 def calibrate_views(views: Sequence[Detection], spec: BoardSpec, *, dist_coeffs: int = 5,
                     dropped: Sequence[Dropped] = (), outlier_factor: float = 3.0, outlier_floor_px: float = 0.5,
-                    max_outlier_frac: float = 0.2, name: str = "camera", R_b_c: np.ndarray | None = None,
+                    max_outlier_frac: float = 0.2, corner_factor: float = 10.0, corner_floor_px: float = 0.75,
+                    corner_fit_px: float = 0.5,
+                    name: str = "camera", R_b_c: np.ndarray | None = None,
                     t_b_c_m: np.ndarray | None = None) -> CalibrationResult:
-    """``cv2.calibrateCameraExtended`` on the views, then outlier views dropped and the fit redone.
+    """``cv2.calibrateCameraExtended`` on the views; outlier views, then outlier corners dropped and the fit redone.
 
     A view is an outlier when its RMS error exceeds ``max(outlier_factor * median,
     median + outlier_floor_px)``; at most ``max_outlier_frac`` of the views go per round
-    (the worst first), never below :data:`MIN_VIEWS`, at most 3 rounds.
+    (the worst first), never below :data:`MIN_VIEWS`, at most 3 rounds. Then, when the
+    fit is good (median corner error at most ``corner_fit_px``), single corners whose
+    error exceeds ``max(corner_factor * median corner error, corner_floor_px)`` are left
+    out (a corner the detector misplaced on a steep, small board) and the fit redone; a
+    view left with fewer than :data:`MIN_CORNERS` goes as an outlier. A poor fit keeps
+    its corners: there the model (a flat board), not the detector, is usually what is
+    wrong, and leaving corners out would only hide it. :attr:`Detection.corners_rejected`
+    counts them per view.
     """
     t0 = time.perf_counter()
     flags = _calib_flags(dist_coeffs)
@@ -1057,31 +1115,60 @@ def calibrate_views(views: Sequence[Detection], spec: BoardSpec, *, dist_coeffs:
     if len(sizes) > 1:
         raise CalibrationError("the views have different image sizes: " + ", ".join(f"{a} x {b}" for a, b in sizes))
     size = views[0].size
-    rounds = 0
-    while True:
-        obj = [v.object_m.astype(np.float32).reshape(-1, 1, 3) for v in views]
-        img = [v.image_px.astype(np.float32).reshape(-1, 1, 2) for v in views]
+
+    def fit(vs: list[Detection]):
+        obj = [v.object_m.astype(np.float32).reshape(-1, 1, 3) for v in vs]
+        img = [v.image_px.astype(np.float32).reshape(-1, 1, 2) for v in vs]
         try:
-            rms, K, D, rvecs, tvecs, std_in, _, per_view = cv2.calibrateCameraExtended(
-                obj, img, size, None, None, flags=flags,
-                criteria=(cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-12))
+            return cv2.calibrateCameraExtended(obj, img, size, None, None, flags=flags,
+                                               criteria=(cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-12))
         except cv2.error as exc:
-            raise CalibrationError(f"OpenCV could not calibrate from these views ({str(exc).strip().splitlines()[-1]})"
-                                   ) from None
+            raise CalibrationError(f"OpenCV could not calibrate from these views "
+                                   f"({str(exc).strip().splitlines()[-1]})") from None
+
+    rounds = 0
+    corners_done = False
+    while True:
+        rms, K, D, rvecs, tvecs, std_in, _, per_view = fit(views)
         per_view = np.asarray(per_view, dtype=float).reshape(-1)
         med = float(np.median(per_view))
         limit = max(outlier_factor * med, med + outlier_floor_px)
         bad = [i for i in np.argsort(-per_view) if per_view[i] > limit]
         room = min(int(max_outlier_frac * len(views)), len(views) - MIN_VIEWS)
         bad = bad[:max(0, room)] if len(bad) > 0 and room > 0 else []
-        if not bad or rounds >= 3:
+        if bad and rounds < 3 and not corners_done:
+            rounds += 1
+            for i in bad:
+                dropped.append(Dropped(views[i].source, f"outlier (reprojection error {per_view[i]:.2f} px, limit "
+                                       f"{limit:.2f} px = max({outlier_factor:g} x median, median + "
+                                       f"{outlier_floor_px:g} px))", "outlier"))
+            views = [v for i, v in enumerate(views) if i not in set(bad)]
+            continue
+        if corners_done:
             break
-        rounds += 1
-        for i in bad:
-            dropped.append(Dropped(views[i].source, f"outlier (reprojection error {per_view[i]:.2f} px, limit "
-                                   f"{limit:.2f} px = max({outlier_factor:g} x median, median + "
-                                   f"{outlier_floor_px:g} px))", "outlier"))
-        views = [v for i, v in enumerate(views) if i not in set(bad)]
+        corners_done = True
+        res = [np.linalg.norm(cv2.projectPoints(v.object_m, r, t, K, D)[0].reshape(-1, 2) - v.image_px, axis=1)
+               for v, r, t in zip(views, rvecs, tvecs)]
+        c_med = float(np.median(np.concatenate(res)))
+        c_limit = max(corner_factor * c_med, corner_floor_px)
+        if c_med > corner_fit_px or all(float(r.max()) <= c_limit for r in res):
+            break
+        kept = []
+        for v, r in zip(views, res):
+            keep = r <= c_limit
+            if keep.all():
+                kept.append(v)
+            elif keep.sum() >= MIN_CORNERS and (spec.kind == "chessboard" or not spec.cv_board()
+                                                .checkCharucoCornersCollinear(v.ids[keep].reshape(-1, 1)
+                                                                              .astype(np.int32))):
+                kept.append(Detection(v.source, v.size, v.ids[keep], v.image_px[keep], v.object_m[keep], v.blur_px,
+                                      v.markers, v.reason, v.index, v.motion_px, int((~keep).sum())))
+            else:
+                dropped.append(Dropped(v.source, f"outlier ({int((~keep).sum())} of {len(keep)} corners off by more "
+                                       f"than {c_limit:.2f} px)", "outlier"))
+        if len(kept) < MIN_VIEWS:
+            break  # keep the fit of all of them: too few views would be left
+        views = kept
     D = np.asarray(D, dtype=float).reshape(-1)
     if dist_coeffs == 4:
         D = D[:5]
@@ -1127,7 +1214,7 @@ def distortion_fold(camera: CameraModel) -> float | None:
     """
     d = np.zeros(8)
     d[:min(8, camera.dist.size)] = camera.dist[:8]
-    k1, k2, p1, p2, k3, k4, k5, k6 = d
+    k1, k2, _, _, k3, k4, k5, k6 = d  # radial terms only: the fold is radial
     corners = np.array([[-0.5, -0.5], [camera.width - 0.5, -0.5], [-0.5, camera.height - 0.5],
                         [camera.width - 0.5, camera.height - 0.5]])
     r_img = float(max(math.hypot((x - camera.cx) / camera.fx, (y - camera.cy) / camera.fy) for x, y in corners))
@@ -1209,10 +1296,13 @@ def judge(result: CalibrationResult, bars: Bars = BARS) -> Verdict:
              if result.per_view_px[i] > max(bars.rms_px[0], 1.5 * med)]
     if lvl != "good":
         names = ", ".join(f"{result.views[i].source} ({result.per_view_px[i]:.2f} px)" for i in worst[:5])
+        high = int(np.sum(result.per_view_px > bars.rms_px[1]))
+        common = (f" {high} of the {len(result.views)} views are above {bars.rms_px[1]:g} px, so the cause is common "
+                  "to the set, not a few bad shots." if high > len(result.views) / 2 else "")
         advice.append("The reprojection error is high: the usual causes are a board that is not flat (glue it on a "
                       "rigid panel), motion blur or rolling shutter (hold the camera and board still), a wrong square "
-                      "size, or a board file for another board."
-                      + (f" Views with the largest errors: {names}." if names else ""))
+                      "size, or a board file for another board." + common
+                      + (f" Views with the largest errors, to retake: {names}." if names else ""))
         retake += [result.views[i].source for i in worst[:5]]
     # uncertainty of the intrinsics
     rel = result.rel_std
@@ -1253,7 +1343,8 @@ def judge(result: CalibrationResult, bars: Bars = BARS) -> Verdict:
                       "hold the board right into each corner of the image"
                       + (" (a ChArUco board may run off the image; a chessboard must be seen whole)"
                          if result.spec.kind == "chessboard" else " (the board may run off the image there)") + ".")
-    lacking = [REGION_NAMES[r][c] for r in range(3) for c in range(3) if result.regions[r, c] < REGION_COVERED]
+    lacking = [REGION_NAMES[r][c] for r in range(3) for c in range(3) if result.regions[r, c] < REGION_COVERED
+               and not (lvl_c != "good" and REGION_NAMES[r][c] in CORNER_NAMES)]  # the corners have their advice
     if lacking and lvl != "good":
         advice.append(f"No view covers enough of the {', '.join(lacking)} of the image: hold the board so that it "
                       "reaches into " + ("those regions" if len(lacking) > 1 else "that region")
@@ -1293,11 +1384,13 @@ class RunOutcome:
 
 
 def collect(frames: Iterable[Frame], spec: BoardSpec, *, video: bool = False,
-            progress: Callable[[int, Detection], None] | None = None, keep_frames: int = 3
+            progress: Callable[[int, Detection], None] | None = None, keep_frames: int = 3,
+            stop_on_interrupt: bool = False
             ) -> tuple[list[Detection], list[Dropped], dict[str, np.ndarray], list[np.ndarray]]:
     """Detect the board in every frame. Returns the detections, the unreadable frames, the grey images of
     the ``keep_frames`` views with the most corners (by source, fullest first) and up to 3 frames without
-    a board (for :func:`diagnose_no_board`)."""
+    a board (for :func:`diagnose_no_board`). ``stop_on_interrupt``: Ctrl-C ends the frames (a live
+    camera) instead of the run."""
     detector = BoardDetector(spec)
     detections: list[Detection] = []
     unreadable: list[Dropped] = []
@@ -1305,49 +1398,55 @@ def collect(frames: Iterable[Frame], spec: BoardSpec, *, video: bool = False,
     misses: list[np.ndarray] = []
     prev: Detection | None = None
     first_size: tuple[int, int] | None = None
-    for k, fr in enumerate(frames):
-        if fr.image is None:
-            unreadable.append(Dropped(fr.source, fr.error or "cannot read", "unreadable"))
-            d = Detection(fr.source, None, reason=fr.error, index=fr.index)
-        else:
-            h, w = fr.image.shape[:2]
-            if first_size is None:
-                first_size = (w, h)
-            if (w, h) != first_size:
-                d = Detection(fr.source, (w, h), reason=f"image size {w} x {h} differs from the first image's "
-                              f"{first_size[0]} x {first_size[1]}", index=fr.index)
-                unreadable.append(Dropped(fr.source, d.reason, "size"))
+    try:
+        for k, fr in enumerate(frames):
+            if fr.image is None:
+                unreadable.append(Dropped(fr.source, fr.error or "cannot read", "unreadable"))
+                d = Detection(fr.source, None, reason=fr.error, index=fr.index)
             else:
-                d = detector.detect(fr.image, fr.source, fr.index)
-                if d.found:
-                    if video and prev is not None and prev.found and fr.index > prev.index:
-                        common, ia, ib = np.intersect1d(prev.ids, d.ids, return_indices=True)
-                        if len(common) >= 4:
-                            move = np.linalg.norm(prev.image_px[ia] - d.image_px[ib], axis=1)
-                            d.motion_px = float(np.median(move)) / (fr.index - prev.index)
-                    if len(best) < keep_frames or d.n > best[-1][0]:
-                        best.append((d.n, -k, fr.source, fr.image))
-                        best.sort(key=lambda b: (b[0], b[1]), reverse=True)
-                        del best[keep_frames:]
-                elif len(misses) < 3:
-                    misses.append(fr.image)
-        detections.append(d)
-        prev = d
-        if progress is not None:
-            progress(k, d)
+                h, w = fr.image.shape[:2]
+                if first_size is None:
+                    first_size = (w, h)
+                if (w, h) != first_size:
+                    d = Detection(fr.source, (w, h), reason=f"image size {w} x {h} differs from the first image's "
+                                  f"{first_size[0]} x {first_size[1]}", index=fr.index)
+                    unreadable.append(Dropped(fr.source, d.reason, "size"))
+                else:
+                    d = detector.detect(fr.image, fr.source, fr.index)
+                    if d.found:
+                        if video and prev is not None and prev.found and fr.index > prev.index:
+                            common, ia, ib = np.intersect1d(prev.ids, d.ids, return_indices=True)
+                            if len(common) >= 4:
+                                move = np.linalg.norm(prev.image_px[ia] - d.image_px[ib], axis=1)
+                                d.motion_px = float(np.median(move)) / (fr.index - prev.index)
+                        if len(best) < keep_frames or d.n > best[-1][0]:
+                            best.append((d.n, -k, fr.source, fr.image))
+                            best.sort(key=lambda b: (b[0], b[1]), reverse=True)
+                            del best[keep_frames:]
+                    elif len(misses) < 3:
+                        misses.append(fr.image)
+            detections.append(d)
+            prev = d
+            if progress is not None:
+                progress(k, d)
+    except KeyboardInterrupt:
+        if not stop_on_interrupt:
+            raise
     samples = {src: img for _, _, src, img in best}
     return detections, unreadable, samples, misses
 
 
 def run_calibration(frames: Iterable[Frame], spec: BoardSpec, *, video: bool = False, max_views: int | None = None,
-                    max_blur_px: float = 3.0, still_px: float | None = None, dist_coeffs: int = 5,
+                    max_blur_px: float = 2.5, still_px: float | None = None, dist_coeffs: int = 5,
                     duplicate_frac: float = 0.02, name: str = "camera", R_b_c: np.ndarray | None = None,
                     t_b_c_m: np.ndarray | None = None, bars: Bars = BARS,
-                    progress: Callable[[int, Detection], None] | None = None) -> RunOutcome:
+                    progress: Callable[[int, Detection], None] | None = None,
+                    stop_on_interrupt: bool = False) -> RunOutcome:
     """Detect, select, calibrate and judge. Raises :class:`CalibrationError` for input that cannot give a
     calibration (nothing readable, the board in no frame, too few views), naming why."""
     _calib_flags(dist_coeffs)
-    detections, unreadable, samples, misses = collect(frames, spec, video=video, progress=progress)
+    detections, unreadable, samples, misses = collect(frames, spec, video=video, progress=progress,
+                                                      stop_on_interrupt=stop_on_interrupt)
     n_frames = len(detections)
     if n_frames == 0:
         raise CalibrationError("no frames to calibrate from (the video is empty or unreadable)")
@@ -1392,7 +1491,7 @@ def camera_file_extra(result: CalibrationResult) -> dict[str, Any]:
     """The quality figures, as extra nodes of the camera file (:func:`save_opencv` / :func:`save_ros`)."""
     v = result.verdict or judge(result)
     extra: dict[str, Any] = {
-        "calibration_time": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0),
+        "calibration_time": _dt.datetime.now(_dt.UTC).replace(microsecond=0),
         "calibration_board": result.spec.spec_text(),
         "calibration_verdict": v.level,
         "rms_reprojection_error_px": float(result.rms_px),
@@ -1426,7 +1525,8 @@ def result_to_dict(outcome: RunOutcome) -> dict:
         "views_used": len(r.views),
         "frames": outcome.frames,
         "per_view": [{"source": d.source, "error_px": round(float(e), 4), "corners": d.n,
-                      "blur_px": _json_num(d.blur_px)} for d, e in zip(r.views, r.per_view_px)],
+                      "corners_rejected": d.corners_rejected, "blur_px": _json_num(d.blur_px)}
+                     for d, e in zip(r.views, r.per_view_px)],
         "dropped": [{"source": d.source, "kind": d.kind, "reason": d.reason} for d in r.dropped],
         "coverage": round(r.coverage, 4),
         "coverage_regions": {REGION_NAMES[i][j]: round(float(r.regions[i, j]), 3) for i in range(3) for j in range(3)},
@@ -1622,7 +1722,7 @@ class BoardRenderer:
             img = img + rng.normal(0.0, noise_dn, img.shape).astype(np.float32)
         out = np.clip(img + 0.5, 0, 255).astype(np.uint8)
         if jpeg_quality is not None and 0 < jpeg_quality < 100:
-            ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
+            _, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
             out = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
         return out
 

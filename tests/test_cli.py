@@ -8,9 +8,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import subprocess
-import sys
 import warnings
 from pathlib import Path
 
@@ -19,25 +17,11 @@ import pytest
 from onboard import params
 from onboard.log import IncompleteLogWarning, read_log
 
-FTGROUND = str(Path(sys.executable).parent / "ftground")
+from cliproc import ftground, one_error_line
+
 FLIGHT_S = 3.0
 REPORT_FIELDS = ("scenario", "seed", "outcome", "landing_error_m", "touchdown_speed_m_s", "max_tilt_deg",
                  "max_position_error_m", "sim_duration_s", "wall_s", "realtime_factor")
-
-
-def ftground(*args: str, cwd: Path, timeout: float = 60) -> subprocess.CompletedProcess:
-    env = dict(os.environ, COLUMNS="200", NO_COLOR="1", TERM="dumb")
-    return subprocess.run([FTGROUND, *args], cwd=cwd, env=env, capture_output=True, text=True,
-                          timeout=timeout)
-
-
-def one_error_line(proc: subprocess.CompletedProcess) -> str:
-    """The single non-empty stderr line of a refused command, checked to start with `error: `."""
-    assert "Traceback" not in proc.stderr, proc.stderr
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("error: "), lines[0]
-    return lines[0]
 
 
 # --------------------------------------------------------------------------- help and list

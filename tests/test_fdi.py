@@ -1,7 +1,6 @@
 """Fault injection, the FDI observer bank and reconfiguration in the closed loop."""
 
 import json
-import math
 import subprocess
 import sys
 from pathlib import Path

@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -26,7 +23,8 @@ from onboard.landing.mission import (
     MissionLimits,
 )
 
-FTGROUND = str(Path(sys.executable).parent / "ftground")
+from cliproc import ftground, one_error_line
+
 HOME = Home(47.397742, 8.545594, 488.0)
 
 
@@ -519,18 +517,6 @@ def test_conversion_accuracy() -> None:
 
 
 # --------------------------------------------------------------------------- the CLI, as a real process
-
-def ftground(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    env = dict(os.environ, COLUMNS="200", NO_COLOR="1", TERM="dumb")
-    return subprocess.run([FTGROUND, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=60)
-
-
-def one_error_line(proc: subprocess.CompletedProcess) -> str:
-    assert "Traceback" not in proc.stderr, proc.stderr
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("error: "), lines[0]
-    return lines[0]
 
 
 def test_cli_validate_and_convert(tmp_path: Path) -> None:

@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 from onboard import params
-from onboard.params import ParamError, ParamSet
+from onboard.params import ParamError
 
 BIN = Path(sys.executable).parent
 AIRFRAME = params.DEFINITIONS["airframe"]
