@@ -1,12 +1,19 @@
 """The `onboard` command: what runs on the vehicle's companion computer.
 
-For now it checks parameter files; the real-time runner (`onboard run`) and the
-MAVLink SITL endpoint (`onboard sitl`) come in later releases.
+`onboard run` is the real-time runner (onboard.rt) with its API (onboard.api);
+`onboard params check` validates parameter files. The MAVLink SITL endpoint
+(`onboard sitl`) comes in a later release.
 """
 
 from __future__ import annotations
 
+import json
+import signal
+import sys
+import threading
+import time
 from pathlib import Path
+from typing import Optional
 
 import typer
 from rich.console import Console
@@ -37,6 +44,216 @@ def check(
         spec = ps.specs[key]
         table.add_row(key, str(list(value) if isinstance(value, tuple) else value), spec.unit, spec.range_text())
     Console().print(table)
+
+
+def _fail(message: str) -> None:
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(2)
+
+
+def _host_port(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        _fail(f"--api must be HOST:PORT (e.g. 127.0.0.1:8765; port 0 picks a free one), got {text!r}")
+    return host, int(port)
+
+
+def _pair(text: str, what: str) -> tuple[float, float]:
+    try:
+        a, b = (float(x) for x in text.split(","))
+    except ValueError:
+        _fail(f"{what} must be two numbers NORTH,EAST in metres, got {text!r}")
+    return a, b
+
+
+@app.command("run")
+def run(
+    sim: bool = typer.Option(False, "--sim", help="Fly the simulated vehicle (world, flight computer and camera "
+                             "paced by the wall clock)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the simulated world (sensor noise, wind)."),
+    api: str = typer.Option("127.0.0.1:8765", "--api", help="HOST:PORT to serve the onboard API on (API.md); "
+                            "port 0 picks a free port. Bind 0.0.0.0 only on a trusted network."),
+    no_api: bool = typer.Option(False, "--no-api", help="Run without the API."),
+    state_dir: Optional[Path] = typer.Option(None, "--state-dir", help="Folder of the API token and the logs "
+                                             "(default $ONBOARD_STATE_DIR, $XDG_STATE_HOME/onboard or "
+                                             "~/.local/state/onboard)."),
+    log: Optional[Path] = typer.Option(None, "--log", help="Flight log to write (MCAP; default "
+                                       "STATE_DIR/logs/flight-DATE-TIME.mcap)."),
+    camera: str = typer.Option("sim", "--camera", help="Camera source: sim (with --sim), a device number or "
+                               "/dev/videoN (V4L2), or a video file."),
+    camera_file: Optional[Path] = typer.Option(None, "--camera-file", help="Camera calibration file (OpenCV "
+                                               "FileStorage or ROS camera_info YAML; default: the SR305's)."),
+    camera_fps: float = typer.Option(60.0, "--camera-fps", help="Frames per second of the simulated camera "
+                                     "(the SR305 gives 60)."),
+    link: str = typer.Option("sim", "--link", help="Flight link: sim (with --sim). MAVLink and UART links come "
+                             "with `onboard sitl`."),
+    pad_ne_m: Optional[str] = typer.Option(None, "--pad-ne-m", help="Simulation: where the pad lies, NORTH,EAST "
+                                           "in m from the take-off point (default: at each uploaded mission's "
+                                           "landing point, else 0,0)."),
+    wind_m_s: Optional[float] = typer.Option(None, "--wind-m-s", help="Simulation: mean wind speed in m/s "
+                                             "(default: the sim parameter file's)."),
+    allow_faults: bool = typer.Option(False, "--allow-faults", help="Allow fault injection through the API on "
+                                      "a real vehicle (always allowed in simulation)."),
+    no_fdi: bool = typer.Option(False, "--no-fdi", help="Run without the FDI observer bank (no reconfiguration)."),
+    mission: Optional[Path] = typer.Option(None, "--mission", help="Mission file to load at start (.plan, "
+                                           ".waypoints, .yaml)."),
+    start_mission: bool = typer.Option(False, "--start", help="Start the loaded --mission at once."),
+    exit_after_landing: bool = typer.Option(False, "--exit-after-landing", help="Stop once the vehicle has "
+                                            "landed (for scripts)."),
+    duration_s: Optional[float] = typer.Option(None, "--duration-s", help="Stop after this many seconds."),
+    json_out: bool = typer.Option(False, "--json", help="Print the final report as one JSON object, last."),
+) -> None:
+    """Run the onboard software in real time: camera acquisition, vision, control and FDI threads, the log, the API.
+
+    Ctrl-C or SIGTERM stops it cleanly: a flying vehicle is commanded to hold and land (a simulated one is
+    flown down before the runner exits), the log is closed, and the report is printed.
+    """
+    from onboard.api import ApiServer, create_app
+    from onboard.landing.mission import MissionError, load_mission, validate
+    from onboard.log import FlightLogWriter
+    from onboard.rt import CommandError, Runner
+    from onboard.sim.camera import SimCamera
+    from onboard.sim.realtime import PacedWorld
+    from onboard.sim.scenarios import scenario_from_mission
+    from onboard.sim.vision_landing import MILD
+    from onboard.sources.opencv import CameraSourceError, OpenCvSource
+    from onboard.sources.sim import SimCameraSource
+    from onboard.statedir import load_or_create_token, state_dir as default_state_dir
+    from onboard.vision.camera_files import CameraFileError, default_camera_path, load_camera
+    from onboard.vision.pad import PadLayout
+
+    import numpy as np
+
+    if not sim and (link == "sim" or camera == "sim"):
+        _fail("--link sim and --camera sim need --sim; a real vehicle needs --link and --camera")
+    if link != "sim":
+        _fail(f"--link {link!r}: only the simulated link exists in this release (MAVLink and UART come with "
+              "`onboard sitl`)")
+    if not (camera_fps > 0 and camera_fps <= 240):
+        _fail(f"--camera-fps must be in (0, 240], got {camera_fps}")
+    if duration_s is not None and not duration_s > 0:
+        _fail(f"--duration-s must be positive, got {duration_s}")
+    if start_mission and mission is None:
+        _fail("--start needs --mission FILE")
+    host, port = _host_port(api)
+    sdir = state_dir or default_state_dir()
+    try:
+        cam = load_camera(camera_file or default_camera_path())
+        landing = params.load("landing")
+        airframe, controller, fdi = params.load("airframe"), params.load("controller"), params.load("fdi")
+        plan = None
+        if mission is not None:
+            plan = load_mission(mission)
+            validate(plan)
+    except (CameraFileError, params.ParamError, MissionError, OSError) as exc:
+        _fail(str(exc))
+    pad = PadLayout()
+    pad_fixed = pad_ne_m is not None
+    pad_ne = _pair(pad_ne_m, "--pad-ne-m") if pad_fixed else (0.0, 0.0)
+    if plan is not None and not pad_fixed:
+        pad_ne = tuple(float(x) for x in scenario_from_mission(plan).land_ne_m)
+
+    world = PacedWorld(seed, airframe, controller, wind_m_s=wind_m_s, fdi_rate_hz=fdi["fdi_rate_hz"])
+    flight_link = world.link()
+    sim_camera = SimCamera(cam, pad, pad_pos_ne_m=pad_ne)
+    try:
+        if camera == "sim":
+            source = SimCameraSource(world, sim_camera, camera_fps, MILD, np.random.default_rng(seed + 1))
+        else:
+            source = OpenCvSource(camera, clock=lambda: world.vehicle.t_s)
+    except CameraSourceError as exc:
+        _fail(str(exc))
+
+    from onboard.runner import Bus
+
+    bus = Bus()
+    try:
+        sdir.mkdir(parents=True, exist_ok=True)
+        log_path = log or sdir / "logs" / time.strftime("flight-%Y%m%d-%H%M%S.mcap")
+        log_path.parent.mkdir(parents=True, exist_ok=True)
+        writer = FlightLogWriter(log_path, metadata={"runner": "onboard run", "seed": str(seed),
+                                                     "simulated": str(sim)})
+    except OSError as exc:
+        _fail(f"{exc.filename or sdir}: {exc.strerror or exc}")
+    log_lock = threading.Lock()
+
+    def to_log(topic: str, msg) -> None:
+        if isinstance(msg, dict):
+            return  # camera frames and waypoint lists are for the stream, not the log
+        with log_lock:
+            if not writer.closed:
+                writer.write(topic, msg)
+
+    bus.subscribe_all(to_log)
+    runner = Runner(flight_link, cam, source, bus, airframe=airframe, controller=controller, fdi=fdi,
+                    landing=landing, pad=pad, world=world, pad_truth_ne_m=pad_ne, allow_faults=allow_faults,
+                    fdi_enabled=not no_fdi)
+    if not pad_fixed:
+        def move_pad(scn) -> None:  # the operator lays the pad where the mission lands
+            runner.pad_truth_ne_m = tuple(float(x) for x in scn.land_ne_m)
+            sim_camera.pad_pos_ne_m = np.array(runner.pad_truth_ne_m, dtype=float)
+            runner.publish_pad_truth()
+        runner.on_mission = move_pad
+
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    server = None
+    world.start()
+    runner.start()
+    try:
+        if not no_api:
+            token, created = load_or_create_token(sdir)
+            server = ApiServer(create_app(runner, token), host, port)
+            try:
+                port = server.start()
+            except OSError as exc:
+                stop.set()
+                raise typer.Exit(_early_error(str(exc)))
+            typer.echo(f"api: http://{host}:{port}  (token in {sdir / 'api_token'})")
+            if created:
+                typer.echo(f"token (printed once, stored owner-only): {token}")
+        typer.echo(f"log: {log_path}")
+        sys.stdout.flush()
+        if plan is not None:
+            runner.command("upload_mission", mission=plan)
+            if start_mission:
+                runner.command("start_mission")
+        t_end = None if duration_s is None else time.monotonic() + duration_s
+        while not stop.is_set():
+            if runner.error is not None:
+                typer.echo(f"error: the runner stopped: {runner.error}", err=True)
+                break
+            if exit_after_landing and runner.mission_state in ("landed", "crashed"):
+                time.sleep(1.0)
+                break
+            if t_end is not None and time.monotonic() >= t_end:
+                break
+            stop.wait(0.1)
+    except CommandError as exc:
+        typer.echo(f"error: {exc}", err=True)
+    finally:
+        runner.stop()
+        world.stop()
+        if server is not None:
+            server.stop()
+        with log_lock:
+            writer.close()
+    report = runner.report()
+    report["log"] = str(log_path)
+    if json_out:
+        sys.stdout.write(json.dumps(report, default=str) + "\n")
+    else:
+        typer.echo(f"stopped: mission {report['mission_state']}"
+                   + (f", landing error {100 * report['landing_error_m']:.1f} cm" if "landing_error_m" in report
+                      else "") + f"; log {log_path}")
+    if runner.error is not None:
+        raise typer.Exit(1)
+
+
+def _early_error(message: str) -> int:
+    typer.echo(f"error: {message}", err=True)
+    return 2
 
 
 if __name__ == "__main__":

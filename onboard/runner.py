@@ -1,13 +1,16 @@
-"""Scheduling and wiring: the message bus (and, in later releases, the real-time runner).
+"""The message bus; the real-time runner that wires threads to it is :mod:`onboard.rt`.
 
 The bus keeps the latest message of every topic and calls subscribers
-synchronously, in the order they subscribed. Publishers that would build a
-message only for listeners ask :meth:`Bus.wanted` first, so that a lockstep run
-with nobody listening pays nothing for messages.
+synchronously, in the order they subscribed, on the publisher's thread; one lock
+serialises publishing, so subscribers (the logger, the API's fan-out) never see
+two messages at once. Publishers that would build a message only for listeners
+ask :meth:`Bus.wanted` first, so that a lockstep run with nobody listening pays
+nothing for messages.
 """
 
 from __future__ import annotations
 
+import threading
 from collections import defaultdict
 from typing import Any, Callable
 
@@ -21,19 +24,35 @@ class Bus:
         self._latest: dict[str, Any] = {}
         self._subs: dict[str, list[Subscriber]] = defaultdict(list)
         self._all: list[Subscriber] = []
+        self._lock = threading.RLock()
 
     def publish(self, topic: str, msg: Any) -> None:
-        self._latest[topic] = msg
-        for cb in self._subs.get(topic, ()):
-            cb(topic, msg)
-        for cb in self._all:
-            cb(topic, msg)
+        with self._lock:
+            self._latest[topic] = msg
+            for cb in self._subs.get(topic, ()):
+                cb(topic, msg)
+            for cb in self._all:
+                cb(topic, msg)
 
     def subscribe(self, topic: str, callback: Subscriber) -> None:
-        self._subs[topic].append(callback)
+        with self._lock:
+            self._subs[topic] = [*self._subs[topic], callback]
 
     def subscribe_all(self, callback: Subscriber) -> None:
-        self._all.append(callback)
+        with self._lock:
+            self._all = [*self._all, callback]
+
+    def unsubscribe(self, callback: Subscriber) -> None:
+        """Remove ``callback`` wherever it was subscribed."""
+        with self._lock:
+            self._all = [cb for cb in self._all if cb is not callback]
+            for topic, cbs in list(self._subs.items()):
+                self._subs[topic] = [cb for cb in cbs if cb is not callback]
+
+    def topics(self) -> list[str]:
+        """Topics that have carried a message."""
+        with self._lock:
+            return list(self._latest)
 
     def wanted(self, topic: str) -> bool:
         """Whether publishing on ``topic`` reaches anyone (the latest value alone does not count)."""

@@ -159,7 +159,7 @@ class _Tracker:
         self.max_cross_track_m = max(self.max_cross_track_m, float(np.linalg.norm(pos - (a + s * ab))))
 
 
-def _plan(scn: Scenario, start: np.ndarray) -> list[tuple[str, np.ndarray, Waypoint | None]]:
+def plan_legs(scn: Scenario, start: np.ndarray) -> list[tuple[str, np.ndarray, Waypoint | None]]:
     """The legs of the flight: (kind, target, waypoint) with kind takeoff / hold / waypoint / to_land."""
     climb = np.array([start[0], start[1], -scn.takeoff_alt_m])
     legs: list[tuple[str, np.ndarray, Waypoint | None]] = [("takeoff", climb, None), ("hold", climb, None)]
@@ -274,7 +274,7 @@ class _Flight:
             sub_rate = controller["control_rate_hz"]  # faults still start on time without FDI
         self.sub_steps = v.block_steps if sub_rate is None else sim["physics_rate_hz"] // sub_rate
         self.start = v.ws.rb[0:3].copy()
-        self.legs = _plan(scn, self.start)
+        self.legs = plan_legs(scn, self.start)
         self.tr = _Tracker(min_wp_dist_m=[math.inf] * len(scn.waypoints))
         self.land_target = np.array([scn.land_ne_m[0], scn.land_ne_m[1]])
         self.pending = list(scn.faults)

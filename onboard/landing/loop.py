@@ -1,0 +1,116 @@
+"""The landing loop: pad observations -> estimator -> landing controller -> velocity setpoints.
+
+What runs on the companion computer once the vehicle is over the pad, the same in
+lockstep simulation (:mod:`onboard.sim.vision_landing`, which renders and detects
+frames itself) and in the real-time runner (:mod:`onboard.rt`, whose camera and
+detection threads hand observations in with :meth:`LandingLoop.observe`). The
+estimator is predicted with the flight computer's velocity and attitude at every
+tick; observations are applied when they arrive (stamped with their image time).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import deque
+
+import numpy as np
+
+from onboard.landing.controller import LandingController, LandingInput, bounded
+from onboard.msgs import LandingStatus, PadObservation
+from onboard.params import ParamSet
+from onboard.vision.camera import CameraModel
+from onboard.vision.estimator import KalmanEstimator
+
+
+class LandingLoop:
+    """Estimator, controller and the queue of observations in flight for one precision landing.
+
+    ``link`` is the flight link the setpoints go to; ``fc_limits`` the flight computer's
+    (max horizontal speed, max climb, max descent) in m/s, which setpoints are bounded to.
+    """
+
+    def __init__(self, camera: CameraModel, inner_ids, landing: ParamSet, link,
+                 fc_limits: tuple[float, float, float], bus=None):
+        self.p = landing
+        self.camera = camera
+        self.estimator = KalmanEstimator()
+        self.controller = LandingController(landing)
+        self.link, self.bus = link, bus
+        self.fc_limits = fc_limits
+        self._inner_ids = set(inner_ids)
+        self._pending: deque[tuple[float, PadObservation]] = deque()
+        self._lock = threading.Lock()  # observe() may be called from another thread
+        self.frames = 0
+        self.detections = 0
+        self.last_obs_t: float | None = None
+        self.last_inner = False
+        self.active = False  # the controller flies the vehicle
+        self.started_t: float | None = None
+        self.done = False
+        self.samples: list[tuple[float, np.ndarray | None]] = []  # (t, estimate) for the report
+        self.last_phase = None
+        self.last_setpoint_ned_m_s: np.ndarray | None = None  # the newest velocity setpoint sent
+
+    def observe(self, arrival_t_s: float, obs: PadObservation | None) -> None:
+        """A processed frame: ``obs`` (None when no pad was found) reaches the estimator at ``arrival_t_s``."""
+        with self._lock:
+            self.frames += 1
+            if obs is not None:
+                self.detections += 1
+                self._pending.append((arrival_t_s, obs))
+
+    def predict(self, t: float, vel_ned_m_s: np.ndarray, q_ned_frd: np.ndarray) -> None:
+        self.estimator.predict(t, vel_ned_m_s, q_ned_frd)
+
+    def control(self, t: float, vel_ned_m_s: np.ndarray, rate_norm_rad_s: float, fdi_detected: bool,
+                fdi_handled: bool) -> None:
+        """Apply the observations due by ``t``, then (when active) one controller step sent to the link."""
+        with self._lock:
+            due = []
+            while self._pending and self._pending[0][0] <= t + 1e-9:
+                due.append(self._pending.popleft()[1])
+        for obs in due:
+            if self.estimator.update(obs.t_s, obs.t_cam_pad_m, self.camera.R_b_c, self.camera.t_b_c_m):
+                self.last_obs_t = obs.t_s
+                self.last_inner = any(i in self._inner_ids for i in obs.marker_ids)
+        rel = self.estimator.position_ned_m
+        self.samples.append((t, None if rel is None else rel.copy()))
+        if not self.active or self.done:
+            return
+        x = LandingInput(t, rel, math.inf if self.last_obs_t is None else t - self.last_obs_t, vel_ned_m_s,
+                         self.last_inner, fdi_detected, fdi_handled, rate_norm_rad_s)
+        out = self.controller.step(x)
+        self.last_phase = out.phase
+        if out.disarm:
+            self.link.disarm(after_landing=True)
+            self.done = True
+        elif out.plain_land:
+            self.link.land()
+            self.done = True
+        elif out.vel_ned_m_s is not None:
+            self.last_setpoint_ned_m_s = bounded(out.vel_ned_m_s, *self.fc_limits)
+            self.link.set_velocity(self.last_setpoint_ned_m_s)
+        if self.bus is not None and self.bus.wanted("landing/status"):
+            err = None if rel is None else float(math.hypot(rel[0], rel[1]))
+            self.bus.publish("landing/status", LandingStatus(t, out.phase, None if rel is None else tuple(
+                (-rel).tolist()), err, self.controller.record.retries))
+
+    def start(self, t: float) -> None:
+        """The landing controller takes over."""
+        self.active = True
+        self.started_t = t
+
+    def report(self, touchdown_t: float | None) -> dict:
+        rec = self.controller.record
+        return {
+            "phases": [{"phase": ph, "t_s": round(ts, 3)} for ph, ts in rec.phases],
+            "aborts": rec.aborts,
+            "restarts": rec.restarts,
+            "retries": rec.retries,
+            "fallback": rec.fallback,
+            "time_to_land_s": None if (touchdown_t is None or self.started_t is None) else touchdown_t - self.started_t,
+            "vision_fraction": self.detections / self.frames if self.frames else 0.0,
+            "frames": self.frames,
+            "estimator": self.estimator.stats,
+        }

@@ -1,0 +1,160 @@
+"""The simulated world paced by the wall clock, behind the flight-link interface.
+
+:class:`PacedWorld` steps a :class:`SimVehicle` (with its flight-computer model and
+wind) in its own thread, one runner period at a time, sleeping to keep sim time
+with the wall clock. It stands where a real flight computer would: the onboard
+runner reaches it only through :class:`RealtimeSimLink`, whose calls take the
+world's lock, and through the stream of FDI samples (gyro and commands at
+the FDI rate) that a real link would carry. The camera source reads the true
+pose with :meth:`PacedWorld.truth_snapshot`.
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+import time
+
+import numpy as np
+
+from onboard import params as params_mod
+from onboard.flight.reconfig import table_from_airframe
+from onboard.links import FdiSample
+from onboard.links.sim import SimFlightLink
+from onboard.msgs import Wind
+from onboard.params import ParamSet
+from onboard.sim.vehicle import SimVehicle
+from onboard.sim.wind import WindModel
+
+#: behind the wall clock by more than this, the world stops trying to catch up (counted as an overrun)
+MAX_LAG_S = 0.25
+
+
+class PacedWorld:
+    """The simulated vehicle and its flight computer, stepped in real time by :meth:`start`'s thread."""
+
+    def __init__(self, seed: int = 0, airframe: ParamSet | None = None, controller: ParamSet | None = None,
+                 sim: ParamSet | None = None, fdi_rate_hz: int = 250, wind_m_s: float | None = None,
+                 speed: float = 1.0):
+        airframe = airframe or params_mod.load("airframe")
+        controller = controller or params_mod.load("controller")
+        sim = sim or params_mod.load("sim")
+        if wind_m_s is not None:
+            sim = sim.with_values(wind_speed_m_s=float(wind_m_s))
+        if not speed > 0:
+            raise ValueError(f"speed must be positive, got {speed}")
+        seeds = np.random.SeedSequence(seed).spawn(2)
+        self.vehicle = v = SimVehicle(airframe, controller, sim, np.random.default_rng(seeds[0]),
+                                      reconfiguration=table_from_airframe(airframe))
+        self.wind = WindModel.from_params(sim, v.block_steps * v.dt_s, np.random.default_rng(seeds[1]))
+        self.sub_steps = sim["physics_rate_hz"] // fdi_rate_hz
+        if self.sub_steps * fdi_rate_hz != sim["physics_rate_hz"] or v.block_steps % self.sub_steps:
+            raise ValueError(f"FDI rate {fdi_rate_hz} Hz must divide the physics rate and be a multiple of the "
+                             f"runner rate")
+        self.period_s = v.block_steps * v.dt_s
+        self.speed = speed
+        self.lock = threading.RLock()
+        self.samples: collections.deque[FdiSample] = collections.deque(maxlen=10_000)
+        self.samples_dropped = 0
+        self.overruns = 0
+        self.ticks = 0
+        self.crashed: str | None = None
+        self._link = SimFlightLink(v)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._on_tick: list = []
+
+    # ------------------------------------------------------------------ running
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="sim-world", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def on_tick(self, callback) -> None:
+        """Call ``callback(world)`` after every world period, on the world's thread (under its lock)."""
+        self._on_tick.append(callback)
+
+    def _run(self) -> None:
+        v = self.vehicle
+        n_sub = v.block_steps // self.sub_steps
+        next_wall = time.monotonic()
+        while not self._stop.is_set():
+            with self.lock:
+                v.wind_ned_m_s[:] = self.wind.step()
+                for _ in range(n_sub):
+                    v.advance(self.sub_steps)
+                    if len(self.samples) == self.samples.maxlen:
+                        self.samples_dropped += 1
+                    self.samples.append(self._link.fdi_sample())
+                v.update_modes(self.period_s)
+                if self.crashed is None and v.rotor_strike:
+                    self.crashed = "rotor strike"
+                self.ticks += 1
+                for cb in self._on_tick:
+                    cb(self)
+            next_wall += self.period_s / self.speed
+            delay = next_wall - time.monotonic()
+            if delay > 0:
+                self._stop.wait(delay)
+            elif -delay > MAX_LAG_S:
+                self.overruns += 1
+                next_wall = time.monotonic()
+
+    # ------------------------------------------------------------------ what the outside sees
+    def truth_snapshot(self) -> tuple[float, np.ndarray]:
+        """(sim time s, a copy of the rigid-body state: position, velocity, quaternion, body rates)."""
+        with self.lock:
+            return self.vehicle.t_s, self.vehicle.ws.rb.copy()
+
+    def wind_message(self) -> Wind:
+        with self.lock:
+            return Wind(self.vehicle.t_s, tuple(self.vehicle.wind_ned_m_s.tolist()))
+
+    def take_samples(self) -> list[FdiSample]:
+        """The FDI samples produced since the last call, oldest first."""
+        with self.lock:
+            out = list(self.samples)
+            self.samples.clear()
+        return out
+
+    def link(self) -> RealtimeSimLink:
+        return RealtimeSimLink(self)
+
+
+def _locked(name: str):
+    base = getattr(SimFlightLink, name)
+
+    def call(self, *args, **kwargs):
+        with self.world.lock:
+            return base(self, *args, **kwargs)
+
+    call.__name__ = name
+    call.__doc__ = base.__doc__
+    return call
+
+
+class RealtimeSimLink(SimFlightLink):
+    """The flight link to a :class:`PacedWorld`: every call is made under the world's lock."""
+
+    simulated = True
+    name = "sim"
+
+    def __init__(self, world: PacedWorld):
+        super().__init__(world.vehicle)
+        self.world = world
+
+    def fdi_samples(self) -> list[FdiSample]:
+        return self.world.take_samples()
+
+    for _name in ("vehicle_state", "imu", "motor_commands", "fdi_sample", "takeoff", "goto", "hold",
+                  "set_velocity", "land", "disarm", "reconfigure", "inject_fault", "clear_fault"):
+        locals()[_name] = _locked(_name)
+    del _name
