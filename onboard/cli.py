@@ -111,18 +111,13 @@ def run(
     from onboard.api import ApiServer, create_app
     from onboard.landing.mission import MissionError, load_mission, validate
     from onboard.log import FlightLogWriter
-    from onboard.rt import CommandError, Runner
-    from onboard.sim.camera import SimCamera
-    from onboard.sim.realtime import PacedWorld
-    from onboard.sim.scenarios import scenario_from_mission
-    from onboard.sim.vision_landing import MILD
-    from onboard.sources.opencv import CameraSourceError, OpenCvSource
-    from onboard.sources.sim import SimCameraSource
+    from onboard.rt import CommandError
+    from onboard.sim.realtime import build_sim_runner
+    from onboard.sources.opencv import CameraSourceError
     from onboard.statedir import load_or_create_token, state_dir as default_state_dir
     from onboard.vision.camera_files import CameraFileError, default_camera_path, load_camera
     from onboard.vision.pad import PadLayout
 
-    import numpy as np
 
     if not sim and (link == "sim" or camera == "sim"):
         _fail("--link sim and --camera sim need --sim; a real vehicle needs --link and --camera")
@@ -149,24 +144,19 @@ def run(
         _fail(str(exc))
     pad = PadLayout()
     pad_fixed = pad_ne_m is not None
-    pad_ne = _pair(pad_ne_m, "--pad-ne-m") if pad_fixed else (0.0, 0.0)
-    if plan is not None and not pad_fixed:
-        pad_ne = tuple(float(x) for x in scenario_from_mission(plan).land_ne_m)
-
-    world = PacedWorld(seed, airframe, controller, wind_m_s=wind_m_s, fdi_rate_hz=fdi["fdi_rate_hz"])
-    flight_link = world.link()
-    sim_camera = SimCamera(cam, pad, pad_pos_ne_m=pad_ne)
-    try:
-        if camera == "sim":
-            source = SimCameraSource(world, sim_camera, camera_fps, MILD, np.random.default_rng(seed + 1))
-        else:
-            source = OpenCvSource(camera, clock=lambda: world.vehicle.t_s)
-    except CameraSourceError as exc:
-        _fail(str(exc))
+    pad_ne = _pair(pad_ne_m, "--pad-ne-m") if pad_fixed else None
 
     from onboard.runner import Bus
 
     bus = Bus()
+    try:
+        world, runner = build_sim_runner(
+            bus, seed=seed, camera=cam, camera_source=camera, camera_fps=camera_fps, pad=pad,
+            pad_ne_m=pad_ne, wind_m_s=wind_m_s,
+            allow_faults=allow_faults, fdi_enabled=not no_fdi,
+            params={"airframe": airframe, "controller": controller, "fdi": fdi, "landing": landing})
+    except CameraSourceError as exc:
+        _fail(str(exc))
     try:
         sdir.mkdir(parents=True, exist_ok=True)
         log_path = log or sdir / "logs" / time.strftime("flight-%Y%m%d-%H%M%S.mcap")
@@ -185,15 +175,6 @@ def run(
                 writer.write(topic, msg)
 
     bus.subscribe_all(to_log)
-    runner = Runner(flight_link, cam, source, bus, airframe=airframe, controller=controller, fdi=fdi,
-                    landing=landing, pad=pad, world=world, pad_truth_ne_m=pad_ne, allow_faults=allow_faults,
-                    fdi_enabled=not no_fdi)
-    if not pad_fixed:
-        def move_pad(scn) -> None:  # the operator lays the pad where the mission lands
-            runner.pad_truth_ne_m = tuple(float(x) for x in scn.land_ne_m)
-            sim_camera.pad_pos_ne_m = np.array(runner.pad_truth_ne_m, dtype=float)
-            runner.publish_pad_truth()
-        runner.on_mission = move_pad
 
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
@@ -255,6 +236,57 @@ def _early_error(message: str) -> int:
     typer.echo(f"error: {message}", err=True)
     return 2
 
+
+@app.command("sitl")
+def sitl(
+    mavlink_port: int = typer.Option(14540, "--mavlink-port", help="UDP port on 127.0.0.1 to send to for the "
+                                     "offboard API (MAVSDK: udpin://127.0.0.1:PORT); 0: none."),
+    gcs_port: int = typer.Option(14550, "--gcs-port", help="UDP port on 127.0.0.1 to send to for a ground "
+                                 "station (QGroundControl, MAVProxy, pymavlink udpin:127.0.0.1:PORT); 0: none."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the simulated world (sensor noise, wind)."),
+    home: str = typer.Option("47.397742,8.545594,488.0", "--home", help="Take-off point LAT,LON,ALT (degrees, "
+                             "degrees, m above sea level); PX4 SITL's by default."),
+    bind: str = typer.Option("127.0.0.1:0", "--bind", help="HOST:PORT the MAVLink socket listens on (port 0: a "
+                             "free one); it also answers whoever sends to it."),
+    wind_m_s: Optional[float] = typer.Option(None, "--wind-m-s", help="Mean wind speed in m/s (default: the sim "
+                                             "parameter file's)."),
+    no_fdi: bool = typer.Option(False, "--no-fdi", help="Run without the FDI observer bank (no reconfiguration)."),
+) -> None:
+    """Run the simulated vehicle as a PX4-like MAVLink autopilot (onboard.links.mavlink_sitl) until Ctrl-C."""
+    from onboard.links.mavlink_sitl import build_sitl, parse_home
+
+    try:
+        home_pos = parse_home(home)
+    except ValueError as exc:
+        _fail(str(exc))
+    host, _, port_text = bind.rpartition(":")
+    if not host or not port_text.isdigit() or int(port_text) > 65535:
+        _fail(f"--bind must be HOST:PORT (e.g. 127.0.0.1:0), got {bind!r}")
+    port = int(port_text)
+    for what, p in (("--mavlink-port", mavlink_port), ("--gcs-port", gcs_port)):
+        if not 0 <= p <= 65535:
+            _fail(f"{what} must be a UDP port 0..65535, got {p}")
+    try:
+        node = build_sitl(seed=seed, home=home_pos, mavlink_port=mavlink_port, gcs_port=gcs_port, bind=(host, port),
+                          fdi_enabled=not no_fdi, wind_m_s=wind_m_s)
+    except OSError as exc:
+        _fail(f"cannot open the MAVLink socket on {bind}: {exc}")
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    node.start()
+    targets = ", ".join(f"127.0.0.1:{p}" for p in (mavlink_port, gcs_port) if p) or "nobody"
+    typer.echo(f"sitl: MAVLink autopilot (system 1, PX4 modes) on udp {node.address[0]}:{node.address[1]}, "
+               f"sending to {targets}; home {home_pos.lat_deg:.7f},{home_pos.lon_deg:.7f},{home_pos.alt_amsl_m:g}")
+    sys.stdout.flush()
+    try:
+        while not stop.is_set():
+            stop.wait(0.2)
+    finally:
+        node.stop()
+        node.world.stop()
+    typer.echo(f"sitl: stopped at t={node.vehicle.t_s:.1f} s, {node.setpoints_received} setpoints, "
+               f"{len(node.injected)} faults injected, {node.errors} errors")
 
 if __name__ == "__main__":
     app()

@@ -2,3 +2,6 @@
 
 #: standard gravity, m/s^2
 GRAVITY_M_S2 = 9.80665
+
+#: rotors of the hexarotor, numbered 1..N_ROTORS for users (CONVENTIONS.md)
+N_ROTORS = 6

@@ -7,7 +7,8 @@ As the paper describes and DESIGN.md section 9 asks:
   works on an old frame while a newer one is there);
 - the vision thread detects the pad in the newest frame and hands the pad
   observation to the landing loop (stamped with the frame's exposure time);
-- the control thread, at the runner rate, feeds every FDI sample of the link to
+- the control thread, at the runner rate (on each telemetry update where the link says when one
+  arrives), feeds every FDI sample of the link to
   the observer bank (reconfiguring on identification), steps the mission, the
   estimator and the landing controller, and sends setpoints through the link;
 - operator commands (from the API, in other threads) are queued and carried out
@@ -36,7 +37,7 @@ from onboard.fdi.bank import FdiBank
 from onboard.flight.geometry import FailureState
 from onboard.flight.rotations import quat_to_dcm
 from onboard.landing.loop import LandingLoop
-from onboard.landing.mission import Mission
+from onboard.landing.mission import Mission, describe
 from onboard.msgs import Event, FaultEvent, FaultKind, FlightMode, PadTruth, VelocitySetpoint, to_dict
 from onboard.params import ParamSet
 from onboard.runner import Bus
@@ -59,6 +60,31 @@ class CommandError(ValueError):
     def __init__(self, message: str, status: int = 409):
         super().__init__(message)
         self.status = status
+
+
+def fdi_update(bank: FdiBank, link, s, event: Callable[[str, str], None]) -> bool:
+    """Feed one FDI sample to ``bank``; on identification reconfigure ``link`` (the runner's and the SITL's FDI).
+
+    ``event(kind, text)`` hears of detection, withdrawal, identification and reconfiguration.
+    Returns True when this sample brought the detection.
+    """
+    before = (bank.decision.detected_t_s, bank.decision.identified_rotor, bank.decision.withdrawn)
+    d = bank.step(s.t_s, s.gyro_frd_rad_s, s.thrust_cmd_n, s.tilt_cmd_rad, s.airborne, s.altitude_m)
+    detected = d.detected_t_s is not None and before[0] is None
+    if detected:
+        event("fdi", f"failure detected (nominal residual {bank.residuals[0]:.3f} rad/s)")
+    if d.withdrawn != before[2]:
+        event("fdi", "detection withdrawn: no hypothesis explained it and the residual settled")
+    if d.identified_rotor is not None and before[1] is None:
+        event("fdi", f"rotor {d.identified_rotor} identified as failed")
+        table = getattr(getattr(link, "vehicle", None), "reconfiguration", {})
+        state = table.get(d.identified_rotor, FailureState(failed_rotor=d.identified_rotor))
+        link.reconfigure(state)
+        bank.mark_handled(d.identified_rotor, s.t_s)
+        tilt = (f", rotor {state.tilted_rotor} tilts {math.degrees(state.tilt_rad):+.1f} deg"
+                if state.tilted_rotor else "")
+        event("reconfigure", f"allocation switched to rotor {d.identified_rotor} failed{tilt}")
+    return detected
 
 
 @dataclass
@@ -193,7 +219,8 @@ class Runner:
                 self.on_mission(scn)
             self._publish_waypoints(scn)
             return {"items": len(self.mission.items), "waypoints": len(scn.waypoints),
-                    "precision_landing": scn.precision_landing}
+                    "precision_landing": scn.precision_landing,
+                    "summary": [describe(item, i + 1) for i, item in enumerate(self.mission.items)]}
         if name == "start_mission":
             if self.mission is None:
                 raise CommandError("no mission loaded: upload one first", 404)
@@ -358,9 +385,15 @@ class Runner:
         self._guard(run)
 
     def _control_thread(self) -> None:
+        wait = getattr(self.link, "wait_telemetry", None)
+
         def run() -> None:
             next_wall = time.monotonic()
             while not self._stop.is_set():
+                if wait is not None:  # run as the telemetry arrives, as a flight computer's stream drives it
+                    wait(2.0 * self.period_s)
+                    self._control_tick()
+                    continue
                 self._control_tick()
                 next_wall += self.period_s
                 delay = next_wall - time.monotonic()
@@ -385,6 +418,8 @@ class Runner:
             for s in self.link.fdi_samples():
                 self._fdi(s)
         st = self.link.vehicle_state()
+        if st.t_s <= self.t_s and self.t_s > 0.0:
+            return  # no new telemetry since the last tick (the flight computer's clock has not moved)
         self.t_s = st.t_s
         self._mission_step(st)
         self.loop.predict(st.t_s, np.array(st.vel_ned_m_s), np.array(st.q_ned_frd))
@@ -411,25 +446,9 @@ class Runner:
         self._publish_vehicle(st)
 
     def _fdi(self, s) -> None:
-        bank = self.bank
-        before = (bank.decision.detected_t_s, bank.decision.identified_rotor, bank.decision.withdrawn)
-        d = bank.step(s.t_s, s.gyro_frd_rad_s, s.thrust_cmd_n, s.tilt_cmd_rad, s.airborne, s.altitude_m)
-        if d.detected_t_s is not None and before[0] is None:
-            if not self.injected:
-                self.false_alarms += 1
-            self._event("fdi", f"failure detected (nominal residual {bank.residuals[0]:.3f} rad/s)")
-        if d.withdrawn != before[2]:
-            self._event("fdi", "detection withdrawn: no hypothesis explained it and the residual settled")
-        if d.identified_rotor is not None and before[1] is None:
-            self._event("fdi", f"rotor {d.identified_rotor} identified as failed")
-            table = getattr(getattr(self.link, "vehicle", None), "reconfiguration", {})
-            state = table.get(d.identified_rotor, FailureState(failed_rotor=d.identified_rotor))
-            self.link.reconfigure(state)
-            bank.mark_handled(d.identified_rotor, s.t_s)
-            tilt = (f", rotor {state.tilted_rotor} tilts {math.degrees(state.tilt_rad):+.1f} deg"
-                    if state.tilted_rotor else "")
-            self._event("reconfigure", f"allocation switched to rotor {d.identified_rotor} failed{tilt}")
-        self.bus.publish("fdi/status", bank.status())
+        if fdi_update(self.bank, self.link, s, self._event) and not self.injected:
+            self.false_alarms += 1
+        self.bus.publish("fdi/status", self.bank.status())
 
     # ------------------------------------------------------------------ publishing
     def _event(self, kind: str, text: str) -> None:
@@ -492,7 +511,17 @@ class Runner:
             "report": self.report() if self.mission_state in ("landed", "crashed") else None,
             "threads": {th.name: th.is_alive() for th in self._threads},
             "frames": {"read": self.frames_read, "processed": self.frames_processed, "skipped": self.frames_skipped},
+            "frame_to_command_ms": self.latency_summary_ms(),
+            "control_overruns": self.control_overruns,
         }
+
+    def latency_summary_ms(self) -> dict | None:
+        """Frame (ready from the camera) to the velocity setpoint that used it, wall clock: median, p95, count."""
+        lat = list(self.latency_s)
+        if not lat:
+            return None
+        a = np.array(lat) * 1000.0
+        return {"median": round(float(np.median(a)), 2), "p95": round(float(np.percentile(a, 95)), 2), "n": len(a)}
 
     def report(self) -> dict:
         """What happened so far: outcome, landing error (simulation), fault and FDI figures."""

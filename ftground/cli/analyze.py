@@ -12,7 +12,6 @@ from rich.table import Table
 
 from ftground.cli.common import print_json, user_errors
 from onboard import params
-from onboard.flight import reconfig
 from onboard.params import ParamError
 
 app = typer.Typer(
@@ -26,7 +25,9 @@ app = typer.Typer(
 MATCH_TOLERANCE_DEG = 0.5
 
 
-def _stored_report(airframe: params.ParamSet, table: reconfig.ReconfigTable) -> dict[str, Any]:
+def _stored_report(airframe: params.ParamSet, table) -> dict[str, Any]:
+    from onboard.flight import reconfig
+
     """What the airframe file stores, and whether it agrees with ``table``."""
     if reconfig.SECTION not in airframe.sections:
         return {"present": False, "matches": False, "differences": [],
@@ -82,6 +83,8 @@ def allocation(
     """Choose, per rotor failure, the servo rotor to tilt and its tilt (see ALLOCATION_HELP)."""
     with user_errors():
         airframe = params.load("airframe", airframe_file)
+        from onboard.flight import reconfig  # scipy: imported when needed, not at every ftground start
+
         table = reconfig.compute_table_for_airframe(airframe, servos)
     stored = _stored_report(airframe, table)
 

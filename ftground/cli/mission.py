@@ -11,6 +11,8 @@ from rich.console import Console
 from rich.table import Table
 
 from ftground.cli.common import fail, print_json, user_errors
+from ftground.cli.vehicle import Token, VehicleUrl, vehicle_client
+from ftground.client import DEFAULT_URL
 from onboard.landing import mission as mm
 
 app = typer.Typer(
@@ -212,3 +214,102 @@ def convert_cmd(
                     "items": len(mission.items), "frame": mission.frame.value if out_fmt == "yaml" else "global"})
         return
     typer.echo(f"wrote {dst} ({FORMAT_NAMES[out_fmt]}, {len(mission.items)} items)")
+
+
+# --------------------------------------------------------------------------- against a vehicle (API.md)
+
+def _check_format(fmt: Optional[str], option: str = "--format") -> Optional[str]:
+    if fmt is not None and fmt not in mm.FORMATS:
+        fail(f"{option} {fmt!r} is not one of {', '.join(mm.FORMATS)}")
+    return fmt
+
+
+@app.command("upload")
+def upload_cmd(
+    file: Path = typer.Argument(..., help="Mission file: .plan, .waypoints/.txt (QGC WPL 110) or .yaml/.yml."),
+    fmt: Optional[str] = typer.Option(None, "--format", help="plan, wpl or yaml; default: from the file's "
+                                      "extension and content, as `mission validate` reads it."),
+    vehicle: VehicleUrl = DEFAULT_URL,
+    token: Token = None,
+    json_out: bool = typer.Option(False, "--json", help="Print the vehicle's answer (items, waypoints, "
+                                  "precision_landing, summary) and the file as one JSON line."),
+) -> None:
+    """Load a mission file into the vehicle, replacing the mission it has.
+
+    The file is parsed here first (one that does not parse is refused before any call); the vehicle then
+    checks it against its own limits.
+
+    Exit status: 0 loaded, 1 the vehicle refused it or could not be reached, 2 bad input (one `error:` line).
+    """
+    _check_format(fmt)
+    with user_errors():
+        text, found = mm.read_mission_text(file)
+        mm.parse_mission(text, fmt or found, str(file))
+    with vehicle_client(vehicle, token) as client:
+        answer = client.upload_mission(text, fmt or found)
+    if json_out:
+        print_json({"file": str(file), "format": fmt or found, **answer})
+        return
+    landing = "precision landing on the pad" if answer.get("precision_landing") else "plain landing"
+    typer.echo(f"uploaded {file} to {client.url}: {answer.get('items')} items, {answer.get('waypoints')} "
+               f"waypoints, {landing}")
+    for line in answer.get("summary") or ():
+        typer.echo(f"  {line}")
+
+
+@app.command("download")
+def download_cmd(
+    fmt: Optional[str] = typer.Option(None, "--format", help="plan, wpl or yaml; default: from --out's "
+                                      "extension, else yaml. .plan and WPL need the mission to have a home."),
+    out: Optional[Path] = typer.Option(None, "--out", help="File to write (replaced if it exists); default: "
+                                       "print the mission on stdout."),
+    vehicle: VehicleUrl = DEFAULT_URL,
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object (format, out, items; the text "
+                                  "itself when there is no --out) as the last line."),
+) -> None:
+    """Fetch the vehicle's loaded mission as a file or on stdout.
+
+    Altitudes are m above home; positions as the vehicle holds them (local m north/east, or latitude and
+    longitude in degrees).
+
+    Needs no token. Exit status: 0 written, 1 no mission loaded, refused or not reachable, 2 bad input.
+    """
+    _check_format(fmt)
+    by_name = mm.format_for_path(out) if out is not None else None
+    if fmt is not None and by_name is not None and fmt != by_name:
+        fail(f"--format {fmt} does not match --out {out} (a {FORMAT_NAMES[by_name]} file name)")
+    fmt = fmt or by_name or "yaml"
+    with vehicle_client(vehicle) as client:
+        text = client.download_mission(fmt)
+    with user_errors():
+        mission = mm.parse_mission(text, fmt, f"the vehicle's mission ({FORMAT_NAMES[fmt]})")
+        if out is not None:
+            out.write_text(text, encoding="utf-8")
+    if json_out:
+        extra = {} if out is not None else {"text": text}
+        print_json({"format": fmt, "out": None if out is None else str(out), "items": len(mission.items), **extra})
+    elif out is not None:
+        typer.echo(f"wrote {out} ({FORMAT_NAMES[fmt]}, {len(mission.items)} items)")
+    else:
+        typer.echo(text, nl=not text.endswith("\n"))
+
+
+@app.command("start")
+def start_cmd(
+    vehicle: VehicleUrl = DEFAULT_URL,
+    token: Token = None,
+    json_out: bool = typer.Option(False, "--json", help="Print the vehicle's answer as one JSON line."),
+) -> None:
+    """Fly the vehicle's loaded mission: take-off, waypoints, landing.
+
+    The landing is a precision landing on the pad where the mission says so. Refused while flying or with no
+    mission loaded.
+
+    Exit status: 0 started, 1 the vehicle refused or could not be reached.
+    """
+    with vehicle_client(vehicle, token) as client:
+        answer = client.start_mission()
+    if json_out:
+        print_json(answer)
+        return
+    typer.echo(f"mission started on {client.url}")

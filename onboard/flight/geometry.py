@@ -13,9 +13,8 @@ import math
 import numpy as np
 from numba import njit
 
+from onboard.constants import N_ROTORS
 from onboard.params import ParamError, ParamSet
-
-N_ROTORS = 6
 
 #: rows of the full effectiveness matrix
 FULL_ROWS = ("tau_x", "tau_y", "tau_z", "f_x", "f_y", "f_z")

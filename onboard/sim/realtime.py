@@ -150,6 +150,14 @@ class RealtimeSimLink(SimFlightLink):
     def __init__(self, world: PacedWorld):
         super().__init__(world.vehicle)
         self.world = world
+        self._fresh = threading.Event()
+        world.on_tick(lambda _w: self._fresh.set())
+
+    def wait_telemetry(self, timeout_s: float) -> bool:
+        """Block until the flight computer has sent new state (a world period has passed); False on timeout."""
+        got = self._fresh.wait(timeout_s)
+        self._fresh.clear()
+        return got
 
     def fdi_samples(self) -> list[FdiSample]:
         return self.world.take_samples()
@@ -158,3 +166,47 @@ class RealtimeSimLink(SimFlightLink):
                   "set_velocity", "land", "disarm", "reconfigure", "inject_fault", "clear_fault"):
         locals()[_name] = _locked(_name)
     del _name
+
+
+def build_sim_runner(bus, *, seed: int = 0, camera=None, camera_source: str = "sim", camera_fps: float = 60.0,
+                     pad=None, pad_ne_m: tuple[float, float] | None = None, wind_m_s: float | None = None,
+                     allow_faults: bool = True, fdi_enabled: bool = True, params: dict | None = None):
+    """The onboard runner flying a :class:`PacedWorld` (not started): ``(world, runner)``.
+
+    ``camera`` is the camera model (default: the shipped SR305 file); ``camera_source`` "sim" renders
+    the world, "none" runs without a camera (no vision), anything else is an OpenCV device or video.
+    ``pad_ne_m`` fixes where the simulated pad lies; None lays it at each uploaded mission's landing
+    point (at 0, 0 until then). ``params``: parameter sets by kind to use instead of the shipped files.
+    """
+    from onboard.rt import Runner
+    from onboard.sim.camera import SimCamera
+    from onboard.sim.vision_landing import MILD
+    from onboard.sources.opencv import OpenCvSource
+    from onboard.sources.sim import SimCameraSource
+    from onboard.vision.camera_files import default_camera_path, load_camera
+    from onboard.vision.pad import PadLayout
+
+    ps = {kind: (params or {}).get(kind) or params_mod.load(kind)
+          for kind in ("airframe", "controller", "sim", "fdi", "landing")}
+    camera = camera or load_camera(default_camera_path())
+    pad = pad or PadLayout()
+    world = PacedWorld(seed, ps["airframe"], ps["controller"], ps["sim"], wind_m_s=wind_m_s,
+                       fdi_rate_hz=ps["fdi"]["fdi_rate_hz"])
+    sim_camera = SimCamera(camera, pad, pad_pos_ne_m=pad_ne_m or (0.0, 0.0))
+    if camera_source == "sim":
+        source = SimCameraSource(world, sim_camera, camera_fps, MILD, np.random.default_rng([seed, 1]))
+    elif camera_source == "none":
+        source = None
+    else:
+        source = OpenCvSource(camera_source, clock=lambda: world.vehicle.t_s)
+    runner = Runner(world.link(), camera, source, bus, airframe=ps["airframe"], controller=ps["controller"],
+                    fdi=ps["fdi"], landing=ps["landing"], pad=pad, world=world,
+                    pad_truth_ne_m=tuple(sim_camera.pad_pos_ne_m.tolist()), allow_faults=allow_faults,
+                    fdi_enabled=fdi_enabled)
+    if pad_ne_m is None:
+        def move_pad(scn) -> None:  # the operator lays the pad where the mission lands
+            runner.pad_truth_ne_m = tuple(float(x) for x in scn.land_ne_m)
+            sim_camera.pad_pos_ne_m = np.array(runner.pad_truth_ne_m, dtype=float)
+            runner.publish_pad_truth()
+        runner.on_mission = move_pad
+    return world, runner
