@@ -1,8 +1,8 @@
 """The `onboard` command: what runs on the vehicle's companion computer.
 
 `onboard run` is the real-time runner (onboard.rt) with its API (onboard.api);
-`onboard params check` validates parameter files. The MAVLink SITL endpoint
-(`onboard sitl`) comes in a later release.
+`onboard sitl` serves the simulated vehicle as a PX4-like MAVLink autopilot
+(onboard.links.mavlink_sitl); `onboard params check` validates parameter files.
 """
 
 from __future__ import annotations
@@ -85,8 +85,8 @@ def run(
                                                "FileStorage or ROS camera_info YAML; default: the SR305's)."),
     camera_fps: float = typer.Option(60.0, "--camera-fps", help="Frames per second of the simulated camera "
                                      "(the SR305 gives 60)."),
-    link: str = typer.Option("sim", "--link", help="Flight link: sim (with --sim). MAVLink and UART links come "
-                             "with `onboard sitl`."),
+    link: str = typer.Option("sim", "--link", help="Flight link: sim (with --sim). The MAVSDK and UART links are "
+                             "not wired into the runner yet."),
     pad_ne_m: Optional[str] = typer.Option(None, "--pad-ne-m", help="Simulation: where the pad lies, NORTH,EAST "
                                            "in m from the take-off point (default: at each uploaded mission's "
                                            "landing point, else 0,0)."),
@@ -122,8 +122,8 @@ def run(
     if not sim and (link == "sim" or camera == "sim"):
         _fail("--link sim and --camera sim need --sim; a real vehicle needs --link and --camera")
     if link != "sim":
-        _fail(f"--link {link!r}: only the simulated link exists in this release (MAVLink and UART come with "
-              "`onboard sitl`)")
+        _fail(f"--link {link!r}: only the simulated link is wired into the runner in this release (the MAVSDK "
+              "and UART flight links are not yet)")
     if not (camera_fps > 0 and camera_fps <= 240):
         _fail(f"--camera-fps must be in (0, 240], got {camera_fps}")
     if duration_s is not None and not duration_s > 0:

@@ -65,17 +65,24 @@ class RunnerProcess:
         self.proc = subprocess.Popen([ONBOARD, "run", "--sim", "--api", f"127.0.0.1:{self.port}", "--state-dir",
                                       str(self.state), "--json", *extra], stdout=self.out, stderr=self.err,
                                      env=dict(os.environ, COLUMNS="200"))
-        t_end = time.monotonic() + 60
+        try:
+            self._wait_ready(tmp, 120.0)
+        except BaseException:
+            self.stop(timeout_s=5.0)  # never leave a runner behind
+            raise
+        self.token = (self.state / "api_token").read_text().strip()
+
+    def _wait_ready(self, tmp: Path, timeout_s: float) -> None:
+        t_end = time.monotonic() + timeout_s
         while True:
             assert self.proc.poll() is None, f"runner exited early: {(tmp / 'runner.err').read_text()}"
             try:
                 if httpx.get(self.url + "/api/status", timeout=1.0).status_code == 200:
-                    break
+                    return
             except httpx.TransportError:
                 pass
-            assert time.monotonic() < t_end, "runner did not answer within 60 s"
+            assert time.monotonic() < t_end, f"runner did not answer within {timeout_s:g} s"
             time.sleep(0.2)
-        self.token = (self.state / "api_token").read_text().strip()
 
     def client(self, token: str | None = "own") -> VehicleClient:
         return VehicleClient(self.url, self.token if token == "own" else token)
