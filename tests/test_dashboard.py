@@ -1,0 +1,362 @@
+"""The dashboard: its state rules without a browser, then the real page in headless Chromium.
+
+The browser test flies a simulated runner (`onboard run --sim --api`), serves `ftground dashboard`
+against it, injects a failure of rotor 3 from the page and checks that the page says so and that the
+residual chart keeps growing. It needs Debian's chromium (scripts/install_test_deps.sh).
+"""
+
+from __future__ import annotations
+
+import base64
+import math
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from ftground.client import VehicleClient
+from web.frames import R_ZUP_NED, ned_to_zup, wxyz_pad_zup, wxyz_z_to, wxyz_zup_frd
+from web.state import DashboardState, RotorState, camera_image
+
+CHROMIUM = Path("/usr/bin/chromium")
+MISSION_YAML = """frame: local
+items:
+  - takeoff: {alt_m: 3.0}
+  - waypoint: {north_m: 0.0, east_m: 0.0, alt_m: 3.0, hold_s: 120.0}
+  - land: {north_m: 0.0, east_m: 0.0, precision: false}
+"""
+
+
+# --------------------------------------------------------------------------- frames
+
+def _R(wxyz: np.ndarray) -> np.ndarray:
+    from onboard.flight.rotations import quat_to_dcm
+    return quat_to_dcm(np.asarray(wxyz, float))
+
+
+def test_ned_to_zup_is_east_north_up():
+    assert ned_to_zup([1.0, 2.0, -3.0]).tolist() == [2.0, 1.0, 3.0]  # 1 m north, 2 m east, 3 m up
+    assert ned_to_zup(np.zeros((5, 3))).shape == (5, 3)
+    assert np.linalg.det(R_ZUP_NED) == pytest.approx(1.0)
+    with pytest.raises(ValueError):
+        ned_to_zup([1.0, 2.0])
+
+
+def test_body_pose_nose_and_belly():
+    level_north = wxyz_zup_frd([1.0, 0.0, 0.0, 0.0])
+    R = _R(level_north)
+    assert R @ np.array([1.0, 0, 0]) == pytest.approx([0.0, 1.0, 0.0])  # nose (FRD x) points north
+    assert R @ np.array([0, 0, 1.0]) == pytest.approx([0.0, 0.0, -1.0])  # belly (FRD z) points down
+    yaw_east = [math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)]  # yaw +90 deg: nose to the east
+    assert _R(wxyz_zup_frd(yaw_east)) @ np.array([1.0, 0, 0]) == pytest.approx([1.0, 0.0, 0.0], abs=1e-12)
+
+
+def test_local_z_onto_axis_and_pad_heading():
+    for axis in ([0, 0, 1.0], [0, 0, -1.0], [1.0, 0, 0], [0.3, -0.5, 0.8]):
+        a = np.asarray(axis) / np.linalg.norm(axis)
+        assert _R(wxyz_z_to(a)) @ np.array([0, 0, 1.0]) == pytest.approx(a, abs=1e-12)
+    top = _R(wxyz_pad_zup(math.radians(90.0))) @ np.array([0, 1.0, 0])  # pad top toward the east
+    assert top == pytest.approx([1.0, 0.0, 0.0], abs=1e-12)
+
+
+# --------------------------------------------------------------------------- state
+
+def _fdi(t, detected=False, rotor=None, handled=None, r0=0.02):
+    return {"topic": "fdi/status", "msg": {"t_s": t, "detected": detected, "detected_rotor": rotor,
+                                           "handled_rotor": handled, "residuals": [r0] + [0.05] * 6,
+                                           "thresholds": [0.2] + [0.0] * 6}}
+
+
+def _vs(t, pos=(0.0, 0.0, -3.0), on_ground=False):
+    return {"topic": "fc/vehicle_state", "msg": {"t_s": t, "pos_ned_m": list(pos), "vel_ned_m_s": [0.5, 0.0, 0.0],
+                                                 "q_ned_frd": [1.0, 0, 0, 0], "omega_frd_rad_s": [0, 0, 0],
+                                                 "armed": True, "mode": "position", "on_ground": on_ground}}
+
+
+def _alloc(t, failed=None, tilted=None, tilt=0.0):
+    return {"topic": "fc/allocation_status", "msg": {"t_s": t, "failed_rotor": failed, "tilted_rotor": tilted,
+                                                     "tilt_rad": tilt, "wrench_cmd": [0] * 4,
+                                                     "unallocated_wrench": [0] * 4, "saturated": [False] * 6}}
+
+
+def test_failure_sequence_notifies_once_and_colours_rotor_3():
+    s = DashboardState()
+    for k in range(10):
+        s.ingest(_fdi(0.1 * k))
+    assert s.pop_notices() == []
+    assert len(s.residual_series()[0]) == 10
+    assert s.rotor_states() == [RotorState.NORMAL] * 6
+    s.ingest({"topic": "faults", "msg": {"t_s": 1.0, "rotor": 3, "kind": "loss", "factor": 0.0, "cleared": False}})
+    assert s.rotor_states()[2] == RotorState.INJECTED
+    for k in range(10, 20):  # detected, not yet identified, every sample
+        s.ingest(_fdi(0.1 * k, detected=True, r0=0.9))
+    titles = [n.title for n in s.pop_notices()]
+    assert titles == ["Fault injected: rotor 3", "Failure detected"]
+    s.ingest(_alloc(2.0, failed=3, tilted=6, tilt=math.radians(20.0)))
+    for k in range(20, 30):
+        s.ingest(_fdi(0.1 * k, detected=True, rotor=3, handled=3, r0=0.9))
+    notes = s.pop_notices()
+    assert [n.title for n in notes] == ["Rotor 3 identified", "Failure handled"]
+    assert "rotor 6 tilts +20.0 deg" in notes[1].body
+    assert s.pop_notices() == []  # the same state again raises nothing
+    states = s.rotor_states()
+    assert states[2] == RotorState.FAILED and states[5] == RotorState.TILTED
+    assert states[:2] == [RotorState.NORMAL] * 2
+    assert s.rotor_tilts_rad()[5] == pytest.approx(math.radians(20.0))
+    t, *series = s.residual_series()
+    assert len(t) == 30 and len(series) == 8 and series[0][-1] == pytest.approx(0.9) and series[7][0] == 0.2
+
+
+def test_detection_after_a_withdrawal_is_a_new_event():
+    s = DashboardState()
+    s.ingest(_fdi(0.0, detected=True))
+    s.ingest(_fdi(0.1, detected=False))
+    s.ingest(_fdi(0.2, detected=True))
+    assert [n.title for n in s.pop_notices()] == ["Failure detected", "Failure detected"]
+
+
+def test_handled_without_allocation_message_still_colours_failed():
+    s = DashboardState()
+    s.ingest(_fdi(1.0, detected=True, rotor=3, handled=3))
+    assert s.rotor_states()[2] == RotorState.FAILED
+
+
+def test_window_is_bounded_in_time_and_points():
+    s = DashboardState(window_s=5.0, max_points=40)
+    for k in range(200):
+        s.ingest(_fdi(0.1 * k))
+    t = s.residual_series()[0]
+    assert len(t) <= 40 and t[-1] == pytest.approx(19.9) and t[-1] - t[0] <= 5.0
+    s.ingest(_fdi(19.5))  # older than the newest (a replay after reconnecting): ignored
+    assert s.residual_series()[0][-1] == pytest.approx(19.9)
+
+
+def test_trail_landing_and_replayed_events():
+    s = DashboardState(trail_step_m=0.5)
+    s.ingest(_vs(0.0, (0, 0, 0), on_ground=True))
+    for k in range(1, 21):
+        s.ingest(_vs(0.1 * k, (0.1 * k, 0.0, -2.0)))
+    trail = s.trail_ned()
+    assert 3 <= len(trail) <= 6 and np.all(np.linalg.norm(np.diff(trail, axis=0), axis=1) >= 0.5 - 1e-9)
+    alt = s.altitude_series()
+    assert alt[1][-1] == pytest.approx(2.0) and math.isnan(alt[2][-1])  # no truth on a real vehicle
+    landed = {"topic": "events", "msg": {"t_s": 3.0, "kind": "landed", "text": "landed 0.04 m from the pad"}}
+    s.ingest(landed)
+    s.ingest({"topic": "landing/status", "msg": {"t_s": 3.1, "phase": "disarm", "pad_pos_ned_m": [0.0, 0.0, 0.2],
+                                                 "horizontal_error_m": 0.04}})
+    s.ingest(landed)  # replayed after a reconnect
+    assert [n.title for n in s.pop_notices()] == ["Landed"]
+    assert len(s.events) == 1
+    assert s.pad_estimate_ned() == pytest.approx([2.0, 0.0, -1.8])
+
+
+def test_link_notices_once_per_drop_and_bad_messages_are_counted():
+    s = DashboardState()
+    s.link_lost("cannot reach the vehicle.")
+    s.link_lost("cannot reach the vehicle.")
+    s.link_restored()
+    s.link_lost("telemetry dropped.")
+    assert [n.title for n in s.pop_notices()] == ["Link lost", "Link restored", "Link lost"]
+    s.ingest({"topic": "fdi/status", "msg": {"t_s": 1.0, "residuals": [1, 2]}})
+    s.ingest({"nothing": 1})
+    s.ingest({"topic": "some/new_topic", "msg": {"t_s": 1.0}})
+    assert s.bad_messages == 2 and s.fdi is None
+
+
+def test_clock_restart_clears_the_flight():
+    s = DashboardState()
+    for k in range(20):
+        s.ingest(_vs(10.0 + k))
+        s.ingest(_fdi(10.0 + k, detected=k > 10))
+    s.ingest(_vs(0.5))
+    assert len(s.altitude_series()[0]) == 1 and s.fdi is None and s.run == 1
+
+
+def test_camera_image_outlines_markers_in_the_sent_resolution():
+    img = np.full((90, 160, 3), 128, np.uint8)
+    ok, jpg = cv2.imencode(".jpg", img)
+    frame = {"t_s": 1.0, "width": 320, "height": 180, "jpeg_b64": base64.b64encode(jpg.tobytes()).decode(),
+             "markers": [{"id": 16, "corners_px": [[100, 40], [200, 40], [200, 140], [100, 140]]}]}
+    out = camera_image(frame)
+    assert out.shape == (90, 160, 3)
+    g = out[:, :, 1].astype(int) - out[:, :, 0].astype(int)  # outline drawn in green, at half the coordinates
+    assert g[45, 50] > 60 and g[45, 75] < 20
+    with pytest.raises(ValueError):
+        camera_image(dict(frame, jpeg_b64=base64.b64encode(b"not a jpeg").decode()))
+
+
+# --------------------------------------------------------------------------- CLI
+
+def test_cli_rejects_bad_input_in_one_line():
+    from typer.testing import CliRunner
+
+    from ftground.cli.main import app
+    r = CliRunner().invoke(app, ["dashboard", "--vehicle", "localhost:1"])
+    assert r.exit_code != 0 and r.output.strip().startswith("error: ") and "\n" not in r.output.strip()
+    r = CliRunner().invoke(app, ["dashboard", "--host", "not a host"])
+    assert r.exit_code != 0 and "error: --host" in r.output
+    r = CliRunner().invoke(app, ["dashboard", "--airframe", "/nonexistent/airframe.yaml"])
+    assert r.exit_code != 0 and r.output.strip().startswith("error: ")
+
+
+def test_share_tunnel_is_refused():
+    from web.dashboard import _LocalOnlyServer
+
+    server = _LocalOnlyServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    try:
+        assert server.request_share_url() is None
+        assert server._share_tunnel is None
+    finally:
+        server.stop()
+
+
+# --------------------------------------------------------------------------- the page
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_http(url: str, proc: subprocess.Popen, timeout_s: float) -> None:
+    import httpx
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise AssertionError(f"{proc.args[0]} exited early ({proc.returncode}): {proc.stdout.read()[-2000:]}")
+        try:
+            httpx.get(url, timeout=1.0)
+            return
+        except httpx.TransportError:
+            time.sleep(0.3)
+    raise AssertionError(f"nothing answered at {url} within {timeout_s} s")
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+_RESIDUAL_CHART = """() => {
+  const charts = Object.values((window.__viserTestpoints || {}).uplots || {});
+  const c = charts.find(x => x.chart.series.some(s => s.label === 'threshold'));
+  if (!c) return null;
+  const t = c.chart.data[0];
+  return {n: t.length, last: t.length ? t[t.length - 1] : null};
+}"""
+_CANVAS = """() => {
+  const c = [...document.querySelectorAll('canvas')].sort((a, b) => b.clientWidth * b.clientHeight
+                                                            - a.clientWidth * a.clientHeight)[0];
+  if (!c) return null;
+  return {w: c.clientWidth, h: c.clientHeight, webgl: !!(window.__viserTestpoints || {}).rendererInfo};
+}"""
+
+
+# Records the title of every notification the page shows (Mantine notifications come and go: an
+# auto-closing one may be gone by the time a locator looks for it on a slow machine).
+_WATCH_NOTIFICATIONS = """() => {
+  window.__notificationTitles = window.__notificationTitles || [];
+  const seen = window.__notificationTitles;
+  const scan = () => document.querySelectorAll('.mantine-Notification-title').forEach(e => {
+    const t = e.textContent.trim();
+    if (t && !seen.includes(t)) seen.push(t);
+  });
+  scan();
+  new MutationObserver(scan).observe(document.body, {childList: true, subtree: true, characterData: true});
+}"""
+_NOTIFIED = """(titles) => titles.every(t => (window.__notificationTitles || []).includes(t))"""
+# The page's 3D view renders in software WebGL here (no GPU; SwiftShader in Chromium's GPU process),
+# which costs about a core per full-resolution frame stream on this 2-core machine and, while it is
+# behind, stalls the page's main thread for seconds: every Playwright action waits on that thread.
+# Half the device pixel ratio (viser's own `fixedDpr` page option) quarters that cost; the canvas
+# keeps its CSS size and still renders.
+_PAGE_OPTIONS = "?fixedDpr=0.5"
+#: bound on every single page action / wait (the page can be slow, never this slow)
+_PAGE_TIMEOUT_MS = 45_000
+
+
+@pytest.mark.skipif(not CHROMIUM.exists(), reason="needs Debian's chromium at /usr/bin/chromium "
+                    "(scripts/install_test_deps.sh installs it)")
+def test_browser_inject_rotor_3_from_the_page(tmp_path):
+    from playwright.sync_api import expect, sync_playwright
+
+    api_port, page_port = _free_port(), _free_port()
+    state_dir = tmp_path / "state"
+    bindir = Path(sys.executable).parent
+    env = dict(os.environ, ONBOARD_STATE_DIR=str(state_dir), PYTHONUNBUFFERED="1")
+    runner = subprocess.Popen([str(bindir / "onboard"), "run", "--sim", "--api", f"127.0.0.1:{api_port}",
+                               "--state-dir", str(state_dir)], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    dash = None
+    try:
+        vehicle = f"http://127.0.0.1:{api_port}"
+        _wait_http(f"{vehicle}/api/status", runner, 60.0)
+        # 20 Hz a topic is plenty for the charts and spares the two cores the runner, the dashboard
+        # and the browser share
+        dash = subprocess.Popen([str(bindir / "ftground"), "dashboard", "--vehicle", vehicle, "--port",
+                                 str(page_port), "--rate-hz", "20"], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        with VehicleClient(vehicle, (state_dir / "api_token").read_text().strip()) as client:
+            # take off and hold above the take-off point long enough for the page to fly along
+            client.upload_mission(MISSION_YAML, "yaml")
+            client.start_mission()
+            deadline = time.monotonic() + 30.0
+            while -client.status()["vehicle"]["pos_ned_m"][2] < 1.5:
+                assert time.monotonic() < deadline, "the vehicle did not climb above 1.5 m within 30 s"
+                time.sleep(0.5)
+        _wait_http(f"http://127.0.0.1:{page_port}/", dash, 60.0)
+
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=[
+                "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                "--disable-component-update", "--disable-sync", "--no-first-run"])
+            page = browser.new_page(viewport={"width": 1280, "height": 860})
+            page.set_default_timeout(_PAGE_TIMEOUT_MS)
+            page.goto(f"http://127.0.0.1:{page_port}/{_PAGE_OPTIONS}", wait_until="domcontentloaded")
+            inject = page.get_by_role("button", name="Inject failure")
+            inject.wait_for()
+            page.wait_for_function(_RESIDUAL_CHART.replace("return {n", "return t.length < 2 ? null : {n"))
+            before = page.evaluate(_RESIDUAL_CHART)
+            page.evaluate(_WATCH_NOTIFICATIONS)
+
+            # viser draws the dropdown as a Mantine Select: a searchable combobox <input> (labelled
+            # "Rotor") that opens a listbox of options in a portal; choose by the option's text
+            rotor = page.get_by_role("combobox", name="Rotor", exact=True)
+            expect(rotor).to_have_value("1", timeout=_PAGE_TIMEOUT_MS)
+            rotor.click()
+            page.get_by_role("listbox").get_by_role("option", name="3", exact=True).click()
+            expect(rotor).to_have_value("3", timeout=_PAGE_TIMEOUT_MS)
+            expect(page.get_by_role("combobox", name="Kind", exact=True)).to_have_value("loss", timeout=_PAGE_TIMEOUT_MS)
+            inject.click()
+            page.wait_for_function(_NOTIFIED, arg=["Fault injected: rotor 3", "Failure detected"])
+            page.wait_for_function(_RESIDUAL_CHART.replace("return {n", f"return t[t.length - 1] <= {before['last']} "
+                                                            "? null : {n"))
+
+            after = page.evaluate(_RESIDUAL_CHART)
+            assert after["last"] > before["last"] and after["n"] >= 2, (before, after)
+            canvas = page.evaluate(_CANVAS)
+            assert canvas and canvas["w"] > 300 and canvas["h"] > 300 and canvas["webgl"], canvas
+            shot = tmp_path / "dashboard.png"
+            page.screenshot(path=str(shot))
+            browser.close()
+        pixels = cv2.imread(str(shot))
+        assert pixels is not None and pixels[:, : pixels.shape[1] // 2].std() > 5.0, "the 3D view looks blank"
+        if os.environ.get("TEST_ARTIFACTS"):
+            out = Path(os.environ["TEST_ARTIFACTS"])
+            out.mkdir(parents=True, exist_ok=True)
+            shutil.copy(shot, out / "dashboard.png")
+    finally:
+        if dash is not None:
+            _stop(dash)
+        _stop(runner)

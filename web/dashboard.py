@@ -1,0 +1,499 @@
+"""The browser dashboard: viser wiring around :class:`web.state.DashboardState`.
+
+A pure subscriber of the onboard API (API.md): one thread reads the telemetry
+stream through :class:`ftground.client.VehicleClient` into the state (reconnecting
+when the link drops), one polls ``/api/status`` for the mission and the fault
+permission, and one pushes what changed to the page: notices at ``redraw_hz``, charts
+and the status text at ``chart_hz`` (decimated to ``chart_points``), the 3D scene at
+``scene_hz`` and only when the vehicle moved visibly. Every scene change makes the
+browser render the WebGL view for a while; on a machine without a GPU (software
+WebGL) rendering at the telemetry rate starves the whole page, so the scene is kept
+cheap: no shadows, few updates. The buttons
+call the client's REST methods with the operator's token. Nothing here knows
+whether the vehicle is simulated, except that it draws the truth topics when they
+come.
+
+The page is served on ``host:port`` only (127.0.0.1 by default). viser's share
+button is hidden and its share tunnel is refused even when a page asks for it.
+Display frame: east-north-up (``web.frames``).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import viser
+import viser.uplot as uplot
+
+from ftground.client import VehicleClient, VehicleError
+from onboard.flight.geometry import N_ROTORS, RotorGeometry, rotor_axes, rotor_number
+from onboard.vision.camera import CameraModel
+from onboard.vision.pad import PadLayout
+from web.frames import ned_to_zup, wxyz_of_matrix, wxyz_pad_zup, wxyz_z_to, wxyz_zup_frd
+from web.state import ROTOR_COLOURS, DashboardState, Notice, RotorState, camera_image
+
+log = logging.getLogger(__name__)
+
+#: topics the dashboard subscribes to (API.md "Telemetry stream")
+TOPICS = ("fc/vehicle_state", "truth/vehicle_state", "fc/allocation_status", "truth/motor_thrusts", "fdi/status",
+          "landing/status", "vision/pad", "camera/frame", "truth/pad", "mission/waypoints", "events", "faults")
+#: residual series colours: nominal, rotors 1..6, threshold
+_RES_COLOURS = ("#111111", "#e6194b", "#3cb44b", "#f58231", "#4363d8", "#911eb4", "#42d4f4", "#ff0000")
+_MISSION_FORMATS = {".plan": "plan", ".waypoints": "wpl", ".wpl": "wpl", ".txt": "wpl", ".yaml": "yaml",
+                    ".yml": "yaml"}
+
+
+class _LocalOnlyServer(viser.ViserServer):
+    """A viser server that never opens viser's outside share tunnel, whoever asks."""
+
+    def request_share_url(self, verbose: bool = True) -> str | None:
+        log.warning("a page asked for a public share URL; refused (the dashboard never opens an outside tunnel)")
+        return None
+
+
+class Dashboard:
+    """Serve the dashboard of the vehicle behind ``client`` on ``host:port`` until :meth:`stop`.
+
+    ``geometry`` places the rotors (FRD, m); ``camera`` gives the frustum's field of view and
+    mounting; ``pad`` the pad's layout (drawn at true size where ``truth/pad`` puts it).
+    ``rate_hz`` is the stream rate asked of the vehicle per periodic topic; ``redraw_hz`` how
+    often the page is updated at most (notices); ``chart_hz`` how often the charts and the
+    status text are, with at most ``chart_points`` points a series; ``scene_hz`` how often
+    the 3D scene is, where the vehicle is moved only by ``scene_step_m`` / ``scene_step_rad``
+    or more.
+    """
+
+    def __init__(self, client: VehicleClient, *, geometry: RotorGeometry, camera: CameraModel,
+                 pad: PadLayout | None = None, host: str = "127.0.0.1", port: int = 8080,
+                 rate_hz: float = 50.0, redraw_hz: float = 10.0, window_s: float = 30.0,
+                 gear_height_m: float = 0.2, rotor_height_m: float = 0.05, chart_hz: float = 4.0,
+                 chart_points: int = 600, scene_hz: float = 5.0, scene_step_m: float = 0.05,
+                 scene_step_rad: float = 0.035):
+        if min(redraw_hz, chart_hz, scene_hz) <= 0 or chart_points < 2:
+            raise ValueError("redraw_hz, chart_hz and scene_hz must be > 0 and chart_points >= 2")
+        self.client = client
+        self.geometry = geometry
+        self.camera = camera
+        self.pad = pad or PadLayout()
+        self.rate_hz = rate_hz
+        self.redraw_s = 1.0 / redraw_hz
+        self.chart_s = 1.0 / min(chart_hz, redraw_hz)
+        self.scene_s = 1.0 / min(scene_hz, redraw_hz)
+        self.chart_points = int(chart_points)
+        self.scene_step_m = float(scene_step_m)
+        self.scene_step_rad = float(scene_step_rad)
+        self._next_chart = self._next_scene = 0.0
+        self._pose_drawn: tuple[np.ndarray, np.ndarray] | None = None
+        self._pad_est_drawn: np.ndarray | None = None
+        self.state = DashboardState(window_s=window_s)
+        self.lock = threading.Lock()
+        self._stop = threading.Event()
+        self._status: dict | None = None
+        self._threads: list[threading.Thread] = []
+        self._gear_height_m = gear_height_m
+        self._rotor_height_m = rotor_height_m
+        self.server = _LocalOnlyServer(host=host, port=port, label="Hexarotor", verbose=False)
+        self.port = self.server.get_port()
+        self.server.gui.configure_theme(show_share_button=False, show_logo=False, control_width="large",
+                                        dark_mode=False)
+        self.server.initial_camera.position = (-6.0, -8.0, 6.0)
+        self.server.initial_camera.look_at = (0.0, 0.0, 1.0)
+        self._build_scene()
+        self._build_gui()
+
+    # ------------------------------------------------------------------ the scene
+    def _build_scene(self) -> None:
+        sc = self.server.scene
+        sc.set_up_direction("+z")
+        # shadow maps are the dearest part of a frame in software WebGL (no GPU): none
+        sc.configure_default_lights(enabled=True, cast_shadow=False)
+        sc.add_grid("/ground", width=40.0, height=40.0, cell_size=1.0, section_size=5.0, plane="xy",
+                    plane_color=(235, 240, 230), plane_opacity=0.6, shadow_opacity=0.0)
+        sc.add_label("/ground/north", "N", position=tuple(ned_to_zup([5.0, 0.0, 0.0])))
+        sc.add_label("/ground/east", "E", position=tuple(ned_to_zup([0.0, 5.0, 0.0])))
+        sc.add_frame("/ground/takeoff", axes_length=0.3, axes_radius=0.01)
+
+        board = self.pad.board_size_m
+        tex = self.pad.texture(px_per_m=640.0)
+        self._pad_truth = sc.add_image("/pad_truth", np.stack([tex] * 3, axis=-1), board, board,
+                                       format="png", position=(0.0, 0.0, 0.003), visible=False)
+        self._pad_est = sc.add_icosphere("/pad_estimate", radius=0.06, color=(250, 120, 0), visible=False)
+        self._pad_est_label = sc.add_label("/pad_estimate/label", "pad (vision)", position=(0.0, 0.0, 0.15),
+                                           visible=False)
+
+        # the vehicle, drawn in its own FRD frame
+        self._vehicle = sc.add_frame("/vehicle", show_axes=False, position=(0.0, 0.0, self._gear_height_m))
+        sc.add_box("/vehicle/body", dimensions=(0.22, 0.14, 0.06), color=(70, 70, 80))
+        sc.add_box("/vehicle/nose", dimensions=(0.08, 0.03, 0.03), color=(230, 40, 40),
+                   position=(0.15, 0.0, 0.0))
+        pos = self.geometry.positions_frd_m.copy()
+        pos[:, 2] = -self._rotor_height_m
+        arms = np.stack([np.zeros_like(pos), pos], axis=1)
+        sc.add_line_segments("/vehicle/arms", arms, (60, 60, 60), thickness=0.02)
+        prop_r = 0.45 * self.geometry.arm_length_m
+        self._rotor_nodes = []
+        self._rotor_discs = []
+        for i in range(N_ROTORS):
+            node = sc.add_frame(f"/vehicle/rotor{rotor_number(i)}", show_axes=False, position=tuple(pos[i]))
+            disc = sc.add_cylinder(f"/vehicle/rotor{rotor_number(i)}/disc", radius=prop_r, height=0.015,
+                                   color=ROTOR_COLOURS[RotorState.NORMAL], opacity=0.85)
+            sc.add_label(f"/vehicle/rotor{rotor_number(i)}/number", str(rotor_number(i)), position=(0.0, 0.0, -0.06))
+            self._rotor_nodes.append(node)
+            self._rotor_discs.append(disc)
+        self._rotor_drawn: list | None = None
+        self._set_rotors([RotorState.NORMAL] * N_ROTORS, np.zeros(N_ROTORS))
+
+        cam = self.camera
+        fov_v = 2.0 * np.arctan(cam.height / (2.0 * cam.fy))
+        sc.add_camera_frustum("/vehicle/camera", fov=float(fov_v), aspect=cam.width / cam.height, scale=0.25,
+                              thickness=0.008, color=(30, 90, 200), wxyz=wxyz_of_matrix(cam.R_b_c),
+                              position=tuple(cam.t_b_c_m))
+
+        self._trail = sc.add_line_segments("/trail", np.zeros((1, 2, 3)), (30, 100, 220), thickness=0.03,
+                                           visible=False)
+        self._trail_drawn = -1
+        self._wp_points = sc.add_point_cloud("/waypoints/points", np.zeros((1, 3)), (200, 0, 160), point_size=0.25,
+                                             point_shape="circle", visible=False)
+        self._wp_path = sc.add_line_segments("/waypoints/path", np.zeros((1, 2, 3)), (200, 0, 160), thickness=0.015,
+                                             visible=False)
+        self._wp_labels: list = []
+        self._land_marker = sc.add_cylinder("/waypoints/land", radius=0.5, height=0.01, color=(200, 0, 160),
+                                            opacity=0.3, visible=False)
+        self._wp_drawn = -1
+
+    def _set_rotors(self, states: list[RotorState], tilts_rad: np.ndarray) -> None:
+        key = (tuple(states), tuple(np.round(tilts_rad, 3)))
+        if key == self._rotor_drawn:
+            return
+        self._rotor_drawn = key
+        axes = rotor_axes(self.geometry, tilts_rad)  # thrust axes in FRD (up = -z)
+        for i in range(N_ROTORS):
+            self._rotor_discs[i].color = ROTOR_COLOURS[states[i]]
+            self._rotor_nodes[i].wxyz = wxyz_z_to(-axes[i])
+
+    # ------------------------------------------------------------------ the panel
+    def _build_gui(self) -> None:
+        gui = self.server.gui
+        self._status_md = gui.add_markdown("**Vehicle**: connecting...")
+        legend = " ".join(f"<span style='color:rgb{c}'>&#9679;</span> {s.value}" for s, c in ROTOR_COLOURS.items())
+        gui.add_html(f"<div style='font-size:0.8em'>rotors: {legend}</div>")
+
+        with gui.add_folder("Mission"):
+            self._upload = gui.add_upload_button("Upload mission file", icon=viser.Icon.UPLOAD,
+                                                 hint="A QGroundControl .plan, a MAVLink .waypoints/.txt list "
+                                                      "or a YAML mission")
+            self._upload.on_upload(self._on_upload)
+            buttons = gui.add_button_group("Command", ("Start", "Land", "Abort", "Hold"))
+            buttons.on_click(self._on_command)
+            self._command_buttons = buttons
+        with gui.add_folder("Failure injection"):
+            self._fault_rotor = gui.add_dropdown("Rotor", tuple(str(rotor_number(i)) for i in range(N_ROTORS)),
+                                                 hint="Rotor number (CONVENTIONS.md)")
+            self._fault_kind = gui.add_dropdown("Kind", ("loss", "loe"),
+                                                hint="loss: the rotor stops; loe: it keeps a fraction of its thrust")
+            self._fault_factor = gui.add_slider("Thrust left", min=0.0, max=1.0, step=0.05, initial_value=0.5,
+                                                hint="Fraction of thrust the rotor keeps (loe only)")
+            self._inject = gui.add_button("Inject failure", color="red", icon=viser.Icon.BOLT)
+            self._inject.on_click(self._on_inject)
+            self._clear = gui.add_button("Clear faults")
+            self._clear.on_click(self._on_clear)
+
+        with gui.add_folder("FDI residuals"):
+            series = [uplot.Series(label="t (s)")]
+            series.append(uplot.Series(label="nominal", stroke=_RES_COLOURS[0], width=2))
+            series += [uplot.Series(label=f"rotor {rotor_number(i)}", stroke=_RES_COLOURS[1 + i], width=1)
+                       for i in range(N_ROTORS)]
+            series.append(uplot.Series(label="threshold", stroke=_RES_COLOURS[7], width=1.5, dash=[6, 4]))
+            self._res_chart = gui.add_uplot(self._empty(9), tuple(series), title="residuals (rad/s)",
+                                            scales={"x": uplot.Scale(time=False), "y": uplot.Scale(auto=True)},
+                                            aspect=1.6)
+        with gui.add_folder("Altitude and velocity"):
+            self._alt_chart = gui.add_uplot(
+                self._empty(3), (uplot.Series(label="t (s)"), uplot.Series(label="estimate", stroke="#1f77b4", width=2),
+                                 uplot.Series(label="truth", stroke="#888888", width=1, dash=[4, 3])),
+                title="altitude (m)", scales={"x": uplot.Scale(time=False)}, aspect=2.0)
+            self._vel_chart = gui.add_uplot(
+                self._empty(4), (uplot.Series(label="t (s)"), uplot.Series(label="north", stroke="#d62728", width=1.5),
+                                 uplot.Series(label="east", stroke="#2ca02c", width=1.5),
+                                 uplot.Series(label="down", stroke="#1f77b4", width=1.5)),
+                title="velocity (m/s, NED)", scales={"x": uplot.Scale(time=False)}, aspect=2.0)
+        with gui.add_folder("Camera"):
+            self._image = gui.add_image(np.full((90, 160, 3), 40, np.uint8), label="no image yet", format="jpeg")
+            self._camera_drawn = 0
+        with gui.add_folder("Events"):
+            self._events_md = gui.add_markdown("_none yet_")
+            self._events_drawn: tuple = ()
+        self._charts_drawn = (-1, -1, -1)
+
+    @staticmethod
+    def _empty(n: int) -> tuple[np.ndarray, ...]:
+        return tuple(np.zeros(0) for _ in range(n))
+
+    # ------------------------------------------------------------------ controls (REST, with the token)
+    def _tell(self, client: viser.ClientHandle | None, title: str, body: str, color: str) -> None:
+        targets = [client] if client is not None else list(self.server.get_clients().values())
+        for c in targets:
+            c.add_notification(title, body, color=color, auto_close_seconds=6.0 if color != "red" else 12.0)
+
+    def _call(self, event: viser.GuiEvent, what: str, fn, *args) -> dict | None:
+        try:
+            answer = fn(*args)
+        except VehicleError as exc:
+            self._tell(event.client, f"{what} refused", str(exc), "red")
+            return None
+        return answer
+
+    def _on_upload(self, event: viser.GuiEvent) -> None:
+        f = self._upload.value
+        try:
+            text = f.content.decode("utf-8")
+        except UnicodeDecodeError:
+            self._tell(event.client, "Mission upload refused", f"{f.name}: not a text file (UTF-8)", "red")
+            return
+        fmt = _MISSION_FORMATS.get(Path(f.name).suffix.lower())
+        answer = self._call(event, "Mission upload", self.client.upload_mission, text, fmt)
+        if answer is not None:
+            summary = "; ".join(answer.get("summary") or []) or f"{answer.get('items')} items"
+            self._tell(event.client, f"Mission {f.name} loaded",
+                       f"{answer.get('waypoints')} waypoints, precision landing "
+                       f"{'on' if answer.get('precision_landing') else 'off'}. {summary}", "green")
+
+    def _on_command(self, event: viser.GuiEvent) -> None:
+        which = self._command_buttons.value
+        fn = {"Start": self.client.start_mission, "Land": self.client.land, "Abort": self.client.abort,
+              "Hold": self.client.hold}[which]
+        if self._call(event, which, fn) is not None:
+            self._tell(event.client, f"{which}: sent", "The vehicle accepted the command.", "blue")
+
+    def _on_inject(self, event: viser.GuiEvent) -> None:
+        rotor = int(self._fault_rotor.value)
+        kind = self._fault_kind.value
+        factor = float(self._fault_factor.value) if kind == "loe" else None
+        self._call(event, f"Fault on rotor {rotor}", self.client.inject_fault, rotor, kind, factor)
+        # success shows up as the "faults" event of the stream, like any other client's injection
+
+    def _on_clear(self, event: viser.GuiEvent) -> None:
+        if self._call(event, "Clear faults", self.client.clear_fault, None) is not None:
+            self._tell(event.client, "Faults cleared", "Every injected fault was removed.", "blue")
+
+    # ------------------------------------------------------------------ threads
+    def start(self) -> None:
+        for target, name in ((self._telemetry_loop, "telemetry"), (self._status_loop, "status"),
+                             (self._redraw_loop, "redraw")):
+            t = threading.Thread(target=target, name=f"dashboard-{name}", daemon=True)
+            t.start()
+            self._threads.append(t)
+
+    def stop(self) -> None:
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout=5.0)
+        self.server.stop()
+
+    def _telemetry_loop(self) -> None:
+        backoff = 0.5
+        while not self._stop.is_set():
+            try:
+                for frame in self.client.telemetry(list(TOPICS), rate_hz=self.rate_hz, idle_timeout_s=3.0):
+                    with self.lock:
+                        if not self.state.link_up:
+                            self.state.link_restored()
+                        self.state.ingest(frame)
+                    backoff = 0.5
+                    if self._stop.is_set():
+                        return
+                reason = f"The vehicle at {self.client.url} closed the telemetry stream."
+            except VehicleError as exc:
+                reason = f"{exc}."
+            with self.lock:
+                self.state.link_lost(reason.replace("..", "."))
+            self._stop.wait(backoff)
+            backoff = min(2 * backoff, 4.0)
+
+    def _status_loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                status = self.client.status()
+            except VehicleError:
+                status = None
+            with self.lock:
+                self._status = status
+            self._stop.wait(1.0)
+
+    def _redraw_loop(self) -> None:
+        while not self._stop.is_set():
+            t0 = time.monotonic()
+            try:
+                self.redraw()
+            except Exception:  # a drawing bug must not stop the telemetry view; log it and carry on
+                log.exception("dashboard redraw failed")
+            self._stop.wait(max(0.0, self.redraw_s - (time.monotonic() - t0)))
+
+    # ------------------------------------------------------------------ drawing
+    def redraw(self, now: float | None = None) -> None:
+        """Push what changed since the last call to the page (called at ``redraw_hz``).
+
+        Notices go out at once; charts and the status text at most every ``1 / chart_hz`` s;
+        the scene at most every ``1 / scene_hz`` s (``now``: ``time.monotonic()`` by default).
+        """
+        now = time.monotonic() if now is None else now
+        charts_due, scene_due = now >= self._next_chart, now >= self._next_scene
+        if charts_due:
+            self._next_chart = now + self.chart_s
+        if scene_due:
+            self._next_scene = now + self.scene_s
+        res = alt = vel = trail = wp = frame = status_md = None
+        with self.lock:
+            s = self.state
+            notices = s.pop_notices()
+            if charts_due:
+                charts = (s.residuals.version, s.altitude.version, s.velocity.version)
+                res = s.residual_series() if charts[0] != self._charts_drawn[0] else None
+                alt = s.altitude_series() if charts[1] != self._charts_drawn[1] else None
+                vel = s.velocity_series() if charts[2] != self._charts_drawn[2] else None
+                events = tuple(s.events)
+                status_md = self._status_text()
+                frame = s.camera_frame if s.camera_seq != self._camera_drawn else None
+                camera_seq = s.camera_seq
+            if scene_due:
+                fc = s.fc_state
+                rotors = (s.rotor_states(), s.rotor_tilts_rad())
+                trail = s.trail_ned() if s.trail_version != self._trail_drawn else None
+                trail_version = s.trail_version
+                wp = ((s.waypoints_ned_m, s.land_ne_m, s.waypoints_version) if s.waypoints_version != self._wp_drawn
+                      else None)
+                pad_truth, pad_est = s.pad_truth, s.pad_estimate_ned()
+        for n in notices:
+            self._raise(n)
+        if charts_due:
+            self._draw_charts(charts, res, alt, vel)
+            if frame is not None:
+                self._draw_camera(frame)
+            self._camera_drawn = camera_seq
+            if events != self._events_drawn:
+                self._events_md.content = "\n".join(f"- `{t:7.1f} s` **{k}**: {txt}" for t, k, txt in reversed(events))
+                self._events_drawn = events
+            self._status_md.content = status_md
+        if scene_due:
+            if fc is not None:
+                self._move_vehicle(fc)
+            self._set_rotors(*rotors)
+            if trail is not None:
+                if len(trail) >= 2:
+                    p = ned_to_zup(trail)
+                    self._trail.points = np.stack([p[:-1], p[1:]], axis=1).astype(np.float32)
+                    self._trail.colors = np.broadcast_to(np.array([30, 100, 220], np.uint8),
+                                                         (len(p) - 1, 2, 3)).copy()
+                    self._trail.visible = True
+                self._trail_drawn = trail_version
+            if wp is not None:
+                self._draw_waypoints(*wp)
+            if pad_truth is not None:
+                self._pad_truth.position = tuple(ned_to_zup(pad_truth["pos_ned_m"]) + np.array([0.0, 0.0, 0.003]))
+                self._pad_truth.wxyz = wxyz_pad_zup(pad_truth["yaw_rad"])
+                self._pad_truth.visible = True
+            if pad_est is not None:
+                p = ned_to_zup(pad_est)
+                if self._pad_est_drawn is None or np.linalg.norm(p - self._pad_est_drawn) >= self.scene_step_m:
+                    self._pad_est.position = tuple(p)
+                    self._pad_est_drawn = p
+                self._pad_est.visible = self._pad_est_label.visible = True
+
+    def _decimated(self, series: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+        """At most ``chart_points`` samples of each series, evenly strided, the newest always kept."""
+        n = len(series[0])
+        if n <= self.chart_points:
+            return series
+        idx = np.linspace(0, n - 1, self.chart_points).round().astype(int)
+        return tuple(np.ascontiguousarray(a[idx]) for a in series)
+
+    def _draw_charts(self, charts: tuple[int, int, int], res, alt, vel) -> None:
+        if res is not None:
+            self._res_chart.data = self._decimated(res)
+        if alt is not None:
+            self._alt_chart.data = self._decimated(alt)
+        if vel is not None:
+            self._vel_chart.data = self._decimated(vel)
+        self._charts_drawn = charts
+
+    def _draw_camera(self, frame: dict) -> None:
+        try:
+            self._image.image = camera_image(frame)
+            self._image.label = f"t = {float(frame['t_s']):.1f} s, {len(frame.get('markers') or [])} marker(s)"
+        except (ValueError, KeyError, TypeError) as exc:
+            log.warning("camera frame not shown: %s", exc)
+
+    def _move_vehicle(self, fc: dict) -> None:
+        """Move the vehicle only when it moved visibly: each scene update costs the page a render."""
+        pos, wxyz = ned_to_zup(fc["pos_ned_m"]), np.asarray(wxyz_zup_frd(fc["q_ned_frd"]), float)
+        if self._pose_drawn is not None:
+            pos0, wxyz0 = self._pose_drawn
+            angle = 2.0 * np.arccos(min(1.0, abs(float(np.dot(wxyz, wxyz0)))))
+            if np.linalg.norm(pos - pos0) < self.scene_step_m and angle < self.scene_step_rad:
+                return
+        self._pose_drawn = (pos, wxyz)
+        self._vehicle.position = tuple(pos)
+        self._vehicle.wxyz = tuple(wxyz)
+
+    def _draw_waypoints(self, wps: np.ndarray | None, land_ne: tuple[float, float] | None, version: int) -> None:
+        self._wp_drawn = version
+        for label in self._wp_labels:
+            label.remove()
+        self._wp_labels = []
+        if wps is None or len(wps) == 0:
+            self._wp_points.visible = self._wp_path.visible = self._land_marker.visible = False
+            return
+        p = ned_to_zup(wps)
+        self._wp_points.points = p.astype(np.float32)
+        self._wp_points.colors = np.broadcast_to(np.array([200, 0, 160], np.uint8), p.shape).copy()
+        self._wp_points.visible = True
+        path = np.vstack([np.zeros((1, 3)), p])
+        if land_ne is not None:
+            path = np.vstack([path, ned_to_zup([land_ne[0], land_ne[1], 0.0])])
+            self._land_marker.position = tuple(ned_to_zup([land_ne[0], land_ne[1], 0.0]) + np.array([0, 0, 0.005]))
+            self._land_marker.visible = True
+        self._wp_path.points = np.stack([path[:-1], path[1:]], axis=1).astype(np.float32)
+        self._wp_path.colors = np.broadcast_to(np.array([200, 0, 160], np.uint8), (len(path) - 1, 2, 3)).copy()
+        self._wp_path.visible = True
+        for i, q in enumerate(p):
+            self._wp_labels.append(self.server.scene.add_label(f"/waypoints/wp{i + 1}", f"WP{i + 1}",
+                                                               position=tuple(q + np.array([0.0, 0.0, 0.3]))))
+
+    def _raise(self, n: Notice) -> None:
+        for c in self.server.get_clients().values():
+            c.add_notification(n.title, n.body, color=n.color, auto_close_seconds=n.auto_close_s)
+
+    def _status_text(self) -> str:
+        s, st = self.state, self._status
+        lines = []
+        link = "up" if s.link_up else "**LOST**"
+        lines.append(f"**Vehicle** {self.client.url}: link {link}"
+                     + (f", t = {s.t_s:.1f} s" if s.t_s is not None else ""))
+        if st:
+            m = st.get("mission") or {}
+            lines.append(f"mode **{st.get('mode')}**, {'armed' if st.get('armed') else 'disarmed'}, "
+                         f"{'simulated' if st.get('simulated') else 'real vehicle'}; mission "
+                         + (f"**{m.get('state')}** (leg {m.get('leg')}/{m.get('legs')})" if m.get("loaded")
+                            else "none loaded"))
+            if not st.get("faults_allowed"):
+                lines.append("fault injection not allowed on this vehicle")
+        fc = s.fc_state
+        if fc:
+            pos, vel = np.asarray(fc["pos_ned_m"]), np.asarray(fc["vel_ned_m_s"])
+            lines.append(f"altitude {-pos[2]:.2f} m, N {pos[0]:+.2f} m, E {pos[1]:+.2f} m, "
+                         f"speed {np.linalg.norm(vel):.2f} m/s")
+        if s.fdi:
+            f = s.fdi
+            lines.append("FDI: " + ("**failure detected**" if f.get("detected") else "nominal")
+                         + (f", rotor {f['detected_rotor']} identified" if f.get("detected_rotor") else "")
+                         + (f", handled (rotor {f['handled_rotor']})" if f.get("handled_rotor") else ""))
+        if s.landing and s.landing.get("phase") not in (None, "idle"):
+            e = s.landing.get("horizontal_error_m")
+            lines.append(f"landing: {s.landing['phase']}" + (f", pad {e:.2f} m off" if e is not None else ""))
+        if self.client.token is None:
+            lines.append("_no API token: view only_")
+        return "  \n".join(lines)
