@@ -179,6 +179,20 @@ def test_clock_restart_clears_the_flight():
     assert len(s.altitude_series()[0]) == 1 and s.fdi is None and s.run == 1
 
 
+def test_old_latched_messages_after_a_reconnect_keep_the_flight():
+    s = DashboardState()
+    for k in range(20):
+        s.ingest(_vs(40.0 + 0.1 * k))
+        s.ingest(_fdi(40.0 + 0.1 * k))
+    s.ingest({"topic": "faults", "msg": {"t_s": 40.5, "rotor": 3, "kind": "loss", "factor": 0.0, "cleared": False}})
+    # a new stream starts with the latest message of every topic: the mission uploaded at t = 6.7 s
+    s.ingest({"topic": "mission/waypoints", "msg": {"t_s": 6.7, "waypoints_ned_m": [[0.0, 0.0, -3.0]],
+                                                    "land_ne_m": [0.0, 0.0]}})
+    s.ingest({"topic": "events", "msg": {"t_s": 7.0, "kind": "mode", "text": "position"}})
+    assert s.run == 0 and len(s.residual_series()[0]) == 20 and s.rotor_states()[2] == RotorState.INJECTED
+    assert s.waypoints_ned_m is not None and s.t_s == pytest.approx(41.9)
+
+
 def test_camera_image_outlines_markers_in_the_sent_resolution():
     img = np.full((90, 160, 3), 128, np.uint8)
     ok, jpg = cv2.imencode(".jpg", img)
@@ -225,12 +239,24 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _spawn(args: list[str], env: dict, log: Path) -> subprocess.Popen:
+    """Start a command with its output in ``log`` (a pipe nobody reads would block it once full)."""
+    with open(log, "w") as out:
+        proc = subprocess.Popen(args, env=env, stdout=out, stderr=subprocess.STDOUT, text=True)
+    proc.log = log
+    return proc
+
+
+def _log_tail(proc: subprocess.Popen) -> str:
+    return Path(proc.log).read_text(errors="replace")[-2000:]
+
+
 def _wait_http(url: str, proc: subprocess.Popen, timeout_s: float) -> None:
     import httpx
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if proc.poll() is not None:
-            raise AssertionError(f"{proc.args[0]} exited early ({proc.returncode}): {proc.stdout.read()[-2000:]}")
+            raise AssertionError(f"{proc.args[0]} exited early ({proc.returncode}): {_log_tail(proc)}")
         try:
             httpx.get(url, timeout=1.0)
             return
@@ -292,21 +318,26 @@ _PAGE_TIMEOUT_MS = 45_000
 def test_browser_inject_rotor_3_from_the_page(tmp_path):
     from playwright.sync_api import expect, sync_playwright
 
+    t0 = time.monotonic()
+
+    def phase(what: str) -> None:  # shown with the output of a failure: where the time went
+        print(f"{time.monotonic() - t0:6.1f} s  {what}", flush=True)
+
     api_port, page_port = _free_port(), _free_port()
     state_dir = tmp_path / "state"
     bindir = Path(sys.executable).parent
     env = dict(os.environ, ONBOARD_STATE_DIR=str(state_dir), PYTHONUNBUFFERED="1")
-    runner = subprocess.Popen([str(bindir / "onboard"), "run", "--sim", "--api", f"127.0.0.1:{api_port}",
-                               "--state-dir", str(state_dir)], env=env, stdout=subprocess.PIPE,
-                              stderr=subprocess.STDOUT, text=True)
+    runner = _spawn([str(bindir / "onboard"), "run", "--sim", "--api", f"127.0.0.1:{api_port}",
+                     "--state-dir", str(state_dir)], env, tmp_path / "runner.log")
     dash = None
     try:
         vehicle = f"http://127.0.0.1:{api_port}"
         _wait_http(f"{vehicle}/api/status", runner, 60.0)
+        phase("runner up")
         # 20 Hz a topic is plenty for the charts and spares the two cores the runner, the dashboard
         # and the browser share
-        dash = subprocess.Popen([str(bindir / "ftground"), "dashboard", "--vehicle", vehicle, "--port",
-                                 str(page_port), "--rate-hz", "20"], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        dash = _spawn([str(bindir / "ftground"), "dashboard", "--vehicle", vehicle, "--port", str(page_port),
+                       "--rate-hz", "20"], env, tmp_path / "dashboard.log")
         with VehicleClient(vehicle, (state_dir / "api_token").read_text().strip()) as client:
             # take off and hold above the take-off point long enough for the page to fly along
             client.upload_mission(MISSION_YAML, "yaml")
@@ -315,7 +346,9 @@ def test_browser_inject_rotor_3_from_the_page(tmp_path):
             while -client.status()["vehicle"]["pos_ned_m"][2] < 1.5:
                 assert time.monotonic() < deadline, "the vehicle did not climb above 1.5 m within 30 s"
                 time.sleep(0.5)
+        phase("vehicle above 1.5 m")
         _wait_http(f"http://127.0.0.1:{page_port}/", dash, 60.0)
+        phase("dashboard up")
 
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=str(CHROMIUM), args=[
@@ -326,20 +359,27 @@ def test_browser_inject_rotor_3_from_the_page(tmp_path):
             page.goto(f"http://127.0.0.1:{page_port}/{_PAGE_OPTIONS}", wait_until="domcontentloaded")
             inject = page.get_by_role("button", name="Inject failure")
             inject.wait_for()
+            phase("page shows its controls")
             page.wait_for_function(_RESIDUAL_CHART.replace("return {n", "return t.length < 2 ? null : {n"))
             before = page.evaluate(_RESIDUAL_CHART)
             page.evaluate(_WATCH_NOTIFICATIONS)
+            phase(f"residual chart drawn: {before}")
 
             # viser draws the dropdown as a Mantine Select: a searchable combobox <input> (labelled
             # "Rotor") that opens a listbox of options in a portal; choose by the option's text
             rotor = page.get_by_role("combobox", name="Rotor", exact=True)
             expect(rotor).to_have_value("1", timeout=_PAGE_TIMEOUT_MS)
             rotor.click()
+            phase("rotor dropdown clicked")
             page.get_by_role("listbox").get_by_role("option", name="3", exact=True).click()
             expect(rotor).to_have_value("3", timeout=_PAGE_TIMEOUT_MS)
-            expect(page.get_by_role("combobox", name="Kind", exact=True)).to_have_value("loss", timeout=_PAGE_TIMEOUT_MS)
+            phase("rotor 3 chosen")
+            kind = page.get_by_role("combobox", name="Kind", exact=True)
+            expect(kind).to_have_value("loss", timeout=_PAGE_TIMEOUT_MS)
             inject.click()
+            phase("inject clicked")
             page.wait_for_function(_NOTIFIED, arg=["Fault injected: rotor 3", "Failure detected"])
+            phase("notified: " + ", ".join(page.evaluate("window.__notificationTitles")))
             page.wait_for_function(_RESIDUAL_CHART.replace("return {n", f"return t[t.length - 1] <= {before['last']} "
                                                             "? null : {n"))
 
@@ -349,6 +389,7 @@ def test_browser_inject_rotor_3_from_the_page(tmp_path):
             assert canvas and canvas["w"] > 300 and canvas["h"] > 300 and canvas["webgl"], canvas
             shot = tmp_path / "dashboard.png"
             page.screenshot(path=str(shot))
+            phase(f"screenshot {shot}")
             browser.close()
         pixels = cv2.imread(str(shot))
         assert pixels is not None and pixels[:, : pixels.shape[1] // 2].std() > 5.0, "the 3D view looks blank"

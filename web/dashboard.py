@@ -111,6 +111,8 @@ class Dashboard:
         sc.set_up_direction("+z")
         # shadow maps are the dearest part of a frame in software WebGL (no GPU): none
         sc.configure_default_lights(enabled=True, cast_shadow=False)
+        # nor an HDRI environment: prefiltering it (PMREM) blocks the page for tens of seconds there
+        sc.configure_environment_map(None)
         sc.add_grid("/ground", width=40.0, height=40.0, cell_size=1.0, section_size=5.0, plane="xy",
                     plane_color=(235, 240, 230), plane_opacity=0.6, shadow_opacity=0.0)
         sc.add_label("/ground/north", "N", position=tuple(ned_to_zup([5.0, 0.0, 0.0])))
@@ -351,21 +353,22 @@ class Dashboard:
             s = self.state
             notices = s.pop_notices()
             if charts_due:
-                charts = (s.residuals.version, s.altitude.version, s.velocity.version)
+                # versions restart with a new flight (s.run): key them by it
+                charts = ((s.run, s.residuals.version), (s.run, s.altitude.version), (s.run, s.velocity.version))
                 res = s.residual_series() if charts[0] != self._charts_drawn[0] else None
                 alt = s.altitude_series() if charts[1] != self._charts_drawn[1] else None
                 vel = s.velocity_series() if charts[2] != self._charts_drawn[2] else None
                 events = tuple(s.events)
                 status_md = self._status_text()
-                frame = s.camera_frame if s.camera_seq != self._camera_drawn else None
-                camera_seq = s.camera_seq
+                camera_seq = (s.run, s.camera_seq)
+                frame = s.camera_frame if camera_seq != self._camera_drawn else None
             if scene_due:
                 fc = s.fc_state
                 rotors = (s.rotor_states(), s.rotor_tilts_rad())
-                trail = s.trail_ned() if s.trail_version != self._trail_drawn else None
-                trail_version = s.trail_version
-                wp = ((s.waypoints_ned_m, s.land_ne_m, s.waypoints_version) if s.waypoints_version != self._wp_drawn
-                      else None)
+                trail_version = (s.run, s.trail_version)
+                trail = s.trail_ned() if trail_version != self._trail_drawn else None
+                wp_version = (s.run, s.waypoints_version)
+                wp = (s.waypoints_ned_m, s.land_ne_m, wp_version) if wp_version != self._wp_drawn else None
                 pad_truth, pad_est = s.pad_truth, s.pad_estimate_ned()
         for n in notices:
             self._raise(n)
@@ -411,7 +414,7 @@ class Dashboard:
         idx = np.linspace(0, n - 1, self.chart_points).round().astype(int)
         return tuple(np.ascontiguousarray(a[idx]) for a in series)
 
-    def _draw_charts(self, charts: tuple[int, int, int], res, alt, vel) -> None:
+    def _draw_charts(self, charts: tuple, res, alt, vel) -> None:
         if res is not None:
             self._res_chart.data = self._decimated(res)
         if alt is not None:
@@ -439,7 +442,8 @@ class Dashboard:
         self._vehicle.position = tuple(pos)
         self._vehicle.wxyz = tuple(wxyz)
 
-    def _draw_waypoints(self, wps: np.ndarray | None, land_ne: tuple[float, float] | None, version: int) -> None:
+    def _draw_waypoints(self, wps: np.ndarray | None, land_ne: tuple[float, float] | None,
+                        version: tuple[int, int]) -> None:
         self._wp_drawn = version
         for label in self._wp_labels:
             label.remove()

@@ -162,7 +162,8 @@ class DashboardState:
             topic, msg = frame["topic"], frame["msg"]
             handler = self._HANDLERS.get(topic)
             if handler is not None:
-                self._clock(msg)
+                if topic in self._CLOCK_TOPICS:
+                    self._clock(msg)
                 handler(self, msg)
         except (KeyError, TypeError, ValueError, IndexError, AttributeError):
             self.bad_messages += 1
@@ -222,7 +223,7 @@ class DashboardState:
         ep = (self.run, self._fdi_episode)
         if msg.get("detected") and not was:
             self._notify(("detected",) + ep, "Failure detected",
-                         f"Nominal residual {r[0]:.3f} rad/s over threshold {thr[0]:.3f} rad/s at t = {t:.1f} s.",
+                         f"Nominal residual {r[0]:.3f} rad/s (threshold {thr[0]:.3f} rad/s) at t = {t:.1f} s.",
                          "orange")
         rotor = msg.get("detected_rotor")
         if rotor is not None:
@@ -301,6 +302,13 @@ class DashboardState:
         self.faults[int(rotor)] = msg
         what = "total loss" if msg.get("kind") == "loss" else f"loss of effectiveness, {msg.get('factor', 0):g} left"
         self._notify(key, f"Fault injected: rotor {rotor}", f"{what} (t = {float(msg['t_s']):.1f} s).", "gray", 6.0)
+
+    #: the topics sent at the runner's rate, so always fresh: only they move the vehicle clock. The
+    #: others may be legitimately old: a new stream starts with the latest message of every topic
+    #: (API.md), e.g. the mission uploaded a minute ago, the last pad detection, a replayed event;
+    #: taken for a clock jump, that would clear the flight on every reconnect.
+    _CLOCK_TOPICS = frozenset({"fc/vehicle_state", "truth/vehicle_state", "fc/allocation_status",
+                               "truth/motor_thrusts", "fdi/status"})
 
     _HANDLERS = {
         "fc/vehicle_state": _on_fc_state,
