@@ -79,14 +79,17 @@ def run(
                                              "~/.local/state/onboard)."),
     log: Optional[Path] = typer.Option(None, "--log", help="Flight log to write (MCAP; default "
                                        "STATE_DIR/logs/flight-DATE-TIME.mcap)."),
-    camera: str = typer.Option("sim", "--camera", help="Camera source: sim (with --sim), a device number or "
-                               "/dev/videoN (V4L2), or a video file."),
+    camera: str = typer.Option("sim", "--camera", help="Camera source: sim (with --sim), none (no vision: a "
+                               "precision landing becomes a plain landing), a device number or /dev/videoN (V4L2), "
+                               "or a video file."),
     camera_file: Optional[Path] = typer.Option(None, "--camera-file", help="Camera calibration file (OpenCV "
                                                "FileStorage or ROS camera_info YAML; default: the SR305's)."),
     camera_fps: float = typer.Option(60.0, "--camera-fps", help="Frames per second of the simulated camera "
                                      "(the SR305 gives 60)."),
-    link: str = typer.Option("sim", "--link", help="Flight link: sim (with --sim). The MAVSDK and UART links are "
-                             "not wired into the runner yet."),
+    link: str = typer.Option("sim", "--link", help="Flight link: sim (with --sim), or mavlink://MAVSDK-URL (e.g. "
+                             "mavlink://udpin:127.0.0.1:14540 for `onboard sitl` or PX4 SITL, "
+                             "mavlink://serial:/dev/ttyTHS2:921600): MAVSDK, the flight computer runs its own FDI "
+                             "(the runner's bank is off). The UART link is not wired yet."),
     pad_ne_m: Optional[str] = typer.Option(None, "--pad-ne-m", help="Simulation: where the pad lies, NORTH,EAST "
                                            "in m from the take-off point (default: at each uploaded mission's "
                                            "landing point, else 0,0)."),
@@ -121,9 +124,19 @@ def run(
 
     if not sim and (link == "sim" or camera == "sim"):
         _fail("--link sim and --camera sim need --sim; a real vehicle needs --link and --camera")
-    if link != "sim":
-        _fail(f"--link {link!r}: only the simulated link is wired into the runner in this release (the MAVSDK "
-              "and UART flight links are not yet)")
+    mavsdk_url = None
+    if link.startswith("mavlink://"):
+        from onboard.links.mavsdk_link import mavsdk_url as to_mavsdk_url
+
+        if sim:
+            _fail("--sim flies the simulated link: leave out --link mavlink://..., or fly `onboard sitl` without --sim")
+        try:
+            mavsdk_url = to_mavsdk_url(link)
+        except ValueError as exc:
+            _fail(str(exc))
+    elif link != "sim":
+        _fail(f"--link {link!r}: sim or mavlink://MAVSDK-URL (the UART flight link is not wired into the runner "
+              "in this release)")
     if not (camera_fps > 0 and camera_fps <= 240):
         _fail(f"--camera-fps must be in (0, 240], got {camera_fps}")
     if duration_s is not None and not duration_s > 0:
@@ -149,14 +162,18 @@ def run(
     from onboard.runner import Bus
 
     bus = Bus()
-    try:
-        world, runner = build_sim_runner(
-            bus, seed=seed, camera=cam, camera_source=camera, camera_fps=camera_fps, pad=pad,
-            pad_ne_m=pad_ne, wind_m_s=wind_m_s,
-            allow_faults=allow_faults, fdi_enabled=not no_fdi,
-            params={"airframe": airframe, "controller": controller, "fdi": fdi, "landing": landing})
-    except CameraSourceError as exc:
-        _fail(str(exc))
+    if mavsdk_url is not None:
+        world, runner = _mavsdk_runner(mavsdk_url, bus, cam, camera, pad, allow_faults, airframe, controller, fdi,
+                                       landing)
+    else:
+        try:
+            world, runner = build_sim_runner(
+                bus, seed=seed, camera=cam, camera_source=camera, camera_fps=camera_fps, pad=pad,
+                pad_ne_m=pad_ne, wind_m_s=wind_m_s,
+                allow_faults=allow_faults, fdi_enabled=not no_fdi,
+                params={"airframe": airframe, "controller": controller, "fdi": fdi, "landing": landing})
+        except CameraSourceError as exc:
+            _fail(str(exc))
     try:
         sdir.mkdir(parents=True, exist_ok=True)
         log_path = log or sdir / "logs" / time.strftime("flight-%Y%m%d-%H%M%S.mcap")
@@ -180,7 +197,8 @@ def run(
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     server = None
-    world.start()
+    if world is not None:
+        world.start()
     runner.start()
     try:
         if not no_api:
@@ -215,7 +233,10 @@ def run(
         typer.echo(f"error: {exc}", err=True)
     finally:
         runner.stop()
-        world.stop()
+        if world is not None:
+            world.stop()
+        else:
+            runner.link.close()
         if server is not None:
             server.stop()
         with log_lock:
@@ -230,6 +251,28 @@ def run(
                       else "") + f"; log {log_path}")
     if runner.error is not None:
         raise typer.Exit(1)
+
+
+def _mavsdk_runner(url, bus, cam, camera, pad, allow_faults, airframe, controller, fdi, landing):
+    """(None, a Runner over a connected MavsdkLink): no world; the runner's FDI bank is off (the FC runs its own)."""
+    from onboard.links.mavsdk_link import MavsdkLink
+    from onboard.rt import Runner
+    from onboard.sources.opencv import CameraSourceError, OpenCvSource
+
+    typer.echo(f"link: MAVSDK {url}: waiting for the autopilot")
+    sys.stdout.flush()
+    try:
+        link = MavsdkLink(url).connect()
+    except Exception as exc:
+        _fail(f"--link mavlink://{url}: {exc}")
+    try:  # no frame transport from the vehicle in this release: none or a camera on this computer
+        source = None if camera == "none" else OpenCvSource(camera, clock=link.now)
+    except CameraSourceError as exc:
+        link.close()
+        _fail(str(exc))
+    runner = Runner(link, cam, source, bus, airframe=airframe, controller=controller, fdi=fdi, landing=landing,
+                    pad=pad, allow_faults=allow_faults, fdi_enabled=False)
+    return None, runner
 
 
 def _early_error(message: str) -> int:

@@ -232,7 +232,13 @@ class Runner:
         if name == "land":
             if not st.armed or st.on_ground:
                 raise CommandError("the vehicle is on the ground", 409)
-            self._start_landing(st.t_s)
+            if self.source is None:  # no camera: a plain landing where the vehicle is
+                self.loop.active = False
+                self.link.land()
+                self.mission_state = "landing"
+                self._event("mode", "land (no camera: plain landing)")
+            else:
+                self._start_landing(st.t_s)
             return {"ok": True}
         if name in ("abort", "hold"):
             if not st.armed or st.on_ground:
@@ -315,7 +321,7 @@ class Runner:
             self.mission_state = "waypoint"
             if nxt.kind != "hold":
                 self.link.goto(nxt.target, speed_m_s=nxt.speed_m_s)
-        elif self._precision:
+        elif self._precision and self.source is not None:
             self._start_landing(t)
         else:
             self.link.land(self._land_ne)
@@ -417,6 +423,11 @@ class Runner:
         if self.bank is not None:
             for s in self.link.fdi_samples():
                 self._fdi(s)
+        for kind, text in getattr(self.link, "take_events", list)():  # the flight computer's own reports
+            self._event(kind, text)
+        fc_fdi = self.link.fc_fdi_status() if self.bank is None and hasattr(self.link, "fc_fdi_status") else None
+        if fc_fdi is not None:
+            self.bus.publish("fdi/status", fc_fdi)
         st = self.link.vehicle_state()
         if st.t_s <= self.t_s and self.t_s > 0.0:
             return  # no new telemetry since the last tick (the flight computer's clock has not moved)
@@ -424,10 +435,15 @@ class Runner:
         self._mission_step(st)
         self.loop.predict(st.t_s, np.array(st.vel_ned_m_s), np.array(st.q_ned_frd))
         d = self.bank.decision if self.bank is not None else None
+        if d is not None:
+            detected, handled = d.detected_t_s is not None, d.handled_rotor is not None
+        else:  # the flight computer's FDI, where the link reports it
+            detected = fc_fdi is not None and fc_fdi.detected
+            handled = fc_fdi is not None and fc_fdi.handled_rotor is not None
         was_active = self.loop.active and not self.loop.done
         obs_wall = self._last_obs_wall
         self.loop.control(st.t_s, np.array(st.vel_ned_m_s), float(np.linalg.norm(st.omega_frd_rad_s)),
-                          d is not None and d.detected_t_s is not None, d is not None and d.handled_rotor is not None)
+                          detected, handled)
         if was_active and obs_wall is not None and self.loop.last_obs_t is not None:
             self.latency_s.append(time.monotonic() - obs_wall)
             self._last_obs_wall = None
@@ -457,7 +473,9 @@ class Runner:
     def _publish_vehicle(self, st) -> None:
         bus = self.bus
         bus.publish("fc/vehicle_state", st)
-        bus.publish("fc/motor_commands", self.link.motor_commands())
+        mc = self.link.motor_commands()
+        if mc is not None:  # None: the link does not carry them (MAVLink)
+            bus.publish("fc/motor_commands", mc)
         v = getattr(self.link, "vehicle", None)
         if self.world is not None and v is not None:
             with self.world.lock:
@@ -537,6 +555,10 @@ class Runner:
                           "handled_rotor": d.handled_rotor}
             if self.injected and d.detected_t_s is not None:
                 out["fdi"]["detection_latency_s"] = d.detected_t_s - self.injected[0].t_s
+        elif hasattr(self.link, "fc_fdi_status"):  # the flight computer's own FDI (MAVLink)
+            f = self.link.fc_fdi_status()
+            if f is not None:
+                out["fdi"] = {"source": "flight computer", "detected": f.detected, "handled_rotor": f.handled_rotor}
         if self.world is not None:
             td = self.world.vehicle.touchdown()
             if td is not None:

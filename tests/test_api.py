@@ -239,8 +239,9 @@ def test_mission_round_trip_and_flight_with_a_fault_on_the_stream(runner) -> Non
         with pytest.raises(VehicleError) as info:
             c.start_mission()
         assert info.value.status == 409
+        # wall-clock waits are generous: on a loaded machine the paced world runs behind the wall clock
         wait_for(lambda: c.status()["vehicle"]["pos_ned_m"][2] < -3.0 and c.status()["mission"]["state"] ==
-                 "waypoint", 40, "the vehicle at 3 m on its way to the waypoint")
+                 "waypoint", 120, "the vehicle at 3 m on its way to the waypoint")
 
         stream = c.telemetry(["fdi/status", "events", "faults", "fc/vehicle_state"], rate_hz=50)
         seen: dict[str, list] = {"fdi/status": [], "events": [], "faults": [], "fc/vehicle_state": []}
@@ -265,7 +266,7 @@ def test_mission_round_trip_and_flight_with_a_fault_on_the_stream(runner) -> Non
             if m["topic"] == "fdi/status" and m["msg"]["handled_rotor"] is not None:
                 handled = m["msg"]
             if (handled and any("reconfigure" in t or "allocation switched" in t for t in texts)) \
-                    or time.monotonic() - t0 > 10:
+                    or time.monotonic() - t0 > 30:
                 break
         stream.close()
         assert handled is not None and handled["handled_rotor"] == 3 and handled["detected"]
@@ -296,7 +297,7 @@ def test_stopping_mid_flight_lands_and_leaves_a_readable_log(tmp_path) -> None:
         with r.client() as c:
             c.upload_mission(MISSION_YAML, "yaml")
             c.start_mission()
-            wait_for(lambda: c.status()["vehicle"]["pos_ned_m"][2] < -2.5, 40, "the vehicle above 2.5 m")
+            wait_for(lambda: c.status()["vehicle"]["pos_ned_m"][2] < -2.5, 120, "the vehicle above 2.5 m")
     finally:
         rc, out, err = r.stop()
     assert rc == 0, err

@@ -33,7 +33,8 @@ DO_SET_MISSION_CURRENT, DO_CHANGE_SPEED, DO_REPOSITION, DO_SET_HOME, SET_MESSAGE
 GET_MESSAGE_INTERVAL, REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES and INJECT_FAILURE
 (unit SYSTEM_MOTOR 101; type OFF 1 = total loss of motor ``instance`` 1..6, OK 0 = recovery,
 instance 0 = all motors for OK only; refused with DENIED while ``SYS_FAILURE_EN`` is 0 and
-UNSUPPORTED for other units or types). Others: UNSUPPORTED.
+UNSUPPORTED for other units or types) and MAV_CMD_RECONFIGURE (31010, MAV_CMD_USER_1: p1 failed
+rotor, p2 tilted rotor, 0 = none, p3 tilt in rad; switches the allocation, idempotent). Others: UNSUPPORTED.
 
 Missions: the MAVLink mission protocol (upload MISSION_COUNT -> MISSION_REQUEST_INT ->
 MISSION_ITEM_INT (or MISSION_ITEM) -> MISSION_ACK, download from MISSION_REQUEST_LIST,
@@ -86,7 +87,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402  (MAVLink 2, the common dialect)
 
 from onboard.fdi.bank import FdiBank  # noqa: E402
-from onboard.flight.geometry import N_ROTORS  # noqa: E402
+from onboard.flight.geometry import N_ROTORS, FailureState  # noqa: E402
 from onboard.flight.rotations import quat_to_dcm, quat_to_euler  # noqa: E402
 from onboard.landing.mission import Home, global_to_local, local_to_global  # noqa: E402
 from onboard.msgs import FaultKind, FlightMode  # noqa: E402
@@ -98,6 +99,8 @@ DEFAULT_HOME = Home(47.397742, 8.545594, 488.0)
 PEER_TIMEOUT_S = 10.0
 LOOP_RATE_HZ = 50.0
 FORCE_DISARM = 21196  # COMPONENT_ARM_DISARM p2: disarm in the air
+#: MAV_CMD_USER_1 from a companion computer (onboard.links.mavsdk_link): switch the allocation
+MAV_CMD_RECONFIGURE = 31010
 
 MAIN_MODES = {"MANUAL": 1, "ALTCTL": 2, "POSCTL": 3, "AUTO": 4, "ACRO": 5, "OFFBOARD": 6, "STABILIZED": 7}
 AUTO_SUB_MODES = {"READY": 1, "TAKEOFF": 2, "LOITER": 3, "MISSION": 4, "RTL": 5, "LAND": 6}
@@ -740,6 +743,23 @@ class MavlinkSitl:
             text = "Failure cleared: all motors" if not instance else f"Failure cleared: motor {instance}"
         return mavlink.MAV_RESULT_ACCEPTED, lambda: self.statustext(mavlink.MAV_SEVERITY_WARNING, text)
 
+    def _cmd_reconfigure(self, peer, msg, p, frame):
+        """MAV_CMD_RECONFIGURE (31010): p1 failed rotor, p2 tilted rotor (0: none), p3 tilt (rad). Idempotent."""
+        failed, tilted = (int(v) if math.isfinite(v) else 0 for v in p[:2])
+        tilt = float(p[2]) if math.isfinite(p[2]) else 0.0
+        if not (0 <= failed <= N_ROTORS and 0 <= tilted <= N_ROTORS):
+            return mavlink.MAV_RESULT_DENIED, None
+        state = FailureState(failed or None, tilted or None, tilt if tilted else 0.0)
+        with self.world.lock:
+            current = self.vehicle.failure_state
+        if (current.failed_rotor, current.tilted_rotor) == (state.failed_rotor, state.tilted_rotor) \
+                and abs(current.tilt_rad - state.tilt_rad) < 1e-6:
+            return mavlink.MAV_RESULT_ACCEPTED, None  # already in force (e.g. by the SITL's own FDI)
+        self.link.reconfigure(state)
+        text = (f"allocation switched to rotor {failed} failed (commanded)" if failed
+                else "allocation switched to nominal (commanded)")
+        return mavlink.MAV_RESULT_ACCEPTED, lambda: self.statustext(mavlink.MAV_SEVERITY_WARNING, text)
+
     # ------------------------------------------------------------------ offboard setpoints
     def _on_set_position_target_local_ned(self, peer, msg) -> None:
         mask = msg.type_mask
@@ -1270,6 +1290,7 @@ _COMMANDS = {
     mavlink.MAV_CMD_REQUEST_MESSAGE: MavlinkSitl._cmd_request_message,
     mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: MavlinkSitl._cmd_capabilities,
     mavlink.MAV_CMD_INJECT_FAILURE: MavlinkSitl._cmd_inject_failure,
+    MAV_CMD_RECONFIGURE: MavlinkSitl._cmd_reconfigure,
 }
 
 

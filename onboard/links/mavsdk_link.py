@@ -1,0 +1,562 @@
+"""A :class:`~onboard.links.FlightLink` over MAVLink, through MAVSDK 4.x (the native binding, ``mavsdk``).
+
+:class:`MavsdkLink` connects by a MAVSDK connection URL (``udpin://127.0.0.1:14540`` for PX4 SITL or
+``onboard sitl``, ``serial:///dev/ttyTHS2:921600`` for a flight computer on a UART, ``tcpout://...``)
+and runs MAVSDK on its own asyncio event loop in a daemon thread; the runner's threads call the link's
+plain methods, which hand coroutines to that loop.
+
+Telemetry
+---------
+Subscriptions keep the newest position/velocity NED (LOCAL_POSITION_NED), attitude quaternion and body
+rates (ATTITUDE_QUATERNION / ATTITUDE), IMU (HIGHRES_IMU), armed state and flight mode (HEARTBEAT) and
+landed state (EXTENDED_SYS_STATE). :meth:`MavsdkLink.vehicle_state` returns them as a
+:class:`~onboard.msgs.VehicleState` stamped with the link's own clock (:meth:`MavsdkLink.now`:
+seconds since the link was made, at the arrival of the newest position sample), so ``t_s`` grows with
+every new sample; :meth:`MavsdkLink.wait_telemetry` returns when a new position sample arrives.
+
+PX4 modes map onto :class:`~onboard.msgs.FlightMode` as: disarmed -> DISARMED; TAKEOFF -> TAKEOFF;
+LAND (and a LANDING landed state) -> LAND; OFFBOARD -> VELOCITY while the link streams velocity
+setpoints, POSITION while it streams a position; HOLD, MISSION, RETURN_TO_LAUNCH, POSCTL, ALTCTL,
+READY and any other armed mode -> POSITION. Right after a command the mode the command asked for is
+reported until the flight computer's HEARTBEAT shows it (at most :data:`MODE_GRACE_S`), so that the
+runner never sees the stale mode of the previous HEARTBEAT (e.g. HOLD right after a take-off command,
+which it would take for "take-off finished").
+
+Commands
+--------
+- ``takeoff(alt)``: ``MIS_TAKEOFF_ALT`` (action.set_takeoff_altitude), arm, take-off. Blocks until acked.
+- ``set_velocity(v, yaw_rate)``: offboard velocity (NED). ``goto(pos, speed)``: offboard *position*
+  setpoint in the same local NED frame as the telemetry (chosen over action.goto_location: no home or
+  geodetic conversion, the frame is the one the runner plans in, and one setpoint stream serves both).
+  With a speed, the position setpoint is a carrot moving toward the target at that speed; without, it
+  is the target (the flight computer's own speed limits apply). Both are non-blocking: they replace the
+  latest setpoint, which the loop thread streams at :data:`SETPOINT_RATE_HZ` (PX4 needs >= 2 Hz and leaves
+  offboard when the stream is ~0.5 s old); offboard is started on the first setpoint (after one is sent,
+  as MAVSDK requires). The yaw is held at the heading of the first setpoint and turned by ``yaw_rate``.
+- ``hold()``: offboard stop (PX4: Hold) when offboard, else action.hold. ``land(target_ne_m)``:
+  action.land, where the vehicle is (the target is not used: fly there first). ``disarm(after_landing)``:
+  action.disarm (nothing when already disarmed after a landing). These block until acked and raise
+  :class:`MavsdkCommandError` (a ValueError) when the flight computer refuses.
+- ``inject_fault(rotor, LOSS)``: MAVSDK failure plugin, SYSTEM_MOTOR / OFF / motor number (PX4 needs
+  ``SYS_FAILURE_EN`` 1); a loss of effectiveness cannot be injected over MAVLink (ValueError).
+  ``clear_fault(rotor)``: failure type OK (motor 0: all).
+- ``reconfigure(state)``: COMMAND_LONG :data:`MAV_CMD_RECONFIGURE` (31010, MAV_CMD_USER_1) with p1 the
+  failed rotor, p2 the tilted rotor (0: none for both), p3 the tilt angle in radians; sent with the
+  MAVLink-direct plugin's ``send_command``. ``onboard sitl`` accepts it (idempotent: a state already in
+  force is acked and changes nothing); PX4 and ArduPilot do not know it (UNSUPPORTED, logged).
+- ``send_landing_target(...)``: LANDING_TARGET (#149) through the MAVLink-direct plugin, so that a
+  PX4/ArduPilot flight computer can run its own precision landing on our vision.
+
+FDI in this mode
+----------------
+The link cannot feed the onboard FDI bank: a flight computer does not stream the commanded rotor
+thrusts and servo angles at the FDI rate, so :meth:`MavsdkLink.fdi_samples` returns ``[]``. The
+flight computer runs its own FDI (``onboard sitl`` runs the same observer bank and reconfigures
+itself), so the runner with a MAVSDK link runs with its bank disabled and takes the vehicle's
+reports: :meth:`MavsdkLink.fc_fdi_status` builds an :class:`~onboard.msgs.FdiStatus` from the
+STATUSTEXT reports ("failure detected", "rotor N identified as failed", "allocation switched to
+rotor N failed", "detection withdrawn") and the NAMED_VALUE_FLOAT residuals ``FDI_R0`` .. ``FDI_R6``
+and ``FDI_THR``; :meth:`MavsdkLink.take_events` hands over every STATUSTEXT as an event.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import math
+import re
+import threading
+import time
+from typing import Any
+
+import numpy as np
+
+from onboard.flight.geometry import FailureState, N_ROTORS, rotor_index
+from onboard.links import FdiSample
+from onboard.msgs import FaultEvent, FaultKind, FdiStatus, FlightMode, ImuSample, VehicleState
+
+log = logging.getLogger(__name__)
+
+#: the COMMAND_LONG that switches the flight computer's allocation (MAV_CMD_USER_1; see the module docstring)
+MAV_CMD_RECONFIGURE = 31010
+#: how often the loop thread sends the latest offboard setpoint (PX4 needs >= 2 Hz; we keep >= 20 Hz)
+SETPOINT_RATE_HZ = 25.0
+#: a commanded mode is reported at most this long before the HEARTBEAT shows it
+MODE_GRACE_S = 4.0
+COMMAND_TIMEOUT_S = 8.0
+MAV_RESULT_ACCEPTED = 0
+
+_DETECTED = re.compile(r"failure detected")
+_IDENTIFIED = re.compile(r"rotor (\d) identified as failed")
+_HANDLED = re.compile(r"allocation switched to rotor (\d) failed")
+_WITHDRAWN = re.compile(r"detection withdrawn")
+
+
+class MavsdkCommandError(ValueError):
+    """The flight computer refused a command, or did not answer it."""
+
+
+def mavsdk_url(link: str) -> str:
+    """``mavlink://udpin:127.0.0.1:14540`` (or ``mavlink://udpin://...``) -> ``udpin://127.0.0.1:14540``."""
+    rest = link[len("mavlink://"):] if link.startswith("mavlink://") else link
+    if "://" not in rest:
+        scheme, sep, addr = rest.partition(":")
+        if not sep:
+            raise ValueError(f"not a MAVSDK connection URL: {link!r} (e.g. mavlink://udpin:127.0.0.1:14540)")
+        rest = f"{scheme}://{addr}"
+    scheme = rest.split("://", 1)[0]
+    if scheme not in ("udpin", "udpout", "udp", "tcpin", "tcpout", "tcp", "serial", "serial_flowcontrol"):
+        raise ValueError(f"unknown MAVSDK connection scheme {scheme!r} in {link!r}")
+    return rest
+
+
+class MavsdkLink:
+    """A flight computer reached through MAVSDK (module docstring). Call :meth:`connect` first, :meth:`close` last."""
+
+    simulated = False
+    name = "mavsdk"
+
+    def __init__(self, url: str, *, connect_timeout_s: float = 30.0, reconfiguration: dict | None = None):
+        self.url = mavsdk_url(url)
+        self.connect_timeout_s = connect_timeout_s
+        #: rotor -> FailureState: what :meth:`reconfigure` sends when the onboard bank identifies a rotor
+        self.reconfiguration = reconfiguration or {}
+        self._t0 = time.monotonic()
+        self._lock = threading.Lock()
+        self._fresh = threading.Event()
+        self._loop = asyncio.new_event_loop()
+        self._thread = threading.Thread(target=self._loop.run_forever, name="mavsdk-loop", daemon=True)
+        self._tasks: list[asyncio.Task] = []
+        self._cmd_lock: asyncio.Lock | None = None
+        self._mavsdk = None
+        self.system = None
+        # newest telemetry
+        self._t_s = 0.0
+        self._pos = (0.0, 0.0, 0.0)
+        self._vel = (0.0, 0.0, 0.0)
+        self._q = (1.0, 0.0, 0.0, 0.0)
+        self._omega = (0.0, 0.0, 0.0)
+        self._imu: ImuSample | None = None
+        self._armed = False
+        self._fc_mode = "UNKNOWN"  # MAVSDK's FlightMode name
+        self._landed = "UNKNOWN"
+        self._in_air = False
+        self.samples = 0
+        # commanded mode not yet shown by the HEARTBEAT: (FlightMode, MAVSDK mode names that end it, deadline)
+        self._pending: tuple[FlightMode, tuple[str, ...], float] | None = None
+        # offboard setpoint: ("vel", ned, yaw rate) | ("pos", target, speed); carrot and yaw for the stream
+        self._sp: tuple[str, np.ndarray, float | None] | None = None
+        self._carrot: np.ndarray | None = None
+        self._yaw_deg: float | None = None
+        self._offboard = False  # started by us and not stopped since
+        self._offboard_retry_t = 0.0
+        self.setpoints_sent = 0
+        # the flight computer's FDI and its texts
+        self.status_texts: list[tuple[float, str, str]] = []  # (t_s, severity, text)
+        self._events: list[tuple[str, str]] = []
+        self._fdi = {"detected": False, "identified": None, "handled": None, "t_s": 0.0,
+                     "residuals": [0.0] * (N_ROTORS + 1), "threshold": 0.0, "seen": False}
+        self.errors: list[str] = []
+
+    # ------------------------------------------------------------------ lifecycle
+    def connect(self) -> "MavsdkLink":
+        """Start the loop thread, connect, wait for the autopilot and start the subscriptions (RuntimeError)."""
+        self._thread.start()
+        try:
+            self._call(self._connect(), self.connect_timeout_s + 10.0)
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def close(self) -> None:
+        if not self._thread.is_alive():
+            return
+        try:
+            self._call(self._shutdown(), 5.0)
+        except Exception as exc:  # closing anyway
+            log.warning("mavsdk link: %s while closing", exc)
+        self._loop.call_soon_threadsafe(self._loop.stop)
+        self._thread.join(timeout=5.0)
+
+    def now(self) -> float:
+        """The link's clock (s since it was made): the time base of ``vehicle_state().t_s``."""
+        return time.monotonic() - self._t0
+
+    def _call(self, coro, timeout_s: float = COMMAND_TIMEOUT_S) -> Any:
+        fut = asyncio.run_coroutine_threadsafe(coro, self._loop)
+        try:
+            return fut.result(timeout_s)
+        except TimeoutError:
+            fut.cancel()
+            raise MavsdkCommandError(f"no answer from the flight computer within {timeout_s:g} s") from None
+
+    async def _connect(self) -> None:
+        from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+        from mavsdk.asyncio.plugins.action import ActionAsync
+        from mavsdk.asyncio.plugins.failure import FailureAsync
+        from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
+        from mavsdk.asyncio.plugins.offboard import OffboardAsync
+        from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+        self._cmd_lock = asyncio.Lock()
+        config = Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER)
+        self._mavsdk = Mavsdk(config)
+        await self._mavsdk.add_any_connection(self.url)
+        system = await self._mavsdk.first_autopilot(timeout_s=self.connect_timeout_s)
+        if system is None:
+            raise RuntimeError(f"no autopilot on {self.url} within {self.connect_timeout_s:g} s")
+        self.system = system
+        self.action, self.offboard, self.failure = ActionAsync(system), OffboardAsync(system), FailureAsync(system)
+        self.telemetry, self.direct = TelemetryAsync(system), MavlinkDirectAsync(system)
+        t = self.telemetry
+        for name, gen, fn in (
+                ("pvn", t.subscribe_position_velocity_ned(), self._on_pvn),
+                ("quat", t.subscribe_attitude_quaternion(), self._on_quat),
+                ("rates", t.subscribe_attitude_angular_velocity_body(), self._on_rates),
+                ("imu", t.subscribe_imu(), self._on_imu),
+                ("armed", t.subscribe_armed(), self._on_armed),
+                ("mode", t.subscribe_flight_mode(), self._on_mode),
+                ("landed", t.subscribe_landed_state(), self._on_landed),
+                ("in_air", t.subscribe_in_air(), self._on_in_air),
+                ("text", t.subscribe_status_text(), self._on_text),
+                ("nvf", self.direct.subscribe_message("NAMED_VALUE_FLOAT"), self._on_named_value)):
+            self._tasks.append(asyncio.create_task(self._consume(name, gen, fn)))
+        self._tasks.append(asyncio.create_task(self._stream_setpoints()))
+
+    async def _shutdown(self) -> None:
+        for task in self._tasks:
+            task.cancel()
+        await asyncio.gather(*self._tasks, return_exceptions=True)
+        if self._mavsdk is not None:
+            self._mavsdk.destroy()
+
+    async def _consume(self, name: str, gen, fn) -> None:
+        try:
+            async for x in gen:
+                fn(x)
+        except asyncio.CancelledError:
+            raise
+        except Exception as exc:  # a subscription that dies must be heard of
+            self.errors.append(f"{name}: {exc.__class__.__name__}: {exc}")
+            log.exception("mavsdk link: subscription %s ended", name)
+
+    # ------------------------------------------------------------------ telemetry callbacks (loop thread)
+    def _on_pvn(self, x) -> None:
+        with self._lock:
+            p, v = x.position, x.velocity
+            self._pos = (float(p.north_m), float(p.east_m), float(p.down_m))
+            self._vel = (float(v.north_m_s), float(v.east_m_s), float(v.down_m_s))
+            self._t_s = self.now()
+            self.samples += 1
+        self._fresh.set()
+
+    def _on_quat(self, q) -> None:
+        with self._lock:
+            self._q = (float(q.w), float(q.x), float(q.y), float(q.z))
+
+    def _on_rates(self, w) -> None:
+        with self._lock:
+            self._omega = (float(w.roll_rad_s), float(w.pitch_rad_s), float(w.yaw_rad_s))
+
+    def _on_imu(self, m) -> None:
+        a, g = m.acceleration_frd, m.angular_velocity_frd
+        self._imu = ImuSample(self.now(), (float(g.forward_rad_s), float(g.right_rad_s), float(g.down_rad_s)),
+                              (float(a.forward_m_s2), float(a.right_m_s2), float(a.down_m_s2)))
+
+    def _on_armed(self, armed) -> None:
+        self._armed = bool(armed)
+
+    def _on_mode(self, mode) -> None:
+        with self._lock:
+            self._fc_mode = mode.name
+            if self._pending is not None and mode.name in self._pending[1]:
+                self._pending = None
+
+    def _on_landed(self, state) -> None:
+        self._landed = state.name
+
+    def _on_in_air(self, in_air) -> None:
+        self._in_air = bool(in_air)
+
+    def _on_text(self, st) -> None:
+        text = st.text
+        t = self.now()
+        with self._lock:
+            self.status_texts.append((t, st.type.name, text))
+            if len(self.status_texts) > 1000:
+                del self.status_texts[:500]
+            fdi = self._fdi
+            kind = "fc"
+            if _DETECTED.search(text):
+                fdi["detected"], fdi["seen"], kind = True, True, "fdi"
+            elif _WITHDRAWN.search(text):
+                fdi["detected"], fdi["identified"], kind = False, None, "fdi"
+            elif m := _IDENTIFIED.search(text):
+                fdi["detected"], fdi["identified"], fdi["seen"], kind = True, int(m.group(1)), True, "fdi"
+            elif m := _HANDLED.search(text):
+                fdi["handled"], fdi["seen"], kind = int(m.group(1)), True, "reconfigure"
+            self._events.append((kind, f"flight computer: {text}"))
+            if len(self._events) > 1000:
+                del self._events[:500]
+
+    def _on_named_value(self, msg) -> None:
+        try:
+            f = json.loads(msg.fields_json)
+        except ValueError:
+            return
+        name = str(f.get("name", "")).rstrip("\x00")
+        value = f.get("value")
+        if not isinstance(value, (int, float)):
+            return
+        with self._lock:
+            fdi = self._fdi
+            if name == "FDI_THR":
+                fdi["threshold"] = float(value)
+                fdi["seen"] = True
+                fdi["t_s"] = self.now()
+            elif name.startswith("FDI_R") and name[5:].isdigit() and int(name[5:]) <= N_ROTORS:
+                fdi["residuals"][int(name[5:])] = float(value)
+                fdi["seen"] = True
+
+    # ------------------------------------------------------------------ what the runner reads
+    def wait_telemetry(self, timeout_s: float) -> bool:
+        """Block until a new position sample has arrived; False on timeout."""
+        got = self._fresh.wait(timeout_s)
+        self._fresh.clear()
+        return got
+
+    def _mode(self) -> FlightMode:
+        if self._pending is not None:
+            if time.monotonic() < self._pending[2]:
+                return self._pending[0]
+            self._pending = None
+        if not self._armed:
+            return FlightMode.DISARMED
+        m = self._fc_mode
+        if m == "TAKEOFF":
+            return FlightMode.TAKEOFF
+        if m == "LAND" or self._landed == "LANDING":
+            return FlightMode.LAND
+        if m == "OFFBOARD":
+            sp = self._sp
+            return FlightMode.VELOCITY if sp is not None and sp[0] == "vel" else FlightMode.POSITION
+        return FlightMode.POSITION
+
+    def vehicle_state(self) -> VehicleState:
+        with self._lock:
+            on_ground = self._landed == "ON_GROUND" or (self._landed == "UNKNOWN" and not self._in_air)
+            return VehicleState(self._t_s, self._pos, self._vel, self._q, self._omega, self._armed, self._mode(),
+                                on_ground)
+
+    def imu(self) -> ImuSample:
+        return self._imu if self._imu is not None else ImuSample(self.now(), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+    def motor_commands(self):
+        """None: a flight computer does not stream its rotor commands over MAVLink."""
+        return None
+
+    def fdi_sample(self) -> FdiSample:
+        raise NotImplementedError("a MAVLink flight computer does not stream what the FDI bank needs")
+
+    def fdi_samples(self) -> list[FdiSample]:
+        """Always ``[]``: the flight computer runs its own FDI (module docstring)."""
+        return []
+
+    def fc_fdi_status(self) -> FdiStatus | None:
+        """The flight computer's FDI as it reports it (STATUSTEXT and NAMED_VALUE_FLOAT); None before any report."""
+        with self._lock:
+            f = self._fdi
+            if not f["seen"]:
+                return None
+            return FdiStatus(self._t_s, bool(f["detected"]), f["identified"] if f["handled"] is None else None,
+                             f["handled"], tuple(f["residuals"]), (f["threshold"],) + (0.0,) * N_ROTORS)
+
+    def take_events(self) -> list[tuple[str, str]]:
+        """The flight computer's STATUSTEXTs since the last call, as (kind, text): kind fdi, reconfigure or fc."""
+        with self._lock:
+            out, self._events = self._events, []
+        return out
+
+    # ------------------------------------------------------------------ commands
+    def _expect(self, mode: FlightMode, *fc_modes: str) -> None:
+        with self._lock:
+            self._pending = (mode, fc_modes, time.monotonic() + MODE_GRACE_S)
+
+    async def _serial(self, coro_fn):
+        async with self._cmd_lock:
+            return await coro_fn()
+
+    def _run(self, what: str, coro_fn) -> Any:
+        """Run ``coro_fn()`` on the loop, after the commands before it; MavsdkCommandError on failure."""
+        try:
+            return self._call(self._serial(coro_fn))
+        except MavsdkCommandError:
+            raise
+        except Exception as exc:
+            raise MavsdkCommandError(f"{what}: {exc.__class__.__name__}: {exc}") from exc
+
+    def _stop_setpoints(self) -> bool:
+        """Stop streaming; True when offboard was on."""
+        with self._lock:
+            self._sp = None
+            was, self._offboard = self._offboard, False
+        return was
+
+    def takeoff(self, altitude_m: float) -> None:
+        self._stop_setpoints()
+
+        async def go():
+            await self.action.set_takeoff_altitude(float(altitude_m))
+            if not self._armed:
+                await self.action.arm()
+            await self.action.takeoff()
+        self._run("take-off", go)
+        self._expect(FlightMode.TAKEOFF, "TAKEOFF")
+
+    def set_velocity(self, vel_ned_m_s, yaw_rate_rad_s: float = 0.0) -> None:
+        v = np.array(vel_ned_m_s, dtype=float).reshape(3)
+        with self._lock:
+            first = self._sp is None or self._sp[0] != "vel"
+            self._sp = ("vel", v, float(yaw_rate_rad_s))
+        if first and self._fc_mode != "OFFBOARD":
+            self._expect(FlightMode.VELOCITY, "OFFBOARD")
+
+    def goto(self, pos_ned_m, speed_m_s: float | None = None) -> None:
+        target = np.array(pos_ned_m, dtype=float).reshape(3)
+        with self._lock:
+            if self._carrot is None or self._sp is None or self._sp[0] != "pos":
+                self._carrot = np.array(self._pos, dtype=float)
+            self._sp = ("pos", target, None if speed_m_s is None or not speed_m_s > 0 else float(speed_m_s))
+        if self._fc_mode != "OFFBOARD":
+            self._expect(FlightMode.POSITION, "OFFBOARD")
+
+    def hold(self) -> None:
+        offboard = self._stop_setpoints()
+        if offboard or self._fc_mode == "OFFBOARD":
+            self._run("hold", self.offboard.stop)
+        else:
+            self._run("hold", self.action.hold)
+        self._expect(FlightMode.POSITION, "HOLD")
+
+    def land(self, target_ne_m=None) -> None:
+        """Land where the vehicle is (``target_ne_m`` is not used over MAVLink: fly there first)."""
+        self._stop_setpoints()
+        self._run("land", self.action.land)
+        self._expect(FlightMode.LAND, "LAND")
+
+    def disarm(self, after_landing: bool = False) -> None:
+        self._stop_setpoints()
+        if after_landing and not self._armed:
+            return
+        self._run("disarm", self.action.disarm)
+
+    def inject_fault(self, rotor: int, kind: FaultKind, factor: float = 0.0) -> FaultEvent:
+        """Total loss of ``rotor`` (MAV_CMD_INJECT_FAILURE, motor off); partial losses cannot be sent (ValueError)."""
+        from mavsdk.plugins.failure import FailureType, FailureUnit
+
+        kind = FaultKind(kind)
+        if kind != FaultKind.LOSS:
+            raise ValueError("over MAVLink only a total loss (motor off) can be injected")
+        rotor_index(rotor)
+        self._run("inject failure", lambda: self.failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OFF, int(rotor)))
+        return FaultEvent(self.now(), rotor, kind, 0.0)
+
+    def clear_fault(self, rotor: int | None = None) -> FaultEvent:
+        from mavsdk.plugins.failure import FailureType, FailureUnit
+
+        if rotor is not None:
+            rotor_index(rotor)
+        self._run("clear failure", lambda: self.failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OK,
+                                                                int(rotor or 0)))
+        return FaultEvent(self.now(), rotor, None, 1.0, cleared=True)
+
+    def reconfigure(self, state: FailureState) -> None:
+        """COMMAND_LONG MAV_CMD_RECONFIGURE: p1 failed rotor, p2 tilted rotor (0: none), p3 tilt (rad)."""
+        fields = {"target_system": self.system_id, "target_component": 1, "command": MAV_CMD_RECONFIGURE,
+                  "confirmation": 0, "param1": float(state.failed_rotor or 0), "param2": float(state.tilted_rotor or 0),
+                  "param3": float(state.tilt_rad or 0.0), "param4": 0.0, "param5": 0.0, "param6": 0.0, "param7": 0.0}
+        ack = self._run("reconfigure", lambda: self.direct.send_command(self._message("COMMAND_LONG", fields)))
+        result = json.loads(ack.fields_json).get("result") if ack is not None and ack.fields_json else None
+        if result != MAV_RESULT_ACCEPTED:
+            raise MavsdkCommandError(f"reconfigure: the flight computer answered MAV_RESULT {result}")
+
+    def send_landing_target(self, angle_x_rad: float, angle_y_rad: float, distance_m: float, *,
+                            pos_ned_m=None, frame: int = 12, target_num: int = 0, size_rad=(0.0, 0.0),
+                            t_usec: int | None = None) -> None:
+        """LANDING_TARGET (#149), type vision fiducial.
+
+        Angles (rad) and distance (m) of the pad as the camera sees it; ``frame`` 12 (MAV_FRAME_BODY_FRD) by
+        default (ArduPilot, PLND_TYPE 1). With ``pos_ned_m`` (the pad's position in the local NED frame) the
+        message carries it with ``position_valid`` 1 and MAV_FRAME_LOCAL_NED (1), as PX4's landing-target
+        estimator wants. Fire and forget (no ack in MAVLink).
+        """
+        valid = pos_ned_m is not None
+        x, y, z = (float(v) for v in pos_ned_m) if valid else (0.0, 0.0, 0.0)
+        fields = {"time_usec": int(t_usec if t_usec is not None else time.time() * 1e6), "target_num": int(target_num),
+                  "frame": 1 if valid else int(frame), "angle_x": float(angle_x_rad), "angle_y": float(angle_y_rad),
+                  "distance": float(distance_m), "size_x": float(size_rad[0]), "size_y": float(size_rad[1]),
+                  "x": x, "y": y, "z": z, "q": [1.0, 0.0, 0.0, 0.0], "type": 2, "position_valid": int(valid)}
+        msg = self._message("LANDING_TARGET", fields)
+        asyncio.run_coroutine_threadsafe(self.direct.send_message(msg), self._loop)
+
+    @property
+    def system_id(self) -> int:
+        return 1
+
+    def _message(self, name: str, fields: dict):
+        from mavsdk.plugins.mavlink_direct import MavlinkMessage
+
+        return MavlinkMessage(name, 0, 0, self.system_id, 1, json.dumps(fields))
+
+    # ------------------------------------------------------------------ the setpoint stream (loop thread)
+    async def _stream_setpoints(self) -> None:
+        from mavsdk.plugins.offboard import PositionNedYaw, VelocityNedYaw
+
+        period = 1.0 / SETPOINT_RATE_HZ
+        while True:
+            await asyncio.sleep(period)
+            with self._lock:
+                sp = self._sp
+                if sp is None:
+                    self._yaw_deg = None
+                    continue
+                if self._yaw_deg is None:
+                    w, x, y, z = self._q
+                    self._yaw_deg = math.degrees(math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+                if sp[0] == "vel":
+                    self._yaw_deg = (self._yaw_deg + math.degrees(sp[2]) * period + 180.0) % 360.0 - 180.0
+                    v = sp[1]
+                    setpoint = VelocityNedYaw(float(v[0]), float(v[1]), float(v[2]), self._yaw_deg)
+                else:
+                    target, speed = sp[1], sp[2]
+                    if speed is None or self._carrot is None:
+                        self._carrot = target.copy()
+                    else:
+                        d = target - self._carrot
+                        n = float(np.linalg.norm(d))
+                        step = speed * period
+                        self._carrot = target.copy() if n <= step else self._carrot + d * (step / n)
+                    c = self._carrot
+                    setpoint = PositionNedYaw(float(c[0]), float(c[1]), float(c[2]), self._yaw_deg)
+                start = not self._offboard and time.monotonic() >= self._offboard_retry_t
+            try:
+                if sp[0] == "vel":
+                    await self.offboard.set_velocity_ned(setpoint)
+                else:
+                    await self.offboard.set_position_ned(setpoint)
+                self.setpoints_sent += 1
+                if start:
+                    async with self._cmd_lock:
+                        if self._sp is not None:  # not stopped meanwhile
+                            await self.offboard.start()
+                            with self._lock:
+                                self._offboard = self._sp is not None
+            except asyncio.CancelledError:
+                raise
+            except Exception as exc:
+                self._offboard_retry_t = time.monotonic() + 1.0
+                self.errors.append(f"offboard: {exc.__class__.__name__}: {exc}")
+                del self.errors[:-100]
+                log.warning("mavsdk link: offboard: %s", exc)

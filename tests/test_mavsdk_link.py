@@ -1,0 +1,248 @@
+"""The MAVSDK flight link (onboard.links.mavsdk_link) against `onboard sitl`, and `onboard run --link mavlink://`.
+
+`onboard sitl` runs as a process on free UDP ports (tests/test_mavlink_sitl.py's SitlProcess) and is stopped by
+its PID with SIGINT; the link (MAVSDK 4 native) listens with ``udpin`` on the port the SITL sends to.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from test_mavlink_sitl import SitlProcess  # noqa: E402
+
+from ftground.client import VehicleClient  # noqa: E402
+from onboard.flight.geometry import FailureState  # noqa: E402
+from onboard.links.mavsdk_link import MavsdkLink, mavsdk_url  # noqa: E402
+from onboard.msgs import FaultKind, FlightMode  # noqa: E402
+
+ONBOARD = str(Path(sys.executable).parent / "onboard")
+
+MISSION_YAML = """frame: local
+items:
+  - takeoff: {alt_m: 3}
+  - waypoint: {north_m: 3, east_m: 0, alt_m: 3, speed_m_s: 1.5, acceptance_m: 0.5, hold_s: 1}
+  - land: {north_m: 3, east_m: 0, precision: true}
+"""
+
+
+def wait_until(pred, timeout_s: float, what: str, step_s: float = 0.1):
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        value = pred()
+        if value:
+            return value
+        time.sleep(step_s)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+@pytest.fixture
+def sitl():
+    node = SitlProcess()
+    try:
+        node.wait_ready()
+        yield node
+    finally:
+        rc = node.stop()
+    out = "\n".join(node.lines)
+    assert rc == 0, out
+    assert "Traceback" not in out, out
+    assert ", 0 errors" in out, out
+
+
+def test_mavsdk_url_from_the_link_option():
+    assert mavsdk_url("mavlink://udpin:127.0.0.1:14540") == "udpin://127.0.0.1:14540"
+    assert mavsdk_url("mavlink://udpin://127.0.0.1:14540") == "udpin://127.0.0.1:14540"
+    assert mavsdk_url("mavlink://serial:/dev/ttyTHS2:921600") == "serial:///dev/ttyTHS2:921600"
+    assert mavsdk_url("tcpout://10.0.0.2:5760") == "tcpout://10.0.0.2:5760"
+    for bad in ("mavlink://nonsense", "mavlink://ftp://x"):
+        with pytest.raises(ValueError):
+            mavsdk_url(bad)
+
+
+def test_link_flies_the_sitl_and_hears_its_fdi(sitl):
+    link = MavsdkLink(f"udpin://127.0.0.1:{sitl.mavlink_port}").connect()
+    try:
+        assert link.wait_telemetry(5.0)
+        st = wait_until(lambda: link.samples > 20 and link.vehicle_state(), 10.0, "telemetry")
+        assert not st.armed and st.on_ground and st.mode == FlightMode.DISARMED
+        assert max(abs(x) for x in st.pos_ned_m) < 0.5 and abs(sum(q * q for q in st.q_ned_frd) - 1.0) < 1e-3
+        assert link.fdi_samples() == [] and link.motor_commands() is None
+        t0 = st.t_s
+        assert link.wait_telemetry(1.0) and link.wait_telemetry(1.0)  # a new sample each 20 ms
+        assert link.vehicle_state().t_s > t0
+
+        link.takeoff(3.0)
+        assert link.vehicle_state().mode == FlightMode.TAKEOFF  # not the stale mode of the last HEARTBEAT
+        st = wait_until(lambda: (s := link.vehicle_state()).mode == FlightMode.POSITION and s, 20.0, "take-off done")
+        assert st.armed and not st.on_ground and 2.4 < -st.pos_ned_m[2] < 3.5, st
+
+        start = link.vehicle_state().pos_ned_m
+        link.set_velocity((1.0, 0.0, 0.0))
+        assert link.vehicle_state().mode == FlightMode.VELOCITY
+        time.sleep(2.5)
+        st = link.vehicle_state()
+        assert link._fc_mode == "OFFBOARD" and st.mode == FlightMode.VELOCITY
+        moved_n, moved_e = st.pos_ned_m[0] - start[0], st.pos_ned_m[1] - start[1]
+        assert 1.0 < moved_n < 3.5 and abs(moved_e) < 0.5, (moved_n, moved_e)
+        assert st.vel_ned_m_s[0] == pytest.approx(1.0, abs=0.3)
+        assert link.setpoints_sent > 2.0 * 20  # streamed at >= 20 Hz by the loop thread
+
+        link.hold()
+        time.sleep(1.5)
+        st = link.vehicle_state()
+        assert link._fc_mode == "HOLD" and st.mode == FlightMode.POSITION
+        assert abs(st.vel_ned_m_s[0]) < 0.4
+
+        link.reconfigure(FailureState())  # nominal already: idempotent, no change
+        link.inject_fault(2, FaultKind.LOSS)
+        status = wait_until(lambda: (f := link.fc_fdi_status()) is not None and f.handled_rotor == 2 and f,
+                            8.0, "the FC's FDI to handle rotor 2")
+        assert status.detected and status.residuals[0] > 0.0 and status.thresholds[0] > 0.0
+        texts = " | ".join(t for _, _, t in link.status_texts)
+        assert "motor 2 off" in texts and "failure detected" in texts, texts
+        assert "rotor 2 identified as failed" in texts and "allocation switched to rotor 2 failed" in texts, texts
+        kinds = {k for k, _ in link.take_events()}
+        assert {"fdi", "reconfigure"} <= kinds
+        n_texts = len(link.status_texts)
+        with pytest.raises(ValueError):  # a partial loss cannot be injected over MAVLink
+            link.inject_fault(2, FaultKind.LOE, 0.5)
+        time.sleep(1.0)
+        assert -link.vehicle_state().pos_ned_m[2] > 2.0  # reconfigured: still flying
+        assert not any("commanded" in t for _, _, t in link.status_texts[n_texts:])
+
+        link.land()
+        assert link.vehicle_state().mode == FlightMode.LAND
+        st = wait_until(lambda: (s := link.vehicle_state()).on_ground and not s.armed and s, 30.0, "landed")
+        assert st.mode == FlightMode.DISARMED
+        link.disarm(after_landing=True)  # already disarmed: nothing to send
+        assert not link.errors, link.errors
+    finally:
+        link.close()
+
+
+def test_reconfigure_command_switches_the_sitl_allocation(sitl):
+    """MAV_CMD_RECONFIGURE on the ground: acked, the SITL says so once, a repeat changes nothing."""
+    link = MavsdkLink(f"udpin://127.0.0.1:{sitl.mavlink_port}").connect()
+    try:
+        link.reconfigure(FailureState(3, 4, 0.1))
+        wait_until(lambda: any("rotor 3 failed (commanded)" in t for _, _, t in link.status_texts), 3.0, "text")
+        link.reconfigure(FailureState(3, 4, 0.1))
+        link.reconfigure(FailureState())
+        wait_until(lambda: any("nominal (commanded)" in t for _, _, t in link.status_texts), 3.0, "nominal text")
+        time.sleep(0.5)
+        assert sum("(commanded)" in t for _, _, t in link.status_texts) == 2
+    finally:
+        link.close()
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_onboard_run_over_mavlink_flies_a_mission(sitl, tmp_path):
+    port = free_tcp_port()
+    state = tmp_path / "state"
+    out = open(tmp_path / "runner.out", "w+")
+    proc = subprocess.Popen([ONBOARD, "run", "--link", f"mavlink://udpin:127.0.0.1:{sitl.mavlink_port}",
+                             "--camera", "none", "--api", f"127.0.0.1:{port}", "--state-dir", str(state),
+                             "--no-fdi", "--json"], stdout=out, stderr=subprocess.STDOUT,
+                            env=dict(os.environ, COLUMNS="200"))
+    url = f"http://127.0.0.1:{port}"
+    seen: list[str] = []
+    try:
+        def up() -> bool:
+            assert proc.poll() is None, (tmp_path / "runner.out").read_text()
+            try:
+                return httpx.get(url + "/api/status", timeout=1.0).status_code == 200
+            except httpx.TransportError:
+                return False
+        wait_until(up, 60.0, "the runner's API", 0.2)
+        with VehicleClient(url, (state / "api_token").read_text().strip()) as c:
+            st = c.status()
+            assert st["link"] == "mavsdk" and not st["simulated"] and st["mission"]["state"] == "idle"
+            up_ = c.upload_mission(MISSION_YAML, "yaml")
+            assert up_["waypoints"] == 1 and up_["precision_landing"]
+            c.start_mission()
+
+            def progressed() -> bool:
+                s = c.status()["mission"]["state"]
+                if not seen or seen[-1] != s:
+                    seen.append(s)
+                assert s not in ("crashed", "aborted"), seen
+                return s == "landed"
+            wait_until(progressed, 90.0, "the mission to land", 0.2)
+            st = c.status()
+            assert not st["armed"] and st["vehicle"]["on_ground"]
+            assert abs(st["vehicle"]["pos_ned_m"][0] - 3.0) < 1.0, st["vehicle"]
+        assert seen[:1] == ["takeoff"] or seen[:2] == ["idle", "takeoff"], seen
+        assert "waypoint" in seen and "landing" in seen and seen[-1] == "landed", seen
+    finally:
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGINT)
+            try:
+                proc.wait(30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        out.seek(0)
+        text = out.read()
+        out.close()
+    assert proc.returncode == 0, text
+    assert "Traceback" not in text, text
+    assert '"mission_state": "landed"' in text, text
+
+
+def test_landing_target_reaches_the_flight_computer():
+    """LANDING_TARGET through MAVSDK's MAVLink-direct plugin, received by a pymavlink stand-in autopilot."""
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    fc = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
+    M = mavutil.mavlink
+    stop = False
+
+    def beat() -> None:
+        while not stop:
+            fc.mav.heartbeat_send(M.MAV_TYPE_HEXAROTOR, M.MAV_AUTOPILOT_PX4, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                  4 << 16 | 3 << 24, M.MAV_STATE_STANDBY)
+            time.sleep(0.2)
+    th = threading.Thread(target=beat, daemon=True)
+    th.start()
+    link = MavsdkLink(f"udpin://127.0.0.1:{port}", connect_timeout_s=10.0).connect()
+    try:
+        link.send_landing_target(0.05, -0.02, 4.0)
+        link.send_landing_target(0.0, 0.0, 0.0, pos_ned_m=(1.0, 2.0, 0.1))
+        got = []
+        t_end = time.monotonic() + 5.0
+        while len(got) < 2 and time.monotonic() < t_end:
+            m = fc.recv_match(type="LANDING_TARGET", blocking=True, timeout=0.5)
+            if m is not None:
+                got.append(m)
+        assert len(got) == 2, got
+        a, b = got
+        assert a.frame == M.MAV_FRAME_BODY_FRD and a.position_valid == 0
+        assert a.type == M.LANDING_TARGET_TYPE_VISION_FIDUCIAL
+        assert (a.angle_x, a.angle_y, a.distance) == pytest.approx((0.05, -0.02, 4.0))
+        assert b.frame == M.MAV_FRAME_LOCAL_NED and b.position_valid == 1
+        assert (b.x, b.y, b.z) == pytest.approx((1.0, 2.0, 0.1))
+    finally:
+        stop = True
+        link.close()
+        th.join(2.0)
+        fc.close()
