@@ -3,7 +3,7 @@
 # pad, from the vision estimate. This file is the definition of every landing parameter.
 params:
   camera_rate_hz: {value: 25, unit: Hz, min: 1, max: 120,
-    description: "Frames the vision loop processes per second in simulation (the SR305 gives 60; every frame costs about 14 ms to render and detect)."}
+    description: "Frames the vision loop processes per second in simulation (the SR305 gives 60; on the 2-core development machine a simulated frame costs about 60 ms to render and 13 ms to detect)."}
   processing_latency_s: {value: 0.03, unit: s, min: 0.0, max: 0.5,
     description: "Delay from a frame's exposure to its pad observation reaching the estimator."}
   max_speed_h_m_s: {value: 1.5, unit: m/s, min: 0.1, max: 10.0,
