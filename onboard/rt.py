@@ -330,6 +330,9 @@ class Runner:
 
     def _start_landing(self, t: float) -> None:
         self.loop = self._new_loop()
+        d = self.bank.decision if self.bank is not None else None
+        if d is not None and d.handled_rotor is not None:  # flown on since: the landing need not abort for it
+            self.loop.controller.failure_handled_before_start()
         self.loop.start(t)
         self.mission_state = "landing"
         self._event("mode", "precision landing (vision)")

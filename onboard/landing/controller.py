@@ -261,6 +261,10 @@ class LandingController:
         """Let a later failure (after recovery) abort the landing again."""
         self._failure_seen = False
 
+    def failure_handled_before_start(self) -> None:
+        """The failure FDI reports was handled before this landing began: no abort for it."""
+        self._failure_seen = True
+
 
 def bounded(v: np.ndarray, max_h: float, max_up: float, max_down: float) -> np.ndarray:
     """A velocity setpoint within the limits a flight computer accepts (NED, m/s)."""
