@@ -34,7 +34,7 @@ import cv2
 import numpy as np
 
 from onboard.fdi.bank import FdiBank
-from onboard.flight.geometry import FailureState
+from onboard.fdi.handling import fdi_update
 from onboard.flight.rotations import quat_to_dcm
 from onboard.landing.loop import LandingLoop
 from onboard.landing.mission import Mission, describe
@@ -60,31 +60,6 @@ class CommandError(ValueError):
     def __init__(self, message: str, status: int = 409):
         super().__init__(message)
         self.status = status
-
-
-def fdi_update(bank: FdiBank, link, s, event: Callable[[str, str], None]) -> bool:
-    """Feed one FDI sample to ``bank``; on identification reconfigure ``link`` (the runner's and the SITL's FDI).
-
-    ``event(kind, text)`` hears of detection, withdrawal, identification and reconfiguration.
-    Returns True when this sample brought the detection.
-    """
-    before = (bank.decision.detected_t_s, bank.decision.identified_rotor, bank.decision.withdrawn)
-    d = bank.step(s.t_s, s.gyro_frd_rad_s, s.thrust_cmd_n, s.tilt_cmd_rad, s.airborne, s.altitude_m)
-    detected = d.detected_t_s is not None and before[0] is None
-    if detected:
-        event("fdi", f"failure detected (nominal residual {bank.residuals[0]:.3f} rad/s)")
-    if d.withdrawn != before[2]:
-        event("fdi", "detection withdrawn: no hypothesis explained it and the residual settled")
-    if d.identified_rotor is not None and before[1] is None:
-        event("fdi", f"rotor {d.identified_rotor} identified as failed")
-        table = getattr(getattr(link, "vehicle", None), "reconfiguration", {})
-        state = table.get(d.identified_rotor, FailureState(failed_rotor=d.identified_rotor))
-        link.reconfigure(state)
-        bank.mark_handled(d.identified_rotor, s.t_s)
-        tilt = (f", rotor {state.tilted_rotor} tilts {math.degrees(state.tilt_rad):+.1f} deg"
-                if state.tilted_rotor else "")
-        event("reconfigure", f"allocation switched to rotor {d.identified_rotor} failed{tilt}")
-    return detected
 
 
 @dataclass

@@ -1,11 +1,13 @@
-"""Running `ftground` as a real process from tests, and reading what it printed."""
+"""Helpers of tests that run real processes: `ftground` as a process and what it printed, free ports, waiting."""
 
 from __future__ import annotations
 
 import json
 import os
+import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 FTGROUND = str(Path(sys.executable).parent / "ftground")
@@ -31,3 +33,21 @@ def last_json(proc: subprocess.CompletedProcess) -> dict:
     """The JSON object on the last line of stdout."""
     assert "Traceback" not in proc.stderr, proc.stderr
     return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(pred, timeout_s: float, what: str, step_s: float = 0.2):
+    """``pred()``'s first true value, asked every ``step_s`` s; AssertionError naming ``what`` after ``timeout_s`` s."""
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        value = pred()
+        if value:
+            return value
+        time.sleep(step_s)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")

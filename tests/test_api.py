@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -24,6 +23,7 @@ from hypothesis import strategies as st
 
 from ftground.client import VehicleClient, VehicleError
 from onboard.log import IncompleteLogWarning, read_log
+from cliproc import free_port, wait_for
 
 ONBOARD = str(Path(sys.executable).parent / "onboard")
 
@@ -46,11 +46,6 @@ MUTATING = [
     ("PATCH", "/api/params", {"landing.gain_h_1_s": 2.0}),
 ]
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class RunnerProcess:
@@ -109,15 +104,6 @@ def runner(tmp_path_factory):
     yield r
     r.stop()
 
-
-def wait_for(pred, timeout_s: float, what: str, step_s: float = 0.2):
-    t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
-        value = pred()
-        if value:
-            return value
-        time.sleep(step_s)
-    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
 
 
 # --------------------------------------------------------------------------- authentication and refusals
@@ -209,7 +195,8 @@ def test_params_read_and_set_all_or_nothing(runner) -> None:
 @given(body=st.one_of(st.none(), st.booleans(), st.integers(), st.text(max_size=20),
                       st.lists(st.integers(), max_size=3),
                       st.dictionaries(st.sampled_from(["rotor", "kind", "factor", "x"]),
-                                      st.one_of(st.none(), st.integers(-10, 10), st.floats(allow_nan=False),
+                                      st.one_of(st.none(), st.integers(-10, 10),
+                                                st.floats(allow_nan=False, allow_infinity=False),  # JSON: no inf
                                                 st.text(max_size=5)), max_size=4)),
        route=st.sampled_from(["/api/fault/inject", "/api/fault/clear", "/api/params"]))
 def test_random_bodies_never_crash_the_api(runner, body, route) -> None:

@@ -15,7 +15,6 @@ import math
 import os
 import re
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -30,17 +29,12 @@ from ftground.cli import vehicle as vcli
 from ftground.cli.main import app
 from ftground.client import VehicleClient, VehicleError
 from onboard.landing import mission as mm
-from cliproc import FTGROUND, last_json, one_error_line
+from cliproc import FTGROUND, free_port, last_json, one_error_line
 
 ONBOARD = str(Path(sys.executable).parent / "onboard")
 HOME = mm.Home(47.397742, 8.545594, 488.0)
 HYPOTHESES = ["nominal"] + [f"rotor {n}" for n in range(1, 7)]
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_for(what: str, cond: Callable[[], object], timeout_s: float, every_s: float = 0.1):

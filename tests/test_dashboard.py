@@ -11,7 +11,6 @@ import base64
 import math
 import os
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -24,6 +23,7 @@ import pytest
 from ftground.client import VehicleClient
 from web.frames import R_ZUP_NED, ned_to_zup, wxyz_pad_zup, wxyz_z_to, wxyz_zup_frd
 from web.state import DashboardState, RotorState, camera_image
+from cliproc import free_port
 
 CHROMIUM = Path("/usr/bin/chromium")
 MISSION_YAML = """frame: local
@@ -223,7 +223,7 @@ def test_cli_rejects_bad_input_in_one_line():
 def test_share_tunnel_is_refused():
     from web.dashboard import _LocalOnlyServer
 
-    server = _LocalOnlyServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    server = _LocalOnlyServer(host="127.0.0.1", port=free_port(), verbose=False)
     try:
         assert server.request_share_url() is None
         assert server._share_tunnel is None
@@ -232,11 +232,6 @@ def test_share_tunnel_is_refused():
 
 
 # --------------------------------------------------------------------------- the page
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _spawn(args: list[str], env: dict, log: Path) -> subprocess.Popen:
@@ -323,7 +318,7 @@ def test_browser_inject_rotor_3_from_the_page(tmp_path):
     def phase(what: str) -> None:  # shown with the output of a failure: where the time went
         print(f"{time.monotonic() - t0:6.1f} s  {what}", flush=True)
 
-    api_port, page_port = _free_port(), _free_port()
+    api_port, page_port = free_port(), free_port()
     state_dir = tmp_path / "state"
     bindir = Path(sys.executable).parent
     env = dict(os.environ, ONBOARD_STATE_DIR=str(state_dir), PYTHONUNBUFFERED="1")

@@ -19,12 +19,13 @@ import httpx
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_mavlink_sitl import SitlProcess  # noqa: E402
+from test_mavlink_sitl import sitl  # noqa: E402,F401  (the SITL fixture, shared with that file)
 
 from ftground.client import VehicleClient  # noqa: E402
 from onboard.flight.geometry import FailureState  # noqa: E402
 from onboard.links.mavsdk_link import MavsdkLink, mavsdk_url  # noqa: E402
 from onboard.msgs import FaultKind, FlightMode  # noqa: E402
+from cliproc import wait_for  # noqa: E402
 
 ONBOARD = str(Path(sys.executable).parent / "onboard")
 
@@ -35,29 +36,6 @@ items:
   - land: {north_m: 3, east_m: 0, precision: true}
 """
 
-
-def wait_until(pred, timeout_s: float, what: str, step_s: float = 0.1):
-    t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
-        value = pred()
-        if value:
-            return value
-        time.sleep(step_s)
-    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-
-
-@pytest.fixture
-def sitl():
-    node = SitlProcess()
-    try:
-        node.wait_ready()
-        yield node
-    finally:
-        rc = node.stop()
-    out = "\n".join(node.lines)
-    assert rc == 0, out
-    assert "Traceback" not in out, out
-    assert ", 0 errors" in out, out
 
 
 def test_mavsdk_url_from_the_link_option():
@@ -74,7 +52,7 @@ def test_link_flies_the_sitl_and_hears_its_fdi(sitl):
     link = MavsdkLink(f"udpin://127.0.0.1:{sitl.mavlink_port}").connect()
     try:
         assert link.wait_telemetry(5.0)
-        st = wait_until(lambda: link.samples > 20 and link.vehicle_state(), 10.0, "telemetry")
+        st = wait_for(lambda: link.samples > 20 and link.vehicle_state(), 10.0, "telemetry")
         assert not st.armed and st.on_ground and st.mode == FlightMode.DISARMED
         assert max(abs(x) for x in st.pos_ned_m) < 0.5 and abs(sum(q * q for q in st.q_ned_frd) - 1.0) < 1e-3
         assert link.fdi_samples() == [] and link.motor_commands() is None
@@ -84,7 +62,7 @@ def test_link_flies_the_sitl_and_hears_its_fdi(sitl):
 
         link.takeoff(3.0)
         assert link.vehicle_state().mode == FlightMode.TAKEOFF  # not the stale mode of the last HEARTBEAT
-        st = wait_until(lambda: (s := link.vehicle_state()).mode == FlightMode.POSITION and s, 20.0, "take-off done")
+        st = wait_for(lambda: (s := link.vehicle_state()).mode == FlightMode.POSITION and s, 20.0, "take-off done")
         assert st.armed and not st.on_ground and 2.4 < -st.pos_ned_m[2] < 3.5, st
 
         start = link.vehicle_state().pos_ned_m
@@ -106,7 +84,7 @@ def test_link_flies_the_sitl_and_hears_its_fdi(sitl):
 
         link.reconfigure(FailureState())  # nominal already: idempotent, no change
         link.inject_fault(2, FaultKind.LOSS)
-        status = wait_until(lambda: (f := link.fc_fdi_status()) is not None and f.handled_rotor == 2 and f,
+        status = wait_for(lambda: (f := link.fc_fdi_status()) is not None and f.handled_rotor == 2 and f,
                             8.0, "the FC's FDI to handle rotor 2")
         assert status.detected and status.residuals[0] > 0.0 and status.thresholds[0] > 0.0
         texts = " | ".join(t for _, _, t in link.status_texts)
@@ -123,7 +101,7 @@ def test_link_flies_the_sitl_and_hears_its_fdi(sitl):
 
         link.land()
         assert link.vehicle_state().mode == FlightMode.LAND
-        st = wait_until(lambda: (s := link.vehicle_state()).on_ground and not s.armed and s, 30.0, "landed")
+        st = wait_for(lambda: (s := link.vehicle_state()).on_ground and not s.armed and s, 30.0, "landed")
         assert st.mode == FlightMode.DISARMED
         link.disarm(after_landing=True)  # already disarmed: nothing to send
         assert not link.errors, link.errors
@@ -136,10 +114,10 @@ def test_reconfigure_command_switches_the_sitl_allocation(sitl):
     link = MavsdkLink(f"udpin://127.0.0.1:{sitl.mavlink_port}").connect()
     try:
         link.reconfigure(FailureState(3, 4, 0.1))
-        wait_until(lambda: any("rotor 3 failed (commanded)" in t for _, _, t in link.status_texts), 3.0, "text")
+        wait_for(lambda: any("rotor 3 failed (commanded)" in t for _, _, t in link.status_texts), 3.0, "text")
         link.reconfigure(FailureState(3, 4, 0.1))
         link.reconfigure(FailureState())
-        wait_until(lambda: any("nominal (commanded)" in t for _, _, t in link.status_texts), 3.0, "nominal text")
+        wait_for(lambda: any("nominal (commanded)" in t for _, _, t in link.status_texts), 3.0, "nominal text")
         time.sleep(0.5)
         assert sum("(commanded)" in t for _, _, t in link.status_texts) == 2
     finally:
@@ -169,7 +147,7 @@ def test_onboard_run_over_mavlink_flies_a_mission(sitl, tmp_path):
                 return httpx.get(url + "/api/status", timeout=1.0).status_code == 200
             except httpx.TransportError:
                 return False
-        wait_until(up, 60.0, "the runner's API", 0.2)
+        wait_for(up, 60.0, "the runner's API", 0.2)
         with VehicleClient(url, (state / "api_token").read_text().strip()) as c:
             st = c.status()
             assert st["link"] == "mavsdk" and not st["simulated"] and st["mission"]["state"] == "idle"
@@ -183,7 +161,7 @@ def test_onboard_run_over_mavlink_flies_a_mission(sitl, tmp_path):
                     seen.append(s)
                 assert s not in ("crashed", "aborted"), seen
                 return s == "landed"
-            wait_until(progressed, 90.0, "the mission to land", 0.2)
+            wait_for(progressed, 90.0, "the mission to land", 0.2)
             st = c.status()
             assert not st["armed"] and st["vehicle"]["on_ground"]
             assert abs(st["vehicle"]["pos_ned_m"][0] - 3.0) < 1.0, st["vehicle"]

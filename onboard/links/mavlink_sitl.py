@@ -3,7 +3,7 @@
 :class:`MavlinkSitl` puts a MAVLink 2 endpoint in front of a :class:`~onboard.sim.realtime.PacedWorld`
 (the simulated vehicle and its flight-computer model, stepped in real time), with the FDI
 observer bank and the reconfiguration running as in the onboard runner
-(:func:`onboard.rt.fdi_update`). Ground stations and offboard programs connect to it as they
+(:func:`onboard.fdi.handling.fdi_update`). Ground stations and offboard programs connect to it as they
 connect to PX4 SITL: MAVSDK (``udpin://127.0.0.1:14540``), QGroundControl, MAVProxy and
 pymavlink (``udpin:127.0.0.1:14550``).
 
@@ -224,7 +224,7 @@ class MavlinkSitl:
     def __init__(self, world, *, airframe, fdi, home: Home = DEFAULT_HOME,
                  targets=(("127.0.0.1", 14540), ("127.0.0.1", 14550)), bind=("127.0.0.1", 0),
                  fdi_enabled: bool = True):
-        from onboard.rt import fdi_update  # the runner's FDI step (late: onboard.rt imports the vision stack)
+        from onboard.fdi.handling import fdi_update  # the FDI step shared with the runner and lockstep
 
         self._fdi_update = fdi_update
         self.world = world

@@ -30,7 +30,8 @@ import numpy as np
 
 from onboard import params as params_mod
 from onboard.fdi.bank import FdiBank
-from onboard.flight.geometry import FailureState, rotor_index
+from onboard.fdi.handling import fdi_update
+from onboard.flight.geometry import rotor_index
 from onboard.flight.reconfig import table_from_airframe
 from onboard.flight.rotations import quat_to_euler
 from onboard.links.sim import SimFlightLink
@@ -324,22 +325,8 @@ class _Flight:
 
     def _fdi(self) -> None:
         bank = self.bank
-        s = self.link.fdi_sample()
-        before = (bank.decision.detected_t_s, bank.decision.identified_rotor, bank.decision.withdrawn)
-        d = bank.step(s.t_s, s.gyro_frd_rad_s, s.thrust_cmd_n, s.tilt_cmd_rad, s.airborne, s.altitude_m)
-        if d.detected_t_s is not None and before[0] is None:
-            if not self.injected:
-                self.false_alarms += 1
-            self.event("fdi", f"failure detected (nominal residual {bank.residuals[0]:.3f} rad/s)")
-        if d.withdrawn != before[2]:
-            self.event("fdi", "detection withdrawn: no hypothesis explained it and the residual settled")
-        if d.identified_rotor is not None and before[1] is None:
-            self.event("fdi", f"rotor {d.identified_rotor} identified as failed")
-            state = self.vehicle.reconfiguration.get(d.identified_rotor, FailureState(failed_rotor=d.identified_rotor))
-            self.link.reconfigure(state)
-            bank.mark_handled(d.identified_rotor, s.t_s)
-            tilt = f", rotor {state.tilted_rotor} tilts {math.degrees(state.tilt_rad):+.1f} deg" if state.tilted_rotor else ""
-            self.event("reconfigure", f"allocation switched to rotor {d.identified_rotor} failed{tilt}")
+        if fdi_update(bank, self.link, self.link.fdi_sample(), self.event) and not self.injected:
+            self.false_alarms += 1
         if self.bus.wanted("fdi/status"):
             self.bus.publish("fdi/status", bank.status())
 
