@@ -453,8 +453,17 @@ def test_step_mode_sends_telemetry_at_the_configured_rates(cable) -> None:
             out += parser.feed(rx.read(rx.in_waiting or 1))
         counts = {spec.cls: sum(isinstance(d.msg, spec.cls) for d in out) for spec in SPECS}
         for msg_type, hz in rates.by_type().items():
-            if msg_type is FcStatus:  # periodic, plus one on each change (the companion is never heard)
-                assert hz <= counts[msg_type] <= hz + 1, counts
+            if msg_type is FcStatus:  # periodic, plus one on each change (checked below)
+                statuses = [d.msg for d in out if isinstance(d.msg, FcStatus)]
+                on_tick = [s for s in statuses if abs(s.t_s * hz - round(s.t_s * hz)) < 1e-6]
+                assert len(on_tick) == hz, [s.t_s for s in statuses]
+                # the others each report a change: the first status, and the companion found silent once
+                # 0.5 s of wall clock have passed (which a loaded machine may reach within the 250 steps)
+                ticked = {id(s) for s in on_tick}
+                for prev, s in zip([None] + statuses, statuses):
+                    if id(s) not in ticked:
+                        assert prev is None or dataclasses.replace(s, t_s=0.0) != dataclasses.replace(prev, t_s=0.0), (prev, s)
+                assert len(statuses) - hz <= 2, statuses
             else:
                 assert counts[msg_type] == hz, (msg_type.__name__, counts)
         assert parser.stats.seq_lost == 0 and parser.stats.discarded_bytes == 0

@@ -60,6 +60,24 @@ def test_renderer_is_seeded_and_degradations_change_the_image():
         SIM.render((0, 0, 0.5), quat_from_euler(0, 0, 0))
 
 
+def test_ground_from_the_tiled_texture_matches_the_wrapped_one(monkeypatch):
+    """The fast ground path (a view moved into the tiled texture) gives the wrapped texture's image."""
+    import onboard.sim.camera as sim_camera
+
+    rng = np.random.default_rng(7)
+    for _ in range(12):
+        h = float(rng.uniform(0.3, 40.0))
+        pos = np.array([*rng.uniform(-60.0, 60.0, 2), -h])
+        q = quat_from_euler(*rng.uniform(-0.4, 0.4, 2), float(rng.uniform(-3.0, 3.0)))
+        SIM._ground_tiled = None
+        fast = SIM.render(pos, q, degradation=CLEAN)
+        assert SIM._ground_tiled is not None  # the fast path was taken (it makes the tiled copy)
+        with monkeypatch.context() as m:
+            m.setattr(sim_camera, "_GROUND_TILES", 0)  # no view fits: the wrapped warp
+            wrapped = SIM.render(pos, q, degradation=CLEAN)
+        assert np.abs(fast.astype(int) - wrapped).max() <= 1  # fixed-point rounding only
+
+
 def test_outer_marker_is_found_far_away_while_tracking():
     rng = np.random.default_rng(7)
     det = PadDetector(PAD, CAM)

@@ -29,6 +29,9 @@ from onboard.vision.camera import CameraModel
 from onboard.vision.pad import PadLayout
 
 _GROUND_PX = 1024  # side of the tileable ground texture
+#: the ground texture is also kept tiled this many times a side, so that a view that fits in it is warped
+#: without the border-wrapping path of ``cv2.warpPerspective`` (3x slower; it was most of a frame's cost)
+_GROUND_TILES = 7
 
 
 @dataclass(frozen=True)
@@ -85,6 +88,7 @@ class SimCamera:
         self.pad_pos_ne_m = np.array(pad_pos_ne_m, dtype=float)
         self.pad_yaw_rad = float(pad_yaw_rad)
         self._ground = _ground_texture(ground_seed)
+        self._ground_tiled: np.ndarray | None = None  # made on the first frame (51 MB)
         self._pad_levels: dict[int, np.ndarray] = {}
         self._distort_maps = self._build_distortion_maps(camera)
         self._noise_bank = np.random.default_rng([ground_seed, 1]).standard_normal(
@@ -144,8 +148,7 @@ class SimCamera:
         # ground: texture pixels -> (north, east) at a scale near half an image pixel on the ground
         ground_m_per_px = 2.0 ** round(math.log2(max(height / cam.fx * 0.5, 1e-5)))
         S = np.array([[0.0, ground_m_per_px, 0.0], [ground_m_per_px, 0.0, 0.0], [0.0, 0.0, 1.0]])
-        img = cv2.warpPerspective(self._ground, H @ S, size, flags=cv2.INTER_LINEAR | cv2.WARP_FILL_OUTLIERS,
-                                  borderMode=cv2.BORDER_WRAP)
+        img = self._warp_ground(H @ S, size)
         # pad: texture pixels -> pad frame -> (north, east)
         rng_pad = float(np.linalg.norm(np.append(self.pad_pos_ne_m, 0.0) - p_cam))
         tex, px_per_m = self._pad_level(2.0 * cam.fx / max(rng_pad, 1e-3))
@@ -159,6 +162,27 @@ class SimCamera:
         cv2.warpPerspective(tex, H @ A, size, dst=img, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT)
         return self._degrade(img, degradation, np.asarray(omega_frd_rad_s, float), np.asarray(vel_ned_m_s, float),
                              R_nc, height, rng)
+
+    def _warp_ground(self, M: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+        """The endless ground seen through ``M`` (texture pixels -> image pixels).
+
+        Where the whole view falls on the ground (no horizon in it) and spans less than the tiled
+        texture, the view is moved by whole texture periods into the tiled copy and warped with
+        plain border replication; the result is the wrapped texture's, sample for sample.
+        """
+        w, h = size
+        uvw = np.linalg.inv(M) @ np.array([[-1.0, w + 1.0, -1.0, w + 1.0], [-1.0, -1.0, h + 1.0, h + 1.0],
+                                           [1.0, 1.0, 1.0, 1.0]])
+        if np.all(uvw[2] > 1e-12):
+            uv = uvw[:2] / uvw[2]
+            off = np.floor(uv.min(axis=1) / _GROUND_PX) * _GROUND_PX
+            if np.all(uv.max(axis=1) - off < _GROUND_TILES * _GROUND_PX - 2):
+                if self._ground_tiled is None:
+                    self._ground_tiled = np.tile(self._ground, (_GROUND_TILES, _GROUND_TILES))
+                shift = np.array([[1.0, 0.0, off[0]], [0.0, 1.0, off[1]], [0.0, 0.0, 1.0]])
+                return cv2.warpPerspective(self._ground_tiled, M @ shift, size, flags=cv2.INTER_LINEAR,
+                                           borderMode=cv2.BORDER_REPLICATE)
+        return cv2.warpPerspective(self._ground, M, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
 
     def _degrade(self, img: np.ndarray, d: Degradation, omega_frd: np.ndarray, vel_ned: np.ndarray,
                  R_nc: np.ndarray, height: float, rng: np.random.Generator | None) -> np.ndarray:
