@@ -80,7 +80,8 @@ def run(
     log: Optional[Path] = typer.Option(None, "--log", help="Flight log to write (MCAP; default "
                                        "STATE_DIR/logs/flight-DATE-TIME.mcap)."),
     camera: str = typer.Option("sim", "--camera", help="Camera source: sim (with --sim), none (no vision: a "
-                               "precision landing becomes a plain landing), a device number or /dev/videoN (V4L2), "
+                               "precision landing becomes a plain landing), udp://HOST:PORT (the frame stream of "
+                               "`onboard sitl`, JPEG over UDP, PROTOCOL.md), a device number or /dev/videoN (V4L2), "
                                "or a video file."),
     camera_file: Optional[Path] = typer.Option(None, "--camera-file", help="Camera calibration file (OpenCV "
                                                "FileStorage or ROS camera_info YAML; default: the SR305's)."),
@@ -117,6 +118,7 @@ def run(
     from onboard.rt import CommandError
     from onboard.sim.realtime import build_sim_runner
     from onboard.sources.opencv import CameraSourceError
+    from onboard.sources.stream import FrameStreamError, parse_stream_url
     from onboard.statedir import load_or_create_token, state_dir as default_state_dir
     from onboard.vision.camera_files import CameraFileError, default_camera_path, load_camera
     from onboard.vision.pad import PadLayout
@@ -137,6 +139,11 @@ def run(
     elif link != "sim":
         _fail(f"--link {link!r}: sim or mavlink://MAVSDK-URL (the UART flight link is not wired into the runner "
               "in this release)")
+    if camera.startswith("udp://"):
+        try:
+            parse_stream_url(camera)
+        except FrameStreamError as exc:
+            _fail(str(exc))
     if not (camera_fps > 0 and camera_fps <= 240):
         _fail(f"--camera-fps must be in (0, 240], got {camera_fps}")
     if duration_s is not None and not duration_s > 0:
@@ -172,7 +179,7 @@ def run(
                 pad_ne_m=pad_ne, wind_m_s=wind_m_s,
                 allow_faults=allow_faults, fdi_enabled=not no_fdi,
                 params={"airframe": airframe, "controller": controller, "fdi": fdi, "landing": landing})
-        except CameraSourceError as exc:
+        except (CameraSourceError, FrameStreamError) as exc:
             _fail(str(exc))
     try:
         sdir.mkdir(parents=True, exist_ok=True)
@@ -257,7 +264,9 @@ def _mavsdk_runner(url, bus, cam, camera, pad, allow_faults, airframe, controlle
     """(None, a Runner over a connected MavsdkLink): no world; the runner's FDI bank is off (the FC runs its own)."""
     from onboard.links.mavsdk_link import MavsdkLink
     from onboard.rt import Runner
-    from onboard.sources.opencv import CameraSourceError, OpenCvSource
+    from onboard.sources import open_source
+    from onboard.sources.opencv import CameraSourceError
+    from onboard.sources.stream import FrameStreamError
 
     typer.echo(f"link: MAVSDK {url}: waiting for the autopilot")
     sys.stdout.flush()
@@ -265,9 +274,9 @@ def _mavsdk_runner(url, bus, cam, camera, pad, allow_faults, airframe, controlle
         link = MavsdkLink(url).connect()
     except Exception as exc:
         _fail(f"--link mavlink://{url}: {exc}")
-    try:  # no frame transport from the vehicle in this release: none or a camera on this computer
-        source = None if camera == "none" else OpenCvSource(camera, clock=link.now)
-    except CameraSourceError as exc:
+    try:  # a camera on this computer, or the frame stream of `onboard sitl`, stamped on the link's clock
+        source = open_source(camera, link.now, (cam.width, cam.height))
+    except (CameraSourceError, FrameStreamError, OSError) as exc:
         link.close()
         _fail(str(exc))
     runner = Runner(link, cam, source, bus, airframe=airframe, controller=controller, fdi=fdi, landing=landing,
@@ -294,9 +303,26 @@ def sitl(
     wind_m_s: Optional[float] = typer.Option(None, "--wind-m-s", help="Mean wind speed in m/s (default: the sim "
                                              "parameter file's)."),
     no_fdi: bool = typer.Option(False, "--no-fdi", help="Run without the FDI observer bank (no reconfiguration)."),
+    camera_port: int = typer.Option(5600, "--camera-port", help="UDP port (on the --bind host) of the simulated "
+                                    "camera's frame stream, for `onboard run --camera udp://HOST:PORT` (JPEG over "
+                                    "UDP, PROTOCOL.md); 0: a free one (printed). Frames are rendered only while a "
+                                    "receiver listens."),
+    no_camera: bool = typer.Option(False, "--no-camera", help="Serve no camera frames."),
+    camera_fps: float = typer.Option(30.0, "--camera-fps", help="Frames per second of the frame stream."),
+    camera_file: Optional[Path] = typer.Option(None, "--camera-file", help="Camera calibration file of the "
+                                               "simulated camera (default: the SR305's)."),
+    pad_ne_m: str = typer.Option("0,0", "--pad-ne-m", help="Where the landing pad lies, NORTH,EAST in m from the "
+                                 "take-off point (what the camera sees; the report's landing error is from it)."),
+    json_out: bool = typer.Option(False, "--json", help="Print the final report (truth: touchdown, landing error "
+                                  "from the pad, faults, FDI) as one JSON object, last."),
 ) -> None:
-    """Run the simulated vehicle as a PX4-like MAVLink autopilot (onboard.links.mavlink_sitl) until Ctrl-C."""
+    """Run the simulated vehicle as a PX4-like MAVLink autopilot (onboard.links.mavlink_sitl) until Ctrl-C.
+
+    With the camera on (the default), the simulated downward camera is served as a frame stream that
+    `onboard run --link mavlink://udpin:127.0.0.1:14540 --camera udp://127.0.0.1:5600` lands by.
+    """
     from onboard.links.mavlink_sitl import build_sitl, parse_home
+    from onboard.vision.camera_files import CameraFileError, default_camera_path, load_camera
 
     try:
         home_pos = parse_home(home)
@@ -306,18 +332,32 @@ def sitl(
     if not host or not port_text.isdigit() or int(port_text) > 65535:
         _fail(f"--bind must be HOST:PORT (e.g. 127.0.0.1:0), got {bind!r}")
     port = int(port_text)
-    for what, p in (("--mavlink-port", mavlink_port), ("--gcs-port", gcs_port)):
+    for what, p in (("--mavlink-port", mavlink_port), ("--gcs-port", gcs_port), ("--camera-port", camera_port)):
         if not 0 <= p <= 65535:
             _fail(f"{what} must be a UDP port 0..65535, got {p}")
+    if not 0 < camera_fps <= 120:
+        _fail(f"--camera-fps must be in (0, 120], got {camera_fps}")
+    pad = _pair(pad_ne_m, "--pad-ne-m")
+    cam = None
+    if not no_camera:
+        try:
+            cam = load_camera(camera_file or default_camera_path())
+        except CameraFileError as exc:
+            _fail(str(exc))
     try:
         node = build_sitl(seed=seed, home=home_pos, mavlink_port=mavlink_port, gcs_port=gcs_port, bind=(host, port),
-                          fdi_enabled=not no_fdi, wind_m_s=wind_m_s)
+                          fdi_enabled=not no_fdi, wind_m_s=wind_m_s, pad_ne_m=pad,
+                          camera_bind=None if no_camera else (host, camera_port), camera_fps=camera_fps, camera=cam)
     except OSError as exc:
-        _fail(f"cannot open the MAVLink socket on {bind}: {exc}")
+        _fail(f"cannot open the MAVLink socket on {bind} or the camera's on port {camera_port}: {exc}")
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     node.start()
+    if node.frames is not None:
+        a = node.frames.address
+        typer.echo(f"sitl: camera frame stream on udp://{a[0]}:{a[1]} ({camera_fps:g} fps, {cam.width}x{cam.height} "
+                   f"JPEG), pad at {pad[0]:g},{pad[1]:g} m north,east")
     targets = ", ".join(f"127.0.0.1:{p}" for p in (mavlink_port, gcs_port) if p) or "nobody"
     typer.echo(f"sitl: MAVLink autopilot (system 1, PX4 modes) on udp {node.address[0]}:{node.address[1]}, "
                f"sending to {targets}; home {home_pos.lat_deg:.7f},{home_pos.lon_deg:.7f},{home_pos.alt_amsl_m:g}")
@@ -330,6 +370,8 @@ def sitl(
         node.world.stop()
     typer.echo(f"sitl: stopped at t={node.vehicle.t_s:.1f} s, {node.setpoints_received} setpoints, "
                f"{len(node.injected)} faults injected, {node.errors} errors")
+    if json_out:
+        sys.stdout.write(json.dumps(node.report(), default=str) + "\n")
 
 if __name__ == "__main__":
     app()

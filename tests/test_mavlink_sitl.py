@@ -46,7 +46,8 @@ class SitlProcess:
     def __init__(self, *extra: str):
         self.mavlink_port, self.gcs_port = free_udp_port(), free_udp_port()
         cmd = [sys.executable, "-m", "onboard.cli", "sitl", "--mavlink-port", str(self.mavlink_port),
-               "--gcs-port", str(self.gcs_port), "--seed", "3", "--home", ",".join(map(str, HOME)), *extra]
+               "--gcs-port", str(self.gcs_port), "--seed", "3", "--home", ",".join(map(str, HOME)),
+               "--camera-port", "0", *extra]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                      cwd=Path(__file__).resolve().parent.parent)
         self.lines: list[str] = []

@@ -65,6 +65,11 @@ failed"), rad/s, and ``FDI_THR`` (the detection threshold now), all with the sam
 plotters chart by name: QGroundControl's MAVLink Inspector, MAVProxy's ``graph
 NAMED_VALUE_FLOAT[FDI_R0].value``, MAVExplorer/mavgraph on a tlog, PlotJuggler.
 
+Camera: :func:`build_sitl` with ``camera_bind`` also serves the simulated downward camera (the pad lying at
+``pad_ne_m``) as a frame stream, JPEG over UDP (:mod:`onboard.sources.stream`, PROTOCOL.md), which the
+runner reads with ``--camera udp://HOST:PORT``; :meth:`MavlinkSitl.report` gives the truth of the flight
+(touchdown, landing error from the pad).
+
 Parameters (PX4 names; integers travel bytewise in the float field, as PX4 sends them):
 :data:`PARAMS`. Coordinates: NED from the take-off point (CONVENTIONS.md) with ``home`` as the
 latitude/longitude/altitude of that point (:mod:`onboard.landing.mission` conversions).
@@ -274,6 +279,8 @@ class MavlinkSitl:
         self._statustext_id = 0
         self.events: list[tuple[float, str, str]] = []
         self.errors = 0
+        self.frames = None  # the camera's frame stream (onboard.sources.stream.FrameStreamServer), if served
+        self.pad_ne_m = (0.0, 0.0)  # where the simulated pad lies (north, east, m), for the camera and the report
 
     @staticmethod
     def _new_channel() -> mavlink.MAVLink:
@@ -289,12 +296,34 @@ class MavlinkSitl:
             th = threading.Thread(target=target, name=f"sitl-{name}", daemon=True)
             th.start()
             self._threads.append(th)
+        if self.frames is not None:
+            self.frames.start()
 
     def stop(self) -> None:
         self._stop.set()
+        if self.frames is not None:
+            self.frames.stop()
         for th in self._threads:
             th.join(timeout=5.0)
         self.sock.close()
+
+    def report(self) -> dict:
+        """What happened, from the simulated world's truth: touchdown, landing error from the pad, faults, FDI."""
+        v = self.vehicle
+        out = {"t_s": v.t_s, "crash": self.world.crashed, "armed": self.armed,
+               "pad_ne_m": list(self.pad_ne_m), "faults_injected": len(self.injected),
+               "setpoints_received": self.setpoints_received, "errors": self.errors,
+               "frames_sent": None if self.frames is None else self.frames.frames_sent}
+        td = v.touchdown()
+        if td is not None:
+            out["touchdown"] = {"t_s": td.t_s, "pos_ne_m": list(td.pos_ne_m),
+                                "vertical_speed_m_s": abs(td.vertical_speed_m_s)}
+            out["landing_error_m"] = math.hypot(td.pos_ne_m[0] - self.pad_ne_m[0], td.pos_ne_m[1] - self.pad_ne_m[1])
+        if self.bank is not None:
+            d = self.bank.decision
+            out["fdi"] = {"detected_t_s": d.detected_t_s, "identified_rotor": d.identified_rotor,
+                          "handled_rotor": d.handled_rotor}
+        return out
 
     # ------------------------------------------------------------------ sending
     def _send(self, msg, peer: _Peer | None = None) -> None:
@@ -1307,8 +1336,14 @@ def parse_home(text: str) -> Home:
 
 def build_sitl(*, seed: int = 0, home: Home = DEFAULT_HOME, mavlink_port: int = 14540, gcs_port: int = 14550,
                bind=("127.0.0.1", 0), fdi_enabled: bool = True, wind_m_s: float | None = None,
-               params: dict | None = None) -> MavlinkSitl:
-    """A :class:`MavlinkSitl` in front of a new :class:`PacedWorld` (neither started)."""
+               params: dict | None = None, camera_bind: tuple[str, int] | None = None, camera_fps: float = 30.0,
+               camera=None, pad_ne_m: tuple[float, float] = (0.0, 0.0)) -> MavlinkSitl:
+    """A :class:`MavlinkSitl` in front of a new :class:`PacedWorld` (neither started).
+
+    ``camera_bind`` (host, port; port 0 picks one): serve the simulated downward camera (``camera``,
+    default the shipped SR305 model) as a frame stream (:mod:`onboard.sources.stream`) at
+    ``camera_fps``, with the pad lying at ``pad_ne_m`` (north, east in m from the take-off point).
+    """
     from onboard import params as params_mod
     from onboard.sim.realtime import PacedWorld
 
@@ -1316,5 +1351,23 @@ def build_sitl(*, seed: int = 0, home: Home = DEFAULT_HOME, mavlink_port: int = 
     world = PacedWorld(seed, ps["airframe"], ps["controller"], ps["sim"], fdi_rate_hz=ps["fdi"]["fdi_rate_hz"],
                        wind_m_s=wind_m_s)
     targets = [("127.0.0.1", port) for port in (mavlink_port, gcs_port) if port]
-    return MavlinkSitl(world, airframe=ps["airframe"], fdi=ps["fdi"], home=home, targets=targets, bind=bind,
+    node = MavlinkSitl(world, airframe=ps["airframe"], fdi=ps["fdi"], home=home, targets=targets, bind=bind,
                        fdi_enabled=fdi_enabled)
+    node.pad_ne_m = (float(pad_ne_m[0]), float(pad_ne_m[1]))
+    if camera_bind is not None:
+        from onboard.sim.camera import SimCamera
+        from onboard.sim.vision_landing import MILD
+        from onboard.sources.sim import stream_producer
+        from onboard.sources.stream import FrameStreamServer
+        from onboard.vision.camera_files import default_camera_path, load_camera
+        from onboard.vision.pad import PadLayout
+
+        camera = camera or load_camera(default_camera_path())
+        sim_camera = SimCamera(camera, PadLayout(), pad_pos_ne_m=node.pad_ne_m)
+        produce = stream_producer(world, sim_camera, MILD, np.random.default_rng([seed, 1]))
+        try:
+            node.frames = FrameStreamServer(produce, camera_fps, bind=camera_bind)
+        except OSError:
+            node.sock.close()
+            raise
+    return node

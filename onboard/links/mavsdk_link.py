@@ -35,7 +35,8 @@ Commands
   as MAVSDK requires). The yaw is held at the heading of the first setpoint and turned by ``yaw_rate``.
 - ``hold()``: offboard stop (PX4: Hold) when offboard, else action.hold. ``land(target_ne_m)``:
   action.land, where the vehicle is (the target is not used: fly there first). ``disarm(after_landing)``:
-  action.disarm (nothing when already disarmed after a landing). These block until acked and raise
+  action.disarm (nothing when already disarmed after a landing; refused at a touchdown the flight
+  computer has not detected yet: action.land, whose land detector disarms). These block until acked and raise
   :class:`MavsdkCommandError` (a ValueError) when the flight computer refuses.
 - ``inject_fault(rotor, LOSS)``: MAVSDK failure plugin, SYSTEM_MOTOR / OFF / motor number (PX4 needs
   ``SYS_FAILURE_EN`` 1); a loss of effectiveness cannot be injected over MAVLink (ValueError).
@@ -447,10 +448,23 @@ class MavsdkLink:
         self._expect(FlightMode.LAND, "LAND")
 
     def disarm(self, after_landing: bool = False) -> None:
+        """Disarm. ``after_landing`` (the companion saw the touchdown): where the flight computer refuses
+        because its own land detector has not yet seen it (PX4 denies a disarm it thinks is in the air),
+        switch to LAND, whose land detector disarms in a second or two."""
         self._stop_setpoints()
         if after_landing and not self._armed:
             return
-        self._run("disarm", self.action.disarm)
+        try:
+            self._run("disarm", self.action.disarm)
+        except MavsdkCommandError as exc:
+            if not after_landing:
+                raise
+            log.info("mavsdk link: %s; landing instead, the flight computer disarms on touchdown", exc)
+            with self._lock:
+                self._events.append(("mode", "flight computer refused the disarm at touchdown: LAND, its land "
+                                             "detector disarms"))
+            self._run("land", self.action.land)
+            self._expect(FlightMode.LAND, "LAND")
 
     def inject_fault(self, rotor: int, kind: FaultKind, factor: float = 0.0) -> FaultEvent:
         """Total loss of ``rotor`` (MAV_CMD_INJECT_FAILURE, motor off); partial losses cannot be sent (ValueError)."""

@@ -5,8 +5,8 @@ frame is rendered as an ideal pinhole image (the ground plane and the pad are bo
 planes, so each is one homography: ``cv2.warpPerspective``), then degraded in the
 order a real camera does it: defocus, motion blur (from the body rates and velocity
 over the exposure), lens distortion (a fixed ``cv2.remap``), exposure, gamma and an
-illumination gradient, sensor noise, and JPEG compression. Everything random comes
-from the ``numpy.random.Generator`` passed in.
+illumination gradient, sensor noise, and JPEG compression (or, for a frame stream, the
+JPEG file itself). Everything random comes from the ``numpy.random.Generator`` passed in.
 
 Aliasing: the pad and the ground are sampled from pyramids (power-of-two texture
 scales) chosen so that a texture pixel is about half an image pixel, which stands in
@@ -136,8 +136,13 @@ class SimCamera:
 
     # ------------------------------------------------------------------ rendering
     def render(self, pos_ned_m, q_ned_frd, omega_frd_rad_s=(0.0, 0.0, 0.0), vel_ned_m_s=(0.0, 0.0, 0.0),
-               degradation: Degradation = Degradation(), rng: np.random.Generator | None = None) -> np.ndarray:
-        """One grey frame (``height x width`` uint8) seen from the vehicle's pose."""
+               degradation: Degradation = Degradation(), rng: np.random.Generator | None = None,
+               encode: bool = False) -> np.ndarray | bytes:
+        """One grey frame (``height x width`` uint8) seen from the vehicle's pose.
+
+        ``encode``: return the frame as the JPEG file a camera would stream (at the degradation's
+        quality; 95 where it asks for none) instead of decoding it again.
+        """
         cam = self.camera
         size = (cam.width, cam.height)
         p_cam, R_nc = self.camera_pose(pos_ned_m, q_ned_frd)
@@ -160,8 +165,15 @@ class SimCamera:
                           [self._x_dir[1], self._y_dir[1], self.pad_pos_ne_m[1]], [0.0, 0.0, 1.0]])
         A = to_ne @ to_pad
         cv2.warpPerspective(tex, H @ A, size, dst=img, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT)
-        return self._degrade(img, degradation, np.asarray(omega_frd_rad_s, float), np.asarray(vel_ned_m_s, float),
-                             R_nc, height, rng)
+        img = self._degrade(img, degradation, np.asarray(omega_frd_rad_s, float), np.asarray(vel_ned_m_s, float),
+                            R_nc, height, rng)
+        if encode:
+            quality = degradation.jpeg_quality if 0 < degradation.jpeg_quality < 100 else 95
+            return cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])[1].tobytes()
+        if 0 < degradation.jpeg_quality < 100:
+            ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(degradation.jpeg_quality)])
+            img = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
+        return img
 
     def _warp_ground(self, M: np.ndarray, size: tuple[int, int]) -> np.ndarray:
         """The endless ground seen through ``M`` (texture pixels -> image pixels).
@@ -223,7 +235,4 @@ class SimCamera:
             oy, ox = int(rng.integers(0, cam.height)), int(rng.integers(0, cam.width))
             window = self._noise_bank[oy:oy + cam.height, ox:ox + cam.width]
             out = cv2.addWeighted(out, 1.0, window, float(d.noise_dn), 0.0, dtype=cv2.CV_8U)
-        if 0 < d.jpeg_quality < 100:
-            ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(d.jpeg_quality)])
-            out = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
         return out

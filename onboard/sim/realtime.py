@@ -58,6 +58,7 @@ class PacedWorld:
         self.samples_dropped = 0
         self.overruns = 0
         self.ticks = 0
+        self.tick_wall_s = time.monotonic()  # wall clock (time.monotonic) when the vehicle clock last moved
         self.crashed: str | None = None
         self._link = SimFlightLink(v)
         self._stop = threading.Event()
@@ -98,6 +99,7 @@ class PacedWorld:
                 if self.crashed is None and v.rotor_strike:
                     self.crashed = "rotor strike"
                 self.ticks += 1
+                self.tick_wall_s = time.monotonic()
                 for cb in self._on_tick:
                     cb(self)
             next_wall += self.period_s / self.speed
@@ -111,8 +113,12 @@ class PacedWorld:
     # ------------------------------------------------------------------ what the outside sees
     def truth_snapshot(self) -> tuple[float, np.ndarray]:
         """(sim time s, a copy of the rigid-body state: position, velocity, quaternion, body rates)."""
+        return self.truth_snapshot_wall()[:2]
+
+    def truth_snapshot_wall(self) -> tuple[float, np.ndarray, float]:
+        """:meth:`truth_snapshot` and the wall clock (``time.monotonic()``) at which the world reached that time."""
         with self.lock:
-            return self.vehicle.t_s, self.vehicle.ws.rb.copy()
+            return self.vehicle.t_s, self.vehicle.ws.rb.copy(), self.tick_wall_s
 
     def wind_message(self) -> Wind:
         with self.lock:
@@ -174,14 +180,15 @@ def build_sim_runner(bus, *, seed: int = 0, camera=None, camera_source: str = "s
     """The onboard runner flying a :class:`PacedWorld` (not started): ``(world, runner)``.
 
     ``camera`` is the camera model (default: the shipped SR305 file); ``camera_source`` "sim" renders
-    the world, "none" runs without a camera (no vision), anything else is an OpenCV device or video.
+    the world, anything else is :func:`onboard.sources.open_source`'s (none: no vision, udp://: a frame
+    stream, else an OpenCV device or video).
     ``pad_ne_m`` fixes where the simulated pad lies; None lays it at each uploaded mission's landing
     point (at 0, 0 until then). ``params``: parameter sets by kind to use instead of the shipped files.
     """
     from onboard.rt import Runner
     from onboard.sim.camera import SimCamera
     from onboard.sim.vision_landing import MILD
-    from onboard.sources.opencv import OpenCvSource
+    from onboard.sources import open_source
     from onboard.sources.sim import SimCameraSource
     from onboard.vision.camera_files import default_camera_path, load_camera
     from onboard.vision.pad import PadLayout
@@ -195,10 +202,8 @@ def build_sim_runner(bus, *, seed: int = 0, camera=None, camera_source: str = "s
     sim_camera = SimCamera(camera, pad, pad_pos_ne_m=pad_ne_m or (0.0, 0.0))
     if camera_source == "sim":
         source = SimCameraSource(world, sim_camera, camera_fps, MILD, np.random.default_rng([seed, 1]))
-    elif camera_source == "none":
-        source = None
     else:
-        source = OpenCvSource(camera_source, clock=lambda: world.vehicle.t_s)
+        source = open_source(camera_source, lambda: world.vehicle.t_s, (camera.width, camera.height))
     runner = Runner(world.link(), camera, source, bus, airframe=ps["airframe"], controller=ps["controller"],
                     fdi=ps["fdi"], landing=ps["landing"], pad=pad, world=world,
                     pad_truth_ne_m=tuple(sim_camera.pad_pos_ne_m.tolist()), allow_faults=allow_faults,

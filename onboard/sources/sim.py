@@ -37,9 +37,8 @@ class SimCameraSource:
             # a late frame is not made up for: the next one is due a period from now
             self._next_wall = max(self._next_wall + self._period_s, time.monotonic())
             t_s, rb = self.world.truth_snapshot()
-            try:
-                img = self.sim_camera.render(rb[0:3], rb[6:10], rb[10:13], rb[3:6], self.degradation, self.rng)
-            except ValueError:
+            img = _render(self.sim_camera, rb, self.degradation, self.rng)
+            if img is None:
                 continue  # the camera is at the ground: nothing to see
             frame = Frame(img, t_s, self._index)
             self._index += 1
@@ -48,3 +47,25 @@ class SimCameraSource:
 
     def close(self) -> None:
         self._closed.set()
+
+
+def _render(sim_camera: SimCamera, rb: np.ndarray, degradation: Degradation, rng: np.random.Generator,
+            encode: bool = False):
+    """The frame of rigid-body state ``rb``; None with the camera at the ground."""
+    try:
+        return sim_camera.render(rb[0:3], rb[6:10], rb[10:13], rb[3:6], degradation, rng, encode=encode)
+    except ValueError:
+        return None
+
+
+def stream_producer(world, sim_camera: SimCamera, degradation: Degradation, rng: np.random.Generator):
+    """What :class:`onboard.sources.stream.FrameStreamServer` sends for ``world``: JPEG frames of its true pose."""
+    from onboard.sources.stream import EncodedFrame
+
+    cam = sim_camera.camera
+
+    def produce() -> EncodedFrame | None:
+        t_s, rb, wall_s = world.truth_snapshot_wall()
+        jpeg = _render(sim_camera, rb, degradation, rng, encode=True)
+        return None if jpeg is None else EncodedFrame(jpeg, t_s, wall_s, cam.width, cam.height)
+    return produce
