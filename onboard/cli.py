@@ -87,10 +87,12 @@ def run(
                                                "FileStorage or ROS camera_info YAML; default: the SR305's)."),
     camera_fps: float = typer.Option(60.0, "--camera-fps", help="Frames per second of the simulated camera "
                                      "(the SR305 gives 60)."),
-    link: str = typer.Option("sim", "--link", help="Flight link: sim (with --sim), or mavlink://MAVSDK-URL (e.g. "
+    link: str = typer.Option("sim", "--link", help="Flight link: sim (with --sim); mavlink://MAVSDK-URL (e.g. "
                              "mavlink://udpin:127.0.0.1:14540 for `onboard sitl` or PX4 SITL, "
                              "mavlink://serial:/dev/ttyTHS2:921600): MAVSDK, the flight computer runs its own FDI "
-                             "(the runner's bank is off). The UART link is not wired yet."),
+                             "(the runner's bank is off); or uart://DEVICE[:BAUD] (the paper's protocol, PROTOCOL.md; "
+                             "default 921600 bit/s; `onboard fc-sim --pty` simulates the far end): the runner's FDI "
+                             "bank runs on the flight computer's 250 Hz stream."),
     pad_ne_m: Optional[str] = typer.Option(None, "--pad-ne-m", help="Simulation: where the pad lies, NORTH,EAST "
                                            "in m from the take-off point (default: at each uploaded mission's "
                                            "landing point, else 0,0)."),
@@ -136,9 +138,13 @@ def run(
             mavsdk_url = to_mavsdk_url(link)
         except ValueError as exc:
             _fail(str(exc))
-    elif link != "sim":
-        _fail(f"--link {link!r}: sim or mavlink://MAVSDK-URL (the UART flight link is not wired into the runner "
-              "in this release)")
+    uart = None
+    if link.startswith("uart://"):
+        if sim:
+            _fail("--sim flies the simulated link: leave out --link uart://..., or fly `onboard fc-sim` without --sim")
+        uart = _uart_device(link)
+    elif link != "sim" and mavsdk_url is None:
+        _fail(f"--link {link!r}: sim, mavlink://MAVSDK-URL or uart://DEVICE[:BAUD]")
     if camera.startswith("udp://"):
         try:
             parse_stream_url(camera)
@@ -172,6 +178,9 @@ def run(
     if mavsdk_url is not None:
         world, runner = _mavsdk_runner(mavsdk_url, bus, cam, camera, pad, allow_faults, airframe, controller, fdi,
                                        landing)
+    elif uart is not None:
+        world, runner = _uart_runner(uart, bus, cam, camera, pad, allow_faults, airframe, controller, fdi, landing,
+                                     not no_fdi)
     else:
         try:
             world, runner = build_sim_runner(
@@ -263,10 +272,6 @@ def run(
 def _mavsdk_runner(url, bus, cam, camera, pad, allow_faults, airframe, controller, fdi, landing):
     """(None, a Runner over a connected MavsdkLink): no world; the runner's FDI bank is off (the FC runs its own)."""
     from onboard.links.mavsdk_link import MavsdkLink
-    from onboard.rt import Runner
-    from onboard.sources import open_source
-    from onboard.sources.opencv import CameraSourceError
-    from onboard.sources.stream import FrameStreamError
 
     typer.echo(f"link: MAVSDK {url}: waiting for the autopilot")
     sys.stdout.flush()
@@ -274,14 +279,56 @@ def _mavsdk_runner(url, bus, cam, camera, pad, allow_faults, airframe, controlle
         link = MavsdkLink(url).connect()
     except Exception as exc:
         _fail(f"--link mavlink://{url}: {exc}")
-    try:  # a camera on this computer, or the frame stream of `onboard sitl`, stamped on the link's clock
+    return None, _hardware_runner(link, bus, cam, camera, pad, allow_faults, airframe, controller, fdi, landing,
+                                  fdi_enabled=False)
+
+
+def _hardware_runner(link, bus, cam, camera, pad, allow_faults, airframe, controller, fdi, landing, fdi_enabled):
+    """A Runner over a connected flight link (closed again on a camera error), its camera stamped on the link's
+    clock: a camera on this computer, or the frame stream of `onboard sitl` / `onboard fc-sim`."""
+    from onboard.rt import Runner
+    from onboard.sources import open_source
+    from onboard.sources.opencv import CameraSourceError
+    from onboard.sources.stream import FrameStreamError
+
+    try:
         source = open_source(camera, link.now, (cam.width, cam.height))
     except (CameraSourceError, FrameStreamError, OSError) as exc:
         link.close()
         _fail(str(exc))
-    runner = Runner(link, cam, source, bus, airframe=airframe, controller=controller, fdi=fdi, landing=landing,
-                    pad=pad, allow_faults=allow_faults, fdi_enabled=False)
-    return None, runner
+    return Runner(link, cam, source, bus, airframe=airframe, controller=controller, fdi=fdi, landing=landing,
+                  pad=pad, allow_faults=allow_faults, fdi_enabled=fdi_enabled)
+
+
+def _uart_device(link: str) -> tuple[str, int]:
+    """``uart:///dev/ttyTHS2:921600`` -> (device, baud); the baud defaults to 921600."""
+    rest = link[len("uart://"):]
+    device, sep, baud = rest.rpartition(":")
+    if not sep or not baud.isdigit():
+        device, baud = rest, "921600"
+    if not device or int(baud) <= 0:
+        _fail(f"--link {link!r}: expected uart://DEVICE[:BAUD], e.g. uart:///dev/ttyTHS2:921600")
+    return device, int(baud)
+
+
+def _uart_runner(uart, bus, cam, camera, pad, allow_faults, airframe, controller, fdi, landing, fdi_enabled):
+    """(None, a Runner over the paper's UART link): the runner's FDI bank runs on the FC's 250 Hz stream."""
+    from onboard.links.uart import LinkError, UartCompanionLink
+
+    device, baud = uart
+    typer.echo(f"link: UART {device} at {baud} bit/s: waiting for the flight computer")
+    sys.stdout.flush()
+    try:
+        link = UartCompanionLink.open(device, baud)
+    except OSError as exc:  # serial.SerialException is an OSError
+        _fail(f"--link uart://{device}: {exc}")
+    try:
+        link.wait_for_telemetry(20.0)
+    except LinkError as exc:
+        link.close()
+        _fail(f"--link uart://{device}: {exc}")
+    return None, _hardware_runner(link, bus, cam, camera, pad, allow_faults, airframe, controller, fdi, landing,
+                                  fdi_enabled)
 
 
 def _early_error(message: str) -> int:
@@ -372,6 +419,101 @@ def sitl(
                f"{len(node.injected)} faults injected, {node.errors} errors")
     if json_out:
         sys.stdout.write(json.dumps(node.report(), default=str) + "\n")
+
+@app.command("fc-sim")
+def fc_sim(
+    device: Optional[str] = typer.Argument(None, help="Serial device or pyserial URL of the flight computer's end "
+                                           "(e.g. /dev/ttyUSB0); leave it out with --pty."),
+    pty: bool = typer.Option(False, "--pty", help="Make a null-modem cable in software (two pseudo-terminals) and "
+                             "print the companion's device, for `onboard run --link uart://DEVICE`."),
+    baud: int = typer.Option(921600, "--baud", help="Line speed in bit/s (a pseudo-terminal ignores it)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the simulated world (sensor noise, wind)."),
+    wind_m_s: Optional[float] = typer.Option(None, "--wind-m-s", help="Mean wind speed in m/s (default: the sim "
+                                             "parameter file's)."),
+    camera_port: int = typer.Option(5600, "--camera-port", help="UDP port on 127.0.0.1 of the simulated camera's "
+                                    "frame stream (`onboard run --camera udp://127.0.0.1:PORT`); 0: a free one."),
+    no_camera: bool = typer.Option(False, "--no-camera", help="Serve no camera frames."),
+    camera_fps: float = typer.Option(30.0, "--camera-fps", help="Frames per second of the frame stream."),
+    pad_ne_m: str = typer.Option("0,0", "--pad-ne-m", help="Where the landing pad lies, NORTH,EAST in m from the "
+                                 "take-off point."),
+    json_out: bool = typer.Option(False, "--json", help="Print the final report (truth: touchdown, landing error "
+                                  "from the pad, failure state) as one JSON object, last."),
+) -> None:
+    """Run the simulated vehicle behind the paper's UART protocol (PROTOCOL.md), the flight computer's end, until
+    Ctrl-C: attitude, velocity, IMU and motor commands at 250 Hz, position at 50 Hz; velocity, reconfiguration and
+    flight commands from the companion; the link-loss failsafe (hold after 0.5 s of silence, land 3 s later)."""
+    import numpy as np
+
+    from onboard.links.uart import DEFAULT_BAUD, PtyNullModem, UartFlightComputer, open_port
+    from onboard.links.uart_protocol import PROTOCOL_VERSION
+    from onboard.msgs import FlightMode, to_dict
+
+    if (device is None) == (not pty):
+        _fail("give the flight computer's serial DEVICE, or --pty (not both)")
+    if not 0 <= camera_port <= 65535:
+        _fail(f"--camera-port must be a UDP port 0..65535, got {camera_port}")
+    if not 0 < camera_fps <= 120:
+        _fail(f"--camera-fps must be in (0, 120], got {camera_fps}")
+    if baud <= 0:
+        _fail(f"--baud must be positive, got {baud}")
+    pad = _pair(pad_ne_m, "--pad-ne-m")
+    cable = PtyNullModem() if pty else None
+    fc_device = cable.port_names[0] if cable is not None else device
+    try:
+        fc = UartFlightComputer.simulated(open_port(fc_device, baud or DEFAULT_BAUD, 0.05), seed, wind_m_s=wind_m_s)
+    except (OSError, ValueError) as exc:  # serial.SerialException is an OSError
+        if cable is not None:
+            cable.close()
+        _fail(f"{fc_device}: {exc}")
+    frames = None
+    if not no_camera:
+        from onboard.sim.camera import SimCamera
+        from onboard.sim.vision_landing import MILD
+        from onboard.sources.sim import stream_producer
+        from onboard.sources.stream import FrameStreamServer
+        from onboard.vision.camera_files import default_camera_path, load_camera
+        from onboard.vision.pad import PadLayout
+
+        cam = load_camera(default_camera_path())
+        produce = stream_producer(fc, SimCamera(cam, PadLayout(), pad_pos_ne_m=pad), MILD,
+                                  np.random.default_rng([seed, 1]))
+        try:
+            frames = FrameStreamServer(produce, camera_fps, bind=("127.0.0.1", camera_port))
+        except OSError as exc:
+            fc.close()
+            _fail(f"cannot open the camera's UDP port {camera_port}: {exc}")
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    fc.start(realtime=True)
+    if frames is not None:
+        frames.start()
+        typer.echo(f"fc-sim: camera frame stream on udp://{frames.address[0]}:{frames.address[1]} "
+                   f"({camera_fps:g} fps), pad at {pad[0]:g},{pad[1]:g} m north,east")
+    where = f"companion device {cable.port_names[1]}" if cable is not None else f"on {fc_device}"
+    typer.echo(f"fc-sim: UART flight computer (protocol version {PROTOCOL_VERSION}), {where}")
+    sys.stdout.flush()
+    try:
+        while not stop.is_set() and fc.error is None:
+            stop.wait(0.2)
+    finally:
+        if frames is not None:
+            frames.stop()
+        fc.close()
+        if cable is not None:
+            cable.close()
+    v = fc.vehicle
+    report = {"t_s": v.t_s, "crash": fc.crashed, "armed": v.mode != FlightMode.DISARMED, "pad_ne_m": list(pad),
+              "failure_state": to_dict(v.failure_state), "failsafes": [e.failsafe.name for e in fc.failsafe_log],
+              "frames_sent": None if frames is None else frames.frames_sent,
+              "error": None if fc.error is None else str(fc.error)}
+    report.update(v.touchdown_report(pad))
+    typer.echo(f"fc-sim: stopped at t={v.t_s:.1f} s" + ("" if fc.error is None else f": {fc.error}"))
+    if json_out:
+        sys.stdout.write(json.dumps(report, default=str) + "\n")
+    if fc.error is not None:
+        raise typer.Exit(1)
+
 
 if __name__ == "__main__":
     app()

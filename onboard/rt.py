@@ -35,6 +35,7 @@ import numpy as np
 
 from onboard.fdi.bank import FdiBank
 from onboard.fdi.handling import fdi_update
+from onboard.flight.reconfig import table_from_airframe
 from onboard.flight.rotations import quat_to_dcm
 from onboard.landing.loop import LandingLoop
 from onboard.landing.mission import Mission, describe
@@ -92,6 +93,7 @@ class Runner:
         self.pad_truth_ne_m = pad_truth_ne_m
         self.detector = PadDetector(self.pad, camera)
         self.bank = FdiBank(airframe, fdi) if fdi_enabled else None
+        self.reconfiguration = table_from_airframe(airframe)  # what the bank's identification switches to
         self.period_s = 1.0 / rate_hz
         self.fc_limits = (controller["max_speed_xy_m_s"], controller["max_climb_m_s"],
                           controller["max_descent_m_s"])
@@ -440,7 +442,7 @@ class Runner:
         self._publish_vehicle(st)
 
     def _fdi(self, s) -> None:
-        if fdi_update(self.bank, self.link, s, self._event) and not self.injected:
+        if fdi_update(self.bank, self.link, s, self._event, self.reconfiguration) and not self.injected:
             self.false_alarms += 1
         self.bus.publish("fdi/status", self.bank.status())
 

@@ -10,6 +10,11 @@ MAVLink (``onboard sitl`` as its own process, as a user runs it; a pymavlink gro
   SET_MESSAGE_INTERVAL) that shows it: transport, the SITL's receive thread and up to one stream
   period (20 ms).
 
+Frame stream (the SITL's simulated camera, JPEG over UDP, PROTOCOL.md), received as the runner receives it
+for ``--seconds``: frames per second against the SITL's 30, bytes per second, and the frame's age when it
+left the SITL (rendering and encoding since the vehicle clock read its exposure time) and when it was
+decoded here (median, p95).
+
 ``--uart`` adds the UART figures of scripts/bench_uart.py (pseudo-terminal latency).
 
 Usage: ``python scripts/bench_links.py [--seconds 3] [--round-trips 200] [--uart]``. The last line
@@ -32,6 +37,8 @@ from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 M = mavutil.mavlink
 VEL_ONLY = 0b110111000111
@@ -113,6 +120,27 @@ def setpoint_round_trip(conn, n: int) -> dict:
     return summary_ms(out)
 
 
+def frame_stream(url: str, seconds: float) -> dict:
+    from onboard.sources.stream import FrameStreamSource, parse_stream_url
+
+    src = FrameStreamSource(*parse_stream_url(url), clock=time.monotonic)
+    ages_sent, ages_decoded = [], []
+    try:
+        first = src.read()
+        t0, n0, b0 = time.monotonic(), src.stats.frames, src.stats.bytes
+        while time.monotonic() - t0 < seconds:
+            f = src.read()
+            ages_decoded.append(time.monotonic() - f.t_s)
+            ages_sent.append(src.last_age_s)
+        dt = time.monotonic() - t0
+        st = src.stats
+    finally:
+        src.close()
+    return {"fps": round((st.frames - n0) / dt, 1), "bytes_s": round((st.bytes - b0) / dt),
+            "age_sent": summary_ms(ages_sent), "age_decoded": summary_ms(ages_decoded),
+            "incomplete": st.incomplete, "bad": st.bad_datagrams + st.bad_frames, "size": list(first.image.shape[::-1])}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3.0, help="length of the telemetry measurement (s)")
@@ -121,12 +149,21 @@ def main() -> None:
     args = ap.parse_args()
     gcs_port = free_udp_port()
     node = subprocess.Popen([sys.executable, "-m", "onboard.cli", "sitl", "--mavlink-port", "0", "--gcs-port",
-                             str(gcs_port), "--seed", "1"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                             str(gcs_port), "--seed", "1", "--camera-port", "0"], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255, source_component=190)
+    head = []
     try:
+        for line in node.stdout:  # the camera line comes before the autopilot's
+            head.append(line)
+            if line.startswith("sitl: MAVLink autopilot"):
+                break
+        stream_url = next(w for line in head for w in line.split() if w.startswith("udp://"))
         wait(conn, "HEARTBEAT", 90.0)
         telemetry = telemetry_rates(conn, args.seconds)
         print(f"telemetry: {telemetry}")
+        frames = frame_stream(stream_url, args.seconds)
+        print(f"frame stream: {frames}")
         commands = command_round_trip(conn, args.round_trips)
         print(f"command round trip: {commands}")
         setpoints = setpoint_round_trip(conn, args.round_trips)
@@ -138,7 +175,8 @@ def main() -> None:
     stopped = [line for line in out.splitlines() if line.startswith("sitl: stopped")]
     result = {"bench": "links", "mavlink": {"telemetry": telemetry, "command_round_trip": commands,
                                             "setpoint_round_trip": setpoints,
-                                            "sitl": stopped[0] if stopped else out[-500:]}}
+                                            "sitl": stopped[0] if stopped else out[-500:]},
+              "frame_stream": frames}
     if args.uart:
         sys.path.insert(0, str(Path(__file__).resolve().parent))
         from bench_uart import PtyNullModem, round_trip_latency

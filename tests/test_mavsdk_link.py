@@ -1,4 +1,5 @@
-"""The MAVSDK flight link (onboard.links.mavsdk_link) against `onboard sitl`, and `onboard run --link mavlink://`.
+"""The MAVSDK flight link (onboard.links.mavsdk_link) against `onboard sitl`, and `onboard run --link mavlink://`
+landing by the SITL's frame stream (mission-land and fault-landing).
 
 `onboard sitl` runs as a process on free UDP ports (tests/test_mavlink_sitl.py's SitlProcess) and is stopped by
 its PID with SIGINT; the link (MAVSDK 4 native) listens with ``udpin`` on the port the SITL sends to.
@@ -6,37 +7,23 @@ its PID with SIGINT; the link (MAVSDK 4 native) listens with ``udpin`` on the po
 
 from __future__ import annotations
 
-import json
 import os
-import signal
 import socket
-import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
 
-import httpx
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_mavlink_sitl import SitlProcess, sitl  # noqa: E402,F401  (the SITL fixture, shared with that file)
+from test_mavlink_sitl import free_udp_port, sitl  # noqa: E402,F401  (the SITL fixture, shared with that file)
 
-from ftground.client import VehicleClient  # noqa: E402
 from onboard.flight.geometry import FailureState  # noqa: E402
 from onboard.links.mavsdk_link import MavsdkLink, mavsdk_url  # noqa: E402
 from onboard.msgs import FaultKind, FlightMode  # noqa: E402
-from cliproc import free_port, wait_for  # noqa: E402
-
-ONBOARD = str(Path(sys.executable).parent / "onboard")
-
-MISSION_YAML = """frame: local
-items:
-  - takeoff: {alt_m: 4}
-  - waypoint: {north_m: 3, east_m: 0, alt_m: 4, speed_m_s: 1.5, acceptance_m: 0.5, hold_s: 1}
-  - land: {north_m: 3, east_m: 0, precision: true}
-"""
-
+from cliproc import wait_for  # noqa: E402
+from runnerproc import PAD_NE, FlightComputerProcess, check_landing, fly_mission  # noqa: E402
 
 
 def test_mavsdk_url_from_the_link_option():
@@ -125,93 +112,27 @@ def test_reconfigure_command_switches_the_sitl_allocation(sitl):
         link.close()
 
 
-#: bounds of a landing through MAVLink with the SITL's frame stream, the in-process scenarios' own (tests/test_landing.py)
-MISSION_LAND_BOUND_M, FAULT_LANDING_BOUND_M = 0.05, 0.10
-
-
 @pytest.mark.parametrize("fault_alt_m", [None, 3.0], ids=["mission-land", "fault-landing"])
 def test_onboard_run_over_mavlink_lands_on_the_pad_by_the_frame_stream(tmp_path, fault_alt_m):
     """mission-land and fault-landing over `--link mavlink://` with `--camera udp://`: the runner's vision lands the
     SITL on its pad, as in process; with a rotor lost at 3 m in the descent the SITL identifies and reconfigures,
     the landing aborts, climbs, restarts and still lands on the pad."""
-    node = SitlProcess("--pad-ne-m", "3,0", "--json")
-    node.wait_ready()
-    stream = next(line for line in node.lines if line.startswith("sitl: camera frame stream on ")).split()[5]
-    port = free_port()
-    state = tmp_path / "state"
-    out = open(tmp_path / "runner.out", "w+")
-    proc = subprocess.Popen([ONBOARD, "run", "--link", f"mavlink://udpin:127.0.0.1:{node.mavlink_port}",
-                             "--camera", stream, "--api", f"127.0.0.1:{port}", "--state-dir", str(state),
-                             "--allow-faults", "--json"], stdout=out, stderr=subprocess.STDOUT,
-                            env=dict(os.environ, COLUMNS="200"))
-    url = f"http://127.0.0.1:{port}"
-    seen: list[str] = []
-    injected_at_m = None
+    mavlink_port = free_udp_port()
+    node = FlightComputerProcess("sitl", "--mavlink-port", str(mavlink_port), "--gcs-port", "0", "--camera-port",
+                                 "0", "--pad-ne-m", PAD_NE, "--json", ready="sitl: MAVLink autopilot")
     try:
-        def up() -> bool:
-            assert proc.poll() is None, (tmp_path / "runner.out").read_text()
-            try:
-                return httpx.get(url + "/api/status", timeout=1.0).status_code == 200
-            except httpx.TransportError:
-                return False
-        wait_for(up, 60.0, "the runner's API", 0.2)
-        with VehicleClient(url, (state / "api_token").read_text().strip()) as c:
-            st = c.status()
-            assert st["link"] == "mavsdk" and not st["simulated"] and st["mission"]["state"] == "idle"
-            up_ = c.upload_mission(MISSION_YAML, "yaml")
-            assert up_["waypoints"] == 1 and up_["precision_landing"]
-            c.start_mission()
-
-            def progressed() -> bool:
-                nonlocal injected_at_m
-                s = c.status()
-                state_ = s["mission"]["state"]
-                if not seen or seen[-1] != state_:
-                    seen.append(state_)
-                assert state_ not in ("crashed", "aborted"), seen
-                phase = (s["landing"] or {}).get("phase")
-                alt = -s["vehicle"]["pos_ned_m"][2]
-                if fault_alt_m is not None and injected_at_m is None and phase == "descend" and alt <= fault_alt_m:
-                    assert c.inject_fault(3)["rotor"] == 3
-                    injected_at_m = alt
-                return state_ == "landed"
-            wait_for(progressed, 120.0, "the mission to land", 0.1)
-            # the landed state comes in EXTENDED_SYS_STATE at 2 Hz: it may follow the disarm by a moment
-            st = wait_for(lambda: (s := c.status())["vehicle"]["on_ground"] and s, 5.0, "the landed state")
-            assert not st["armed"]
-            frames = st["frames"]
-        assert seen[:1] == ["takeoff"] or seen[:2] == ["idle", "takeoff"], seen
-        assert "waypoint" in seen and "landing" in seen and seen[-1] == "landed", seen
+        report, seen, ground = fly_mission(f"mavlink://udpin:127.0.0.1:{mavlink_port}",
+                                           node.word_after("sitl: camera frame stream on ", 5), tmp_path, fault_alt_m)
     finally:
-        if proc.poll() is None:
-            os.kill(proc.pid, signal.SIGINT)
-            try:
-                proc.wait(30)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-        out.seek(0)
-        text = out.read()
-        out.close()
-        rc = node.stop()
-    assert proc.returncode == 0 and "Traceback" not in text, text
-    assert rc == 0, "\n".join(node.lines)
-    report = json.loads(text.strip().splitlines()[-1])
-    truth = json.loads(node.lines[-1])  # the SITL's report: where the vehicle really touched down
-    assert report["mission_state"] == "landed" and truth["crash"] is None and truth["errors"] == 0, (report, truth)
-    landing = report["landing"]
-    assert frames["processed"] > 100 and landing["vision_fraction"] > 0.6, (frames, landing)
-    assert landing["fallback"] is None, landing  # landed by vision, not by a plain landing
+        truth = node.stop()  # the SITL's report: where the vehicle really touched down
+    assert ground["link"] == "mavsdk" and truth["errors"] == 0, truth
+    check_landing(report, seen, ground, truth, fault_alt_m is not None)
     if fault_alt_m is None:
-        assert landing["aborts"] == 0 and truth["faults_injected"] == 0
-        assert truth["landing_error_m"] <= MISSION_LAND_BOUND_M, truth
+        assert truth["faults_injected"] == 0
     else:
-        assert injected_at_m is not None and truth["faults_injected"] == 1
+        assert truth["faults_injected"] == 1
         assert truth["fdi"]["identified_rotor"] == 3 and truth["fdi"]["handled_rotor"] == 3, truth
         assert report["fdi"] == {"source": "flight computer", "detected": True, "handled_rotor": 3}, report
-        assert landing["aborts"] == 1 and landing["restarts"] == 1, landing
-        assert truth["landing_error_m"] <= FAULT_LANDING_BOUND_M, truth
-    assert truth["touchdown"]["vertical_speed_m_s"] < 0.5, truth
 
 
 def test_landing_target_reaches_the_flight_computer():

@@ -18,6 +18,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
@@ -471,6 +472,24 @@ def test_step_mode_sends_telemetry_at_the_configured_rates(cable) -> None:
     finally:
         fc.close()
         rx.close()
+
+
+def test_companion_hands_the_fdi_bank_every_control_tick(cable) -> None:
+    """fdi_samples(): one sample per 250 Hz tick (its IMU sample and commands), 4 ms apart, none lost."""
+    fc, companion = _flying_pair(cable)
+    try:
+        companion.fdi_samples()
+        time.sleep(1.0)
+        got = companion.fdi_samples()
+        assert 230 <= len(got) <= 270, len(got)
+        assert np.allclose(np.diff([s.t_s for s in got]), 0.004)
+        last = got[-1]
+        assert last.thrust_cmd_n.shape == (6,) and last.tilt_cmd_rad.shape == (6,) and not last.airborne
+        assert companion.fdi_samples_dropped == 0
+        assert companion.wait_telemetry(0.5) and abs(companion.now() - companion.vehicle_state().t_s) < 0.1
+    finally:
+        companion.close()
+        fc.close()
 
 
 def test_end_to_end_flight_over_the_pty(cable) -> None:

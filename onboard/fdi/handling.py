@@ -14,10 +14,13 @@ from onboard.fdi.bank import FdiBank
 from onboard.flight.geometry import FailureState
 
 
-def fdi_update(bank: FdiBank, link, s, event: Callable[[str, str], None]) -> bool:
+def fdi_update(bank: FdiBank, link, s, event: Callable[[str, str], None],
+               table: dict[int, FailureState] | None = None) -> bool:
     """Feed one FDI sample to ``bank``; on identification reconfigure ``link`` (lockstep, runner and SITL).
 
     ``event(kind, text)`` hears of detection, withdrawal, identification and reconfiguration.
+    ``table`` (rotor -> failure state) is the reconfiguration table; None takes the simulated
+    vehicle's behind ``link`` (a link to real hardware has none: pass the airframe's).
     Returns True when this sample brought the detection.
     """
     before = (bank.decision.detected_t_s, bank.decision.identified_rotor, bank.decision.withdrawn)
@@ -29,7 +32,8 @@ def fdi_update(bank: FdiBank, link, s, event: Callable[[str, str], None]) -> boo
         event("fdi", "detection withdrawn: no hypothesis explained it and the residual settled")
     if d.identified_rotor is not None and before[1] is None:
         event("fdi", f"rotor {d.identified_rotor} identified as failed")
-        table = getattr(getattr(link, "vehicle", None), "reconfiguration", {})
+        if table is None:
+            table = getattr(getattr(link, "vehicle", None), "reconfiguration", {})
         state = table.get(d.identified_rotor, FailureState(failed_rotor=d.identified_rotor))
         link.reconfigure(state)
         bank.mark_handled(d.identified_rotor, s.t_s)

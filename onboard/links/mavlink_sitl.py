@@ -314,11 +314,7 @@ class MavlinkSitl:
                "pad_ne_m": list(self.pad_ne_m), "faults_injected": len(self.injected),
                "setpoints_received": self.setpoints_received, "errors": self.errors,
                "frames_sent": None if self.frames is None else self.frames.frames_sent}
-        td = v.touchdown()
-        if td is not None:
-            out["touchdown"] = {"t_s": td.t_s, "pos_ne_m": list(td.pos_ne_m),
-                                "vertical_speed_m_s": abs(td.vertical_speed_m_s)}
-            out["landing_error_m"] = math.hypot(td.pos_ne_m[0] - self.pad_ne_m[0], td.pos_ne_m[1] - self.pad_ne_m[1])
+        out.update(v.touchdown_report(self.pad_ne_m))
         if self.bank is not None:
             d = self.bank.decision
             out["fdi"] = {"detected_t_s": d.detected_t_s, "identified_rotor": d.identified_rotor,

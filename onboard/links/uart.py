@@ -154,8 +154,17 @@ class _LinkEnd:
 # ---------------------------------------------------------------- companion end
 
 
+def _fdi_of(imu: ImuSample, motors: MotorCommands, status: FcStatus, pos: PositionNed) -> FdiSample:
+    return FdiSample(imu.t_s, np.array(imu.gyro_frd_rad_s), np.array(motors.thrust_cmd_n),
+                     np.array(motors.tilt_cmd_rad), status.airborne, -pos.pos_ned_m[2])
+
+
 class UartCompanionLink(_LinkEnd):
     """The companion computer's end of the UART link: a :class:`onboard.links.FlightLink`.
+
+    The onboard runner flies it with ``onboard run --link uart://DEVICE[:BAUD]``: it runs the FDI
+    bank on the FC's 250 Hz IMU and motor-command stream (:meth:`fdi_samples`) and sends
+    RECONFIGURE when it identifies a rotor, as the paper's companion does.
 
     Telemetry getters return the newest values received (each with the FC's
     ``t_s``); they raise :class:`LinkError` before the first one arrived. Commands
@@ -169,6 +178,9 @@ class UartCompanionLink(_LinkEnd):
     the FC out of its link-loss failsafe; the first goes out as soon as :meth:`start`
     is called.
     """
+
+    name = "uart"
+    simulated = False
 
     def __init__(self, port: serial.Serial, *, fc_timeout_s: float = 0.5, heartbeat_rate_hz: float = 10.0,
                  ack_timeout_s: float = 0.1, retries: int = 2):
@@ -187,6 +199,11 @@ class UartCompanionLink(_LinkEnd):
         self._subscribers: list[Callable[[Any], None]] = []
         self._workers.append(threading.Thread(target=self._heartbeat_loop, name="companion-heartbeat", daemon=True))
         self.callback_errors = 0
+        self._fdi_queue: collections.deque[FdiSample] = collections.deque(maxlen=5000)
+        self.fdi_samples_dropped = 0  # not taken by fdi_samples() before the queue was full
+        self._att_rx_s: float | None = None  # monotonic arrival of the newest ATTITUDE
+        self._imu_unpaired: ImuSample | None = None  # the IMU sample of the tick whose MOTOR_COMMANDS come next
+        self._fresh = threading.Event()
 
     @classmethod
     def open(cls, device: str, baudrate: int = DEFAULT_BAUD, **kwargs: Any) -> "UartCompanionLink":
@@ -218,6 +235,19 @@ class UartCompanionLink(_LinkEnd):
                     self._ack_cond.notify_all()
         else:
             self._latest[type(msg)] = msg
+            if isinstance(msg, Attitude):
+                self._att_rx_s = rx_s
+            elif isinstance(msg, PositionNed):
+                self._fresh.set()
+            elif isinstance(msg, ImuSample):
+                self._imu_unpaired = msg
+            elif isinstance(msg, MotorCommands):  # sent right after the IMU sample of the same control tick
+                imu, self._imu_unpaired = self._imu_unpaired, None
+                status, pos = self._latest.get(FcStatus), self._latest.get(PositionNed)
+                if imu is not None and status is not None and pos is not None:
+                    if len(self._fdi_queue) == self._fdi_queue.maxlen:
+                        self.fdi_samples_dropped += 1
+                    self._fdi_queue.append(_fdi_of(imu, msg, status, pos))
         for callback in self._subscribers:
             try:
                 callback(msg)
@@ -265,6 +295,31 @@ class UartCompanionLink(_LinkEnd):
             raise LinkError(f"no {spec_of(msg_type).name} from the flight computer yet") from None
 
     # ------------------------------------------------------------------ telemetry (FlightLink)
+    def now(self) -> float:
+        """The flight computer's clock (s) as of now: the newest ATTITUDE's time plus the time since it came
+        (the time base of :meth:`vehicle_state`, for stamping camera frames); 0 before any."""
+        att = self._latest.get(Attitude)
+        if att is None or self._att_rx_s is None:
+            return 0.0
+        return att.t_s + (time.monotonic() - self._att_rx_s)
+
+    def wait_telemetry(self, timeout_s: float) -> bool:
+        """Block until a new POSITION_NED (the runner's 50 Hz tick) has come; False on timeout."""
+        got = self._fresh.wait(timeout_s)
+        self._fresh.clear()
+        return got
+
+    def fdi_samples(self) -> list[FdiSample]:
+        """The FDI bank's inputs since the last call, oldest first: one per control tick whose IMU_SAMPLE
+        and MOTOR_COMMANDS both came (the FC sends them in this order in each tick's write; a tick that
+        lost either is missing, as a real line loses it). The IMU sample is the one the tick's
+        controller used, stamped with its own (earlier) time, as in :meth:`fdi_sample`."""
+        out = []
+        q = self._fdi_queue
+        while q:
+            out.append(q.popleft())
+        return out
+
     def vehicle_state(self) -> VehicleState:
         att, vel, pos, status = (self.latest(Attitude), self.latest(VelocityNed), self.latest(PositionNed),
                                  self.latest(FcStatus))
@@ -280,10 +335,8 @@ class UartCompanionLink(_LinkEnd):
     def fdi_sample(self) -> FdiSample:
         """The FDI bank's input: gyro and commands of the same control tick; the altitude from the
         newest position (sent at a lower rate)."""
-        imu, motors = self.latest(ImuSample), self.latest(MotorCommands)
-        status, pos = self.latest(FcStatus), self.latest(PositionNed)
-        return FdiSample(imu.t_s, np.array(imu.gyro_frd_rad_s), np.array(motors.thrust_cmd_n),
-                         np.array(motors.tilt_cmd_rad), status.airborne, -pos.pos_ned_m[2])
+        return _fdi_of(self.latest(ImuSample), self.latest(MotorCommands), self.latest(FcStatus),
+                       self.latest(PositionNed))
 
     # ------------------------------------------------------------------ commands (FlightLink)
     def _command(self, msg: Any, what: str) -> CommandAck:
@@ -408,6 +461,8 @@ class UartFlightComputer(_LinkEnd):
         self._last_setpoint_s = 0.0
         self._started_s = time.monotonic()
         self._last_status: tuple | None = None
+        self.step_wall_s = time.monotonic()  # wall clock (time.monotonic) of the last control step
+        self.crashed: str | None = None  # the simulated vehicle's rotors struck the ground
 
     @classmethod
     def simulated(cls, port: serial.Serial, seed: int = 0, wind_m_s: float | None = None,
@@ -472,7 +527,18 @@ class UartFlightComputer(_LinkEnd):
         v.advance(v.ctrl_div)
         if v.step_count % v.block_steps == 0:
             v.update_modes(v.block_steps * v.dt_s)
+        self.step_wall_s = time.monotonic()
+        if self.crashed is None and v.rotor_strike:
+            self.crashed = "rotor strike"
         self._send_telemetry(v.step_count // v.ctrl_div)
+
+    def truth_snapshot_wall(self) -> tuple[float, np.ndarray, float]:
+        """(vehicle time s, a copy of the true rigid-body state, the wall clock of that step): for a camera.
+
+        Read without a lock from another thread: the simulator's kernels hold the GIL, so the copy is
+        of one step's state."""
+        v = self.vehicle
+        return v.t_s, v.ws.rb.copy(), self.step_wall_s
 
     # ------------------------------------------------------------------ commands
     def _apply(self, frame: Decoded, rx_s: float) -> None:

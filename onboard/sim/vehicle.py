@@ -11,6 +11,8 @@ runner rate, and exposes truth and estimate as ``onboard.msgs`` messages.
 
 from __future__ import annotations
 
+import math
+
 from collections import namedtuple
 from dataclasses import dataclass
 
@@ -283,6 +285,17 @@ class SimVehicle:
             return None
         return TouchdownInfo(float(c[dyn.C_TD_T]), (float(c[dyn.C_TD_X]), float(c[dyn.C_TD_Y])),
                              float(c[dyn.C_TD_VZ]), float(c[dyn.C_TD_VH]), float(c[dyn.C_TD_TILT]))
+
+    def touchdown_report(self, pad_ne_m=None) -> dict:
+        """The touchdown (truth) as a report's fields; with ``pad_ne_m`` (north, east, m) the landing error from it."""
+        td = self.touchdown()
+        if td is None:
+            return {}
+        out: dict = {"touchdown": {"t_s": td.t_s, "pos_ne_m": list(td.pos_ne_m),
+                                   "vertical_speed_m_s": abs(td.vertical_speed_m_s)}}
+        if pad_ne_m is not None:
+            out["landing_error_m"] = math.hypot(td.pos_ne_m[0] - pad_ne_m[0], td.pos_ne_m[1] - pad_ne_m[1])
+        return out
 
     @property
     def rotor_strike(self) -> bool:

@@ -95,6 +95,7 @@ def pack_frame(index: int, frame: EncodedFrame, age_s: float, chunk_bytes: int =
 @dataclass
 class StreamStats:
     datagrams: int = 0
+    bytes: int = 0
     frames: int = 0  # complete and decoded
     incomplete: int = 0  # dropped for a newer frame before all their chunks came
     bad_datagrams: int = 0  # wrong magic, version, sizes or offsets
@@ -216,6 +217,7 @@ class FrameStreamSource:
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.sock.settimeout(0.1)
         self.stats = StreamStats()
+        self.last_age_s: float | None = None  # the newest frame's age when the server sent it
         self._closed = threading.Event()
         self._last_hello = -float("inf")
         self._index = 0
@@ -258,6 +260,7 @@ class FrameStreamSource:
         """One datagram; the frame it completes, if it does."""
         st = self.stats
         st.datagrams += 1
+        st.bytes += len(data)
         if len(data) <= HEADER.size:
             st.bad_datagrams += 1
             return None
@@ -300,7 +303,8 @@ class FrameStreamSource:
             raise FrameStreamError(f"the frame stream sends {w}x{h} frames but the camera model is "
                                    f"{self.size[0]}x{self.size[1]}: give the camera file of the streamed camera")
         st.frames += 1
-        frame = Frame(img, self._clock() - age_us * 1e-6, self._index)
+        self.last_age_s = age_us * 1e-6
+        frame = Frame(img, self._clock() - self.last_age_s, self._index)
         self._index += 1
         return frame
 

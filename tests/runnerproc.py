@@ -1,0 +1,151 @@
+"""`onboard run` against a flight computer in another process (`onboard sitl`, `onboard fc-sim`): a mission through
+the API, a rotor failure injected during the descent, and what the runner and the flight computer's truth report."""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import httpx
+
+from cliproc import free_port, wait_for
+from ftground.client import VehicleClient
+
+ONBOARD = str(Path(sys.executable).parent / "onboard")
+
+#: take-off to 4 m, 3 m north, a precision landing there (where the flight computer's pad lies: --pad-ne-m 3,0)
+MISSION_YAML = """frame: local
+items:
+  - takeoff: {alt_m: 4}
+  - waypoint: {north_m: 3, east_m: 0, alt_m: 4, speed_m_s: 1.5, acceptance_m: 0.5, hold_s: 1}
+  - land: {north_m: 3, east_m: 0, precision: true}
+"""
+PAD_NE = "3,0"
+
+#: bounds of a landing by the frame stream, the in-process scenarios' own (tests/test_landing.py)
+MISSION_LAND_BOUND_M, FAULT_LANDING_BOUND_M = 0.05, 0.10
+
+
+def check_landing(report: dict, seen: list[str], ground: dict, truth: dict, fault: bool) -> None:
+    """mission-land / fault-landing outcomes against the in-process bounds (MAVLink and UART)."""
+    assert seen[:1] == ["takeoff"] or seen[:2] == ["idle", "takeoff"], seen
+    assert "waypoint" in seen and "landing" in seen and seen[-1] == "landed", seen
+    assert not ground["armed"] and report["mission_state"] == "landed" and truth["crash"] is None, (report, truth)
+    landing = report["landing"]
+    assert ground["frames"]["processed"] > 100 and landing["vision_fraction"] > 0.6, (ground["frames"], landing)
+    assert landing["fallback"] is None, landing  # landed by vision, not by a plain landing
+    if not fault:
+        assert landing["aborts"] == 0
+        assert truth["landing_error_m"] <= MISSION_LAND_BOUND_M, truth
+    else:
+        assert landing["aborts"] == 1 and landing["restarts"] == 1, landing
+        assert truth["landing_error_m"] <= FAULT_LANDING_BOUND_M, truth
+    assert truth["touchdown"]["vertical_speed_m_s"] < 0.5, truth
+
+
+class FlightComputerProcess:
+    """A flight computer command (``onboard sitl ...`` or ``onboard fc-sim ...``) whose printed lines are collected."""
+
+    def __init__(self, *args: str, ready: str):
+        self.proc = subprocess.Popen([ONBOARD, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.lines: list[str] = []
+        self._q: queue.Queue = queue.Queue()
+        threading.Thread(target=self._read, daemon=True).start()
+        t_end = time.monotonic() + 90.0
+        while not any(line.startswith(ready) for line in self.lines):
+            assert time.monotonic() < t_end and self.proc.poll() is None, "\n".join(self.lines)
+            try:
+                self._q.get(timeout=0.5)
+            except queue.Empty:
+                pass
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip("\n"))
+            self._q.put(line)
+
+    def word_after(self, prefix: str, index: int) -> str:
+        """Word ``index`` of the first printed line that starts with ``prefix``."""
+        return next(line for line in self.lines if line.startswith(prefix)).split()[index]
+
+    def stop(self) -> dict:
+        """SIGINT, then the JSON report it printed last (it must exit 0)."""
+        if self.proc.poll() is None:
+            os.kill(self.proc.pid, signal.SIGINT)
+            try:
+                self.proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        time.sleep(0.2)  # the reader thread takes the last lines
+        assert self.proc.returncode == 0, "\n".join(self.lines)
+        return json.loads(self.lines[-1])
+
+
+def fly_mission(link: str, camera: str, tmp_path: Path, fault_alt_m: float | None) -> tuple[dict, list[str], dict]:
+    """Run `onboard run --link LINK --camera CAMERA`, fly :data:`MISSION_YAML` through the API, and with
+    ``fault_alt_m`` lose rotor 3 once the landing descends through that height.
+
+    Returns (the runner's final JSON report, the mission states seen, the last status on the ground).
+    """
+    port = free_port()
+    state = tmp_path / "state"
+    out = open(tmp_path / "runner.out", "w+")
+    proc = subprocess.Popen([ONBOARD, "run", "--link", link, "--camera", camera, "--api", f"127.0.0.1:{port}",
+                             "--state-dir", str(state), "--allow-faults", "--json"], stdout=out,
+                            stderr=subprocess.STDOUT, env=dict(os.environ, COLUMNS="200"))
+    url = f"http://127.0.0.1:{port}"
+    seen: list[str] = []
+    injected = False
+    try:
+        def up() -> bool:
+            assert proc.poll() is None, (tmp_path / "runner.out").read_text()
+            try:
+                return httpx.get(url + "/api/status", timeout=1.0).status_code == 200
+            except httpx.TransportError:
+                return False
+        wait_for(up, 60.0, "the runner's API", 0.2)
+        with VehicleClient(url, (state / "api_token").read_text().strip()) as c:
+            st = c.status()
+            assert not st["simulated"] and st["mission"]["state"] == "idle", st
+            up_ = c.upload_mission(MISSION_YAML, "yaml")
+            assert up_["waypoints"] == 1 and up_["precision_landing"]
+            c.start_mission()
+
+            def progressed() -> bool:
+                nonlocal injected
+                s = c.status()
+                now = s["mission"]["state"]
+                if not seen or seen[-1] != now:
+                    seen.append(now)
+                assert now not in ("crashed", "aborted"), seen
+                phase = (s["landing"] or {}).get("phase")
+                if (fault_alt_m is not None and not injected and phase == "descend"
+                        and -s["vehicle"]["pos_ned_m"][2] <= fault_alt_m):
+                    assert c.inject_fault(3)["rotor"] == 3
+                    injected = True
+                return now == "landed"
+            wait_for(progressed, 120.0, "the mission to land", 0.1)
+            # the landed state may follow the disarm by a moment (MAVLink: EXTENDED_SYS_STATE at 2 Hz)
+            ground = wait_for(lambda: (s := c.status())["vehicle"]["on_ground"] and s, 5.0, "the landed state")
+        assert fault_alt_m is None or injected, seen
+    finally:
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGINT)
+            try:
+                proc.wait(30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        out.seek(0)
+        text = out.read()
+        out.close()
+    assert proc.returncode == 0 and "Traceback" not in text, text
+    return json.loads(text.strip().splitlines()[-1]), seen, ground
