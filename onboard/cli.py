@@ -101,6 +101,9 @@ def run(
     allow_faults: bool = typer.Option(False, "--allow-faults", help="Allow fault injection through the API on "
                                       "a real vehicle (always allowed in simulation)."),
     no_fdi: bool = typer.Option(False, "--no-fdi", help="Run without the FDI observer bank (no reconfiguration)."),
+    fc_mission: bool = typer.Option(False, "--fc-mission", help="MAVLink: hand each mission's waypoints to the "
+                                    "flight computer, which flies them in its own mission mode; the runner takes "
+                                    "over for the landing (default: the runner flies them with offboard setpoints)."),
     mission: Optional[Path] = typer.Option(None, "--mission", help="Mission file to load at start (.plan, "
                                            ".waypoints, .yaml)."),
     start_mission: bool = typer.Option(False, "--start", help="Start the loaded --mission at once."),
@@ -175,9 +178,12 @@ def run(
     from onboard.runner import Bus
 
     bus = Bus()
+    if fc_mission and mavsdk_url is None:
+        _fail("--fc-mission needs --link mavlink://... (the flight computer's mission mode)")
     if mavsdk_url is not None:
         world, runner = _mavsdk_runner(mavsdk_url, bus, cam, camera, pad, allow_faults, airframe, controller, fdi,
                                        landing)
+        runner.fc_mission = fc_mission
     elif uart is not None:
         world, runner = _uart_runner(uart, bus, cam, camera, pad, allow_faults, airframe, controller, fdi, landing,
                                      not no_fdi)

@@ -83,7 +83,8 @@ class Runner:
     def __init__(self, link, camera: CameraModel, source: CameraSource | None, bus: Bus, *,
                  airframe: ParamSet, controller: ParamSet, fdi: ParamSet, landing: ParamSet,
                  pad: PadLayout | None = None, world=None, pad_truth_ne_m: tuple[float, float] | None = None,
-                 allow_faults: bool = False, fdi_enabled: bool = True, rate_hz: float = 50.0):
+                 allow_faults: bool = False, fdi_enabled: bool = True, rate_hz: float = 50.0,
+                 fc_mission: bool = False):
         self.link, self.camera, self.source, self.bus = link, camera, source, bus
         self.world = world
         self.simulated = bool(getattr(link, "simulated", False))
@@ -126,6 +127,13 @@ class Runner:
         self.t_s = 0.0
         self.error: BaseException | None = None
         self.on_mission: Callable[[Scenario], None] | None = None  # called with each uploaded mission
+        #: the flight computer flies the waypoints in its own mission mode (a link with fly_mission, MAVLink);
+        #: the runner takes over for the landing
+        self.fc_mission = fc_mission
+        if fc_mission and not hasattr(link, "fly_mission"):
+            raise ValueError(f"the {getattr(link, 'name', 'flight')} link cannot hand a mission to the flight computer")
+        self._fc_items = 0
+        self._takeoff_alt_m = 0.0
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -270,12 +278,37 @@ class Runner:
         self._land_ne = np.array(scn.land_ne_m, dtype=float)
         self._leg_i, self._leg_t0, self._reached_t = 0, st.t_s, None
         self.loop = self._new_loop()
+        self._takeoff_alt_m = scn.takeoff_alt_m
+        if self.fc_mission:
+            wps = [(leg.target, leg.speed_m_s, leg.radius_m, leg.hold_s) for leg in self._legs
+                   if leg.kind in ("waypoint", "to_land")]
+            self.link.fly_mission(scn.takeoff_alt_m, wps)
+            self._fc_items = len(wps)
+            self.mission_state = "takeoff"
+            self._event("mode", f"mission handed to the flight computer: take-off to {scn.takeoff_alt_m:g} m, "
+                                f"{len(wps)} waypoints in its mission mode")
+            return
         self.link.takeoff(scn.takeoff_alt_m)
         self.mission_state = "takeoff"
         self._event("mode", f"mission started: take-off to {scn.takeoff_alt_m:g} m")
 
+    def _fc_mission_step(self, st) -> None:
+        """The flight computer flies the waypoints: follow its progress, land once it has reached the last."""
+        reached, total = self.link.mission_progress()
+        if self.mission_state == "takeoff" and -st.pos_ned_m[2] >= 0.8 * self._takeoff_alt_m:
+            self.mission_state = "waypoint"
+        if self._leg_i != reached and reached > 0:
+            self._event("waypoint", f"the flight computer reached mission item {reached} of {total}")
+            self._leg_i = reached
+        if total == self._fc_items and reached >= total and self.mission_state == "waypoint":
+            self._fc_items = 0
+            self._land_here_or_by_vision(st.t_s)
+
     def _mission_step(self, st) -> None:
         if self.mission_state not in ("takeoff", "waypoint") or not self._legs:
+            return
+        if self._fc_items:
+            self._fc_mission_step(st)
             return
         t = st.t_s
         leg = self._legs[self._leg_i]
@@ -298,7 +331,12 @@ class Runner:
             self.mission_state = "waypoint"
             if nxt.kind != "hold":
                 self.link.goto(nxt.target, speed_m_s=nxt.speed_m_s)
-        elif self._precision and self.source is not None:
+        else:
+            self._land_here_or_by_vision(t)
+
+    def _land_here_or_by_vision(self, t: float) -> None:
+        """The mission's end: a precision landing with a camera, else a plain one at the land point."""
+        if self._precision and self.source is not None:
             self._start_landing(t)
         else:
             self.link.land(self._land_ne)

@@ -89,8 +89,9 @@ class FlightComputerProcess:
         return json.loads(self.lines[-1])
 
 
-def fly_mission(link: str, camera: str, tmp_path: Path, fault_alt_m: float | None) -> tuple[dict, list[str], dict]:
-    """Run `onboard run --link LINK --camera CAMERA`, fly :data:`MISSION_YAML` through the API, and with
+def fly_mission(link: str, camera: str, tmp_path: Path, fault_alt_m: float | None,
+                *extra: str) -> tuple[dict, list[str], dict]:
+    """Run `onboard run --link LINK --camera CAMERA EXTRA...`, fly :data:`MISSION_YAML` through the API, and with
     ``fault_alt_m`` lose rotor 3 once the landing descends through that height.
 
     Returns (the runner's final JSON report, the mission states seen, the last status on the ground).
@@ -99,7 +100,7 @@ def fly_mission(link: str, camera: str, tmp_path: Path, fault_alt_m: float | Non
     state = tmp_path / "state"
     out = open(tmp_path / "runner.out", "w+")
     proc = subprocess.Popen([ONBOARD, "run", "--link", link, "--camera", camera, "--api", f"127.0.0.1:{port}",
-                             "--state-dir", str(state), "--allow-faults", "--json"], stdout=out,
+                             "--state-dir", str(state), "--allow-faults", "--json", *extra], stdout=out,
                             stderr=subprocess.STDOUT, env=dict(os.environ, COLUMNS="200"))
     url = f"http://127.0.0.1:{port}"
     seen: list[str] = []

@@ -112,21 +112,27 @@ def test_reconfigure_command_switches_the_sitl_allocation(sitl):
         link.close()
 
 
-@pytest.mark.parametrize("fault_alt_m", [None, 3.0], ids=["mission-land", "fault-landing"])
-def test_onboard_run_over_mavlink_lands_on_the_pad_by_the_frame_stream(tmp_path, fault_alt_m):
+@pytest.mark.parametrize("fault_alt_m, fc_mission", [(None, True), (3.0, False)], ids=["mission-land", "fault-landing"])
+def test_onboard_run_over_mavlink_lands_on_the_pad_by_the_frame_stream(tmp_path, fault_alt_m, fc_mission):
     """mission-land and fault-landing over `--link mavlink://` with `--camera udp://`: the runner's vision lands the
     SITL on its pad, as in process; with a rotor lost at 3 m in the descent the SITL identifies and reconfigures,
-    the landing aborts, climbs, restarts and still lands on the pad."""
+    the landing aborts, climbs, restarts and still lands on the pad. The mission-land run hands the waypoints to
+    the SITL's own mission mode (--fc-mission); the fault-landing run flies them with offboard setpoints."""
     mavlink_port = free_udp_port()
     node = FlightComputerProcess("sitl", "--mavlink-port", str(mavlink_port), "--gcs-port", "0", "--camera-port",
                                  "0", "--pad-ne-m", PAD_NE, "--json", ready="sitl: MAVLink autopilot")
     try:
         report, seen, ground = fly_mission(f"mavlink://udpin:127.0.0.1:{mavlink_port}",
-                                           node.word_after("sitl: camera frame stream on ", 5), tmp_path, fault_alt_m)
+                                           node.word_after("sitl: camera frame stream on ", 5), tmp_path, fault_alt_m,
+                                           *(["--fc-mission"] if fc_mission else []))
     finally:
         truth = node.stop()  # the SITL's report: where the vehicle really touched down
     assert ground["link"] == "mavsdk" and truth["errors"] == 0, truth
     check_landing(report, seen, ground, truth, fault_alt_m is not None)
+    if fc_mission:  # the SITL flew the waypoints in AUTO.MISSION: one waypoint (with its speed item), reached
+        assert truth["mission_items"] >= 1 and truth["mission_items_reached"], truth
+    else:
+        assert truth["mission_items"] == 0 and truth["mission_items_reached"] == [], truth
     if fault_alt_m is None:
         assert truth["faults_injected"] == 0
     else:

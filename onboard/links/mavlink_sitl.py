@@ -279,6 +279,7 @@ class MavlinkSitl:
         self._statustext_id = 0
         self.events: list[tuple[float, str, str]] = []
         self.errors = 0
+        self.items_reached: list[int] = []  # mission items reached in AUTO.MISSION, in order (for the report)
         self.frames = None  # the camera's frame stream (onboard.sources.stream.FrameStreamServer), if served
         self.pad_ne_m = (0.0, 0.0)  # where the simulated pad lies (north, east, m), for the camera and the report
 
@@ -313,6 +314,8 @@ class MavlinkSitl:
         out = {"t_s": v.t_s, "crash": self.world.crashed, "armed": self.armed,
                "pad_ne_m": list(self.pad_ne_m), "faults_injected": len(self.injected),
                "setpoints_received": self.setpoints_received, "errors": self.errors,
+               "mission_items": len(self.missions[mavlink.MAV_MISSION_TYPE_MISSION]),
+               "mission_items_reached": list(self.items_reached),
                "frames_sent": None if self.frames is None else self.frames.frames_sent}
         out.update(v.touchdown_report(self.pad_ne_m))
         if self.bank is not None:
@@ -1068,6 +1071,7 @@ class MavlinkSitl:
             elif s.value == -2.0:
                 self._speed_m_s = None
         elif s.kind == "reached":
+            self.items_reached.append(int(s.value))
             self._send(mavlink.MAVLink_mission_item_reached_message(int(s.value)))
 
     def _step_finished(self, s: _Step, st) -> bool:

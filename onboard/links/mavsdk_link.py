@@ -41,6 +41,9 @@ Commands
 - ``inject_fault(rotor, LOSS)``: MAVSDK failure plugin, SYSTEM_MOTOR / OFF / motor number (PX4 needs
   ``SYS_FAILURE_EN`` 1); a loss of effectiveness cannot be injected over MAVLink (ValueError).
   ``clear_fault(rotor)``: failure type OK (motor 0: all).
+- ``fly_mission(takeoff_alt, waypoints)``: the mission plugin uploads the waypoints (placed on the
+  globe from the FC's home) and starts AUTO.MISSION; ``mission_progress()`` follows it. The runner
+  uses it with ``--fc-mission`` and takes over (offboard) for the precision landing.
 - ``reconfigure(state)``: COMMAND_LONG :data:`MAV_CMD_RECONFIGURE` (31010, MAV_CMD_USER_1) with p1 the
   failed rotor, p2 the tilted rotor (0: none for both), p3 the tilt angle in radians; sent with the
   MAVLink-direct plugin's ``send_command``. ``onboard sitl`` accepts it (idempotent: a state already in
@@ -159,6 +162,8 @@ class MavsdkLink:
         self._fdi = {"detected": False, "identified": None, "handled": None, "t_s": 0.0,
                      "residuals": [0.0] * (N_ROTORS + 1), "threshold": 0.0, "seen": False}
         self.errors: list[str] = []
+        self._home = None  # the FC's home (MAVSDK Position), the origin the local NED frame is taken from
+        self._progress = (0, 0)  # the FC's mission progress: items reached (current), items
 
     # ------------------------------------------------------------------ lifecycle
     def connect(self) -> "MavsdkLink":
@@ -198,6 +203,7 @@ class MavsdkLink:
         from mavsdk.asyncio.plugins.action import ActionAsync
         from mavsdk.asyncio.plugins.failure import FailureAsync
         from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
+        from mavsdk.asyncio.plugins.mission import MissionAsync
         from mavsdk.asyncio.plugins.offboard import OffboardAsync
         from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
@@ -211,6 +217,7 @@ class MavsdkLink:
         self.system = system
         self.action, self.offboard, self.failure = ActionAsync(system), OffboardAsync(system), FailureAsync(system)
         self.telemetry, self.direct = TelemetryAsync(system), MavlinkDirectAsync(system)
+        self.mission = MissionAsync(system)
         t = self.telemetry
         for name, gen, fn in (
                 ("pvn", t.subscribe_position_velocity_ned(), self._on_pvn),
@@ -222,7 +229,9 @@ class MavsdkLink:
                 ("landed", t.subscribe_landed_state(), self._on_landed),
                 ("in_air", t.subscribe_in_air(), self._on_in_air),
                 ("text", t.subscribe_status_text(), self._on_text),
-                ("nvf", self.direct.subscribe_message("NAMED_VALUE_FLOAT"), self._on_named_value)):
+                ("nvf", self.direct.subscribe_message("NAMED_VALUE_FLOAT"), self._on_named_value),
+                ("home", t.subscribe_home(), self._on_home),
+                ("progress", self.mission.subscribe_mission_progress(), self._on_progress)):
             self._tasks.append(asyncio.create_task(self._consume(name, gen, fn)))
         self._tasks.append(asyncio.create_task(self._stream_setpoints()))
 
@@ -301,6 +310,12 @@ class MavsdkLink:
             self._events.append((kind, f"flight computer: {text}"))
             if len(self._events) > 1000:
                 del self._events[:500]
+
+    def _on_home(self, pos) -> None:
+        self._home = pos
+
+    def _on_progress(self, p) -> None:
+        self._progress = (int(p.current), int(p.total))
 
     def _on_named_value(self, msg) -> None:
         try:
@@ -465,6 +480,48 @@ class MavsdkLink:
                                              "detector disarms"))
             self._run("land", self.action.land)
             self._expect(FlightMode.LAND, "LAND")
+
+    # ------------------------------------------------------------------ missions flown by the flight computer
+    def fly_mission(self, takeoff_alt_m: float, waypoints) -> None:
+        """Upload ``waypoints`` and fly them in the flight computer's own mission mode (AUTO.MISSION).
+
+        ``waypoints``: (pos_ned_m, speed_m_s or None, acceptance_radius_m, hold_s) in the local NED
+        frame of the telemetry, placed on the globe from the FC's home (the local origin of PX4 SITL
+        and ``onboard sitl``; on a real PX4 the EKF origin may differ from home by metres). From the
+        ground the FC takes off to ``takeoff_alt_m`` (``MIS_TAKEOFF_ALT``) first. Progress:
+        :meth:`mission_progress`; the FC holds at the last waypoint.
+        """
+        from mavsdk.plugins.mission import MissionItem, MissionPlan
+
+        from onboard.landing.mission import Home, local_to_global
+
+        home = self._home
+        if home is None:
+            raise MavsdkCommandError("the flight computer has not sent its home position yet")
+        origin = Home(home.latitude_deg, home.longitude_deg, home.absolute_altitude_m)
+        items = []
+        for pos, speed, radius, hold in waypoints:
+            lat, lon = local_to_global(float(pos[0]), float(pos[1]), origin)
+            items.append(MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=-float(pos[2]),
+                                     speed_m_s=float(speed) if speed else float("nan"), is_fly_through=False,
+                                     loiter_time_s=float(hold), acceptance_radius_m=float(radius)))
+        self._stop_setpoints()
+
+        async def go():
+            await self.mission.set_return_to_launch_after_mission(False)
+            await self.mission.upload_mission(MissionPlan(items))
+            await self.action.set_takeoff_altitude(float(takeoff_alt_m))
+            if not self._armed:
+                await self.action.arm()
+            await self.mission.start_mission()
+        with self._lock:
+            self._progress = (0, len(items))
+        self._run("mission", go)
+        self._expect(FlightMode.POSITION, "MISSION")
+
+    def mission_progress(self) -> tuple[int, int]:
+        """(items reached, items) of the mission the flight computer flies (MISSION_CURRENT / ITEM_REACHED)."""
+        return self._progress
 
     def inject_fault(self, rotor: int, kind: FaultKind, factor: float = 0.0) -> FaultEvent:
         """Total loss of ``rotor`` (MAV_CMD_INJECT_FAILURE, motor off); partial losses cannot be sent (ValueError)."""
