@@ -2,6 +2,7 @@
 
 import json
 import subprocess
+from dataclasses import replace
 import sys
 from pathlib import Path
 
@@ -11,7 +12,7 @@ import pytest
 from onboard import params
 from onboard.landing.controller import LandingController, LandingInput
 from onboard.msgs import FlightOutcome, LandingPhase
-from onboard.sim.scenarios import FaultPlan, run_scenario
+from onboard.sim.scenarios import SCENARIOS, FaultPlan, Waypoint, run_scenario
 from onboard.sim.vision_landing import Blinding
 
 LANDING = params.load("landing")
@@ -105,9 +106,17 @@ def test_bad_fallback_is_refused():
 # ---------------------------------------------------------------------- closed loop, vision only
 
 
+#: mission-land and fault-landing shortened for the default test run (the benchmark flies the full ones): the
+#: same kind of flight, a take-off, one waypoint and the vision landing, from 4 m (5.5 m before a fault at 4 m)
+SHORT_LAND = replace(SCENARIOS["mission-land"], takeoff_alt_m=5.0, land_ne_m=(4.0, 2.0), duration_s=90.0,
+                     waypoints=(Waypoint((4.0, 2.0, -4.0), speed_m_s=2.0, hold_s=1.0),))
+SHORT_FAULT_LANDING = replace(SCENARIOS["fault-landing"], takeoff_alt_m=6.0, land_ne_m=(4.0, 2.0), duration_s=120.0,
+                              waypoints=(Waypoint((4.0, 2.0, -5.5), speed_m_s=2.0, hold_s=1.0),))
+
+
 @pytest.mark.parametrize("wind,seed,bound_m", [(0.0, 1, 0.05), (3.0, 2, 0.10)])
 def test_mission_land_lands_on_the_pad(wind, seed, bound_m):
-    r = run_scenario("mission-land", seed=seed, wind_m_s=wind, pad_offset_m=(0.8, -0.6))
+    r = run_scenario(SHORT_LAND, seed=seed, wind_m_s=wind, pad_offset_m=(0.8, -0.6))
     assert r.outcome == FlightOutcome.LANDED and r.crash_reason is None
     assert r.landing_error_m <= bound_m  # stated bounds: 5 cm calm, 10 cm at 3 m/s (benchmark: median, p95)
     L = r.landing
@@ -117,7 +126,7 @@ def test_mission_land_lands_on_the_pad(wind, seed, bound_m):
 
 
 def test_a_blinded_camera_is_re_acquired_and_the_vehicle_still_lands_on_the_pad():
-    r = run_scenario("mission-land", seed=5, blinding=Blinding(below_m=3.0, duration_s=2.0))
+    r = run_scenario(SHORT_LAND, seed=5, blinding=Blinding(below_m=3.0, duration_s=2.0))
     assert r.outcome == FlightOutcome.LANDED
     phases = [p["phase"] for p in r.landing["phases"]]
     assert "hold" in phases and r.landing["retries"] >= 1 and r.landing["fallback"] is None
@@ -132,7 +141,7 @@ def test_fault_landing_at_4_m_aborts_recovers_restarts_and_lands(tmp_path):
     log = tmp_path / "fl.mcap"
     with FlightLogWriter(log) as w:
         bus.subscribe_all(w.write)
-        r = run_scenario("fault-landing", seed=3, faults=[FaultPlan(rotor=4, below_alt_m=4.0)], bus=bus)
+        r = run_scenario(SHORT_FAULT_LANDING, seed=3, faults=[FaultPlan(rotor=4, below_alt_m=4.0)], bus=bus)
     assert r.outcome == FlightOutcome.LANDED and r.fdi["identified_rotor"] == 4
     assert r.landing["aborts"] == 1 and r.landing["restarts"] == 1
     phases = [p["phase"] for p in r.landing["phases"]]

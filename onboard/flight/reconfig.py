@@ -4,7 +4,9 @@ After a total failure of rotor ``k`` the vehicle tilts one servo rotor ``j`` abo
 arm by ``alpha`` and switches its allocation to ``failure_matrix(geometry,
 FailureState(k, j, alpha))`` (Gaona et al., section II; Pose, Giribet & Mas 2020).
 This module chooses ``j`` and ``alpha`` for every ``k`` and reads/validates the table
-stored in the airframe file. Pure functions (numpy/scipy), no I/O.
+stored in the airframe file. Pure functions (numpy/scipy), no I/O. scipy is imported inside the
+functions that need it: importing scipy.optimize costs about 2 s here, and every process that
+only reads the table (the runner, the SITL, most CLI commands) would pay it at start-up.
 
 Quality of a state: the **torque margin**. With the 4 x n matrix ``A`` of the state
 (rows ``tau_x, tau_y, tau_z, f_z``, body FRD, CONVENTIONS.md), the attainable torque
@@ -30,8 +32,6 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
 import numpy as np
-from scipy.optimize import linprog, minimize_scalar, nnls
-from scipy.spatial import ConvexHull, QhullError
 
 from onboard.constants import GRAVITY_M_S2
 from onboard.flight.geometry import (
@@ -147,6 +147,7 @@ def _distance_to_hull_lsq(points: np.ndarray) -> float:
     Solves ``min |points^T lam|`` with ``lam >= 0, sum lam = 1`` by non-negative least
     squares with the sum as a heavily weighted extra row; used only for flat sets.
     """
+    from scipy.optimize import nnls
     scale = max(float(np.max(np.abs(points))), 1e-300)
     p = points / scale
     weight = 1e4
@@ -171,6 +172,7 @@ def signed_margin_of_points(points: np.ndarray) -> float:
     Either way the result equals ``min over unit u of max over the hull of u @ p``
     (the support function's minimum), which :func:`max_torque_along` can check.
     """
+    from scipy.spatial import ConvexHull, QhullError
     points = np.asarray(points, dtype=float)
     if len(points) == 0:
         return -math.inf
@@ -211,6 +213,7 @@ def max_torque_along(geometry: RotorGeometry, state: FailureState, total_thrust_
     Solved as a linear program over the rotor thrusts, independent of the hull code.
     ``None`` if hovering is infeasible.
     """
+    from scipy.optimize import linprog
     matrix = failure_matrix(geometry, state)
     alive = state.alive(geometry.n)
     bounds = [(0.0, geometry.max_thrust_n if a else 0.0) for a in alive]
@@ -226,6 +229,7 @@ def yaw_authority(geometry: RotorGeometry, state: FailureState,
     With ``tau_x = tau_y = 0``: how much pure yaw the state can command either way.
     ``None`` if hovering without roll and pitch torque is impossible.
     """
+    from scipy.optimize import linprog
     matrix = failure_matrix(geometry, state)
     alive = state.alive(geometry.n)
     bounds = [(0.0, geometry.max_thrust_n if a else 0.0) for a in alive]
@@ -353,6 +357,8 @@ def best_tilt(geometry: RotorGeometry, failed_rotor: int, tilted_rotor: int, tot
     bisection: least servo travel, least side force and lift lost. On a tie in
     ``|tilt|`` the positive tilt wins.
     """
+
+    from scipy.optimize import minimize_scalar
 
     def margin(alpha: float) -> float:
         return torque_margin(geometry, FailureState(failed_rotor, tilted_rotor, float(alpha)),
