@@ -35,7 +35,8 @@ def test_fault_hover_identifies_reconfigures_and_lands(rotor):
 
 
 @pytest.mark.parametrize("scenario,wind,seed", [("hover", 0.0, 1), ("hover", 6.0, 2), ("waypoints", 3.0, 3),
-                                                ("waypoints", 6.0, 4), ("waypoints", 6.0, 5)])
+                                                ("waypoints", 6.0, 4),
+                                                pytest.param("waypoints", 6.0, 5, marks=pytest.mark.slow)])
 def test_nominal_flights_raise_no_alarm(scenario, wind, seed):
     bus = Bus()
     worst = [0.0]
@@ -57,8 +58,10 @@ def test_model_errors_during_hard_manoeuvres_raise_no_alarm():
     assert f.fdi["identified_rotor"] == 5
 
 
-@pytest.mark.parametrize("factor", [0.2, 0.5, 0.7, 0.85])
-@pytest.mark.parametrize("rotor", [2, 4])
+#: the default run flies a severe and a mild loss on different rotors; the rest of the grid is `-m slow`
+@pytest.mark.parametrize("rotor,factor", [
+    (rotor, factor) if (rotor, factor) in ((2, 0.5), (4, 0.85)) else pytest.param(rotor, factor, marks=pytest.mark.slow)
+    for rotor in (2, 4) for factor in (0.2, 0.5, 0.7, 0.85)])
 def test_partial_loss_is_never_blamed_on_the_wrong_rotor(rotor, factor):
     r = run_scenario("fault-hover", seed=rotor, wind_m_s=3.0,
                      faults=[FaultPlan(rotor=rotor, at_t_s=15.0, kind=FaultKind.LOE, factor=factor)])

@@ -97,13 +97,13 @@ def test_failed_ccw_rotor_loses_positive_yaw(airframe, geometry, thrust):
     assert low == pytest.approx(-k_t * thrust, abs=1e-9)
 
 
-@pytest.mark.parametrize("state", [
+@pytest.mark.parametrize("state", [  # the default run checks three kinds of state; the others are `-m slow`
     FailureState(),
-    FailureState(1),
+    pytest.param(FailureState(1), marks=pytest.mark.slow),
     FailureState(1, 2, math.radians(4.84)),
-    FailureState(3, 1, math.radians(20.0)),
+    pytest.param(FailureState(3, 1, math.radians(20.0)), marks=pytest.mark.slow),
     FailureState(1, 3, math.radians(-30.0)),   # origin outside: negative margin
-    FailureState(4, 2, math.radians(30.0)),
+    pytest.param(FailureState(4, 2, math.radians(30.0)), marks=pytest.mark.slow),
 ], ids=["nominal", "fail1", "fail1-tilt2", "fail3-tilt1-20", "fail1-tilt3-neg30", "fail4-tilt2-30"])
 def test_hull_margin_matches_lp_support_function(geometry, thrust, state):
     margin = reconfig.torque_margin(geometry, state, thrust)

@@ -476,10 +476,23 @@ def compute_table(geometry: RotorGeometry, total_thrust_n: float, tilt_max_rad: 
                          tuple(choice.values()))
 
 
+_TABLES: dict[tuple[str, int], ReconfigTable] = {}  # computed tables by airframe values (a pure function)
+
+
 def compute_table_for_airframe(airframe: ParamSet, servo_count: int = 2) -> ReconfigTable:
-    """:func:`compute_table` at the airframe's hover thrust and servo tilt limit."""
-    return compute_table(RotorGeometry.from_airframe(airframe), hover_thrust_n(airframe),
-                         math.radians(airframe["tilt_servo_max_deg"]), servo_count)
+    """:func:`compute_table` at the airframe's hover thrust and servo tilt limit.
+
+    Remembered for the process by the airframe's values (it takes seconds: hundreds of linear
+    programs, and ``ftground analyze allocation`` and the tests ask for the same one again)."""
+    key = (repr(sorted(airframe.values.items())), servo_count)
+    table = _TABLES.get(key)
+    if table is None:
+        table = compute_table(RotorGeometry.from_airframe(airframe), hover_thrust_n(airframe),
+                              math.radians(airframe["tilt_servo_max_deg"]), servo_count)
+        if len(_TABLES) >= 16:
+            _TABLES.clear()
+        _TABLES[key] = table
+    return table
 
 
 # --------------------------------------------------------------------------- the stored table

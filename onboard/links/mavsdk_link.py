@@ -89,6 +89,8 @@ SETPOINT_RATE_HZ = 25.0
 #: a commanded mode is reported at most this long before the HEARTBEAT shows it
 MODE_GRACE_S = 4.0
 COMMAND_TIMEOUT_S = 8.0
+#: how long fly_mission waits for the first HOME_POSITION (the origin it places waypoints from)
+HOME_WAIT_S = 5.0
 MAV_RESULT_ACCEPTED = 0
 
 _DETECTED = re.compile(r"failure detected")
@@ -495,9 +497,12 @@ class MavsdkLink:
 
         from onboard.landing.mission import Home, local_to_global
 
+        t_end = time.monotonic() + HOME_WAIT_S  # HOME_POSITION comes at 0.5 Hz from PX4 and the SITL
+        while self._home is None and time.monotonic() < t_end:
+            time.sleep(0.05)
         home = self._home
         if home is None:
-            raise MavsdkCommandError("the flight computer has not sent its home position yet")
+            raise MavsdkCommandError(f"the flight computer has not sent its home position within {HOME_WAIT_S:g} s")
         origin = Home(home.latitude_deg, home.longitude_deg, home.absolute_altitude_m)
         items = []
         for pos, speed, radius, hold in waypoints:

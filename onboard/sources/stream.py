@@ -27,6 +27,7 @@ and dropped, never raised.
 
 from __future__ import annotations
 
+import logging
 import socket
 import struct
 import threading
@@ -39,6 +40,8 @@ import cv2
 import numpy as np
 
 from onboard.sources import Frame
+
+log = logging.getLogger(__name__)
 
 VERSION = 1
 MAGIC_FRAME, MAGIC_HELLO, MAGIC_BYE = b"FTCF", b"FTCH", b"FTCB"
@@ -127,6 +130,7 @@ class FrameStreamServer:
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self.frames_sent = 0
+        self.produce_errors = 0
         self.send_errors = 0
         self.bad_requests = 0
 
@@ -187,7 +191,12 @@ class FrameStreamServer:
             if delay > 0 and self._stop.wait(delay):
                 return
             next_wall = max(next_wall + self.period_s, time.monotonic())  # a late frame is not made up for
-            frame = self.produce()
+            try:
+                frame = self.produce()
+            except Exception:  # a renderer bug must not silently end the stream: say it, try the next frame
+                self.produce_errors += 1
+                log.exception("frame stream: producing a frame failed")
+                continue
             if frame is None:
                 continue
             datagrams = pack_frame(index, frame, time.monotonic() - frame.current_wall_s, self.chunk_bytes)
