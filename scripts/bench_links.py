@@ -162,12 +162,12 @@ def main() -> None:
         wait(conn, "HEARTBEAT", 90.0)
         telemetry = telemetry_rates(conn, args.seconds)
         print(f"telemetry: {telemetry}")
-        frames = frame_stream(stream_url, args.seconds)
-        print(f"frame stream: {frames}")
         commands = command_round_trip(conn, args.round_trips)
         print(f"command round trip: {commands}")
         setpoints = setpoint_round_trip(conn, args.round_trips)
         print(f"setpoint round trip: {setpoints}")
+        frames = frame_stream(stream_url, args.seconds)  # last: the GCS socket is not read meanwhile
+        print(f"frame stream: {frames}")
     finally:
         conn.close()
         os.kill(node.pid, signal.SIGINT)

@@ -17,8 +17,9 @@ stream"); in short:
   microseconds, width, height, the JPEG's length and the chunk's offset in it);
 - the receiver keeps the frame being assembled and drops it when a newer one starts
   (the newest frame wins, as in the runner's acquisition thread), and stamps a
-  complete frame on its own clock as ``clock() - age``: the one-way time on the link is
-  taken as zero, which on loopback is a fraction of a millisecond.
+  complete frame on its own clock as the arrival of its last chunk minus its age (so
+  that decoding counts as latency): the one-way time on the link is taken as zero,
+  which on loopback is a fraction of a millisecond.
 
 Nothing a datagram says is trusted: a wrong magic, version, length or offset, a JPEG
 whose CRC-32 does not match or that does not decode, is counted (:class:`StreamStats`)
@@ -267,6 +268,7 @@ class FrameStreamSource:
 
     def feed(self, data: bytes) -> Frame | None:
         """One datagram; the frame it completes, if it does."""
+        arrival_s = self._clock()  # the frame is stamped from its last chunk's arrival, before decoding
         st = self.stats
         st.datagrams += 1
         st.bytes += len(data)
@@ -313,7 +315,7 @@ class FrameStreamSource:
                                    f"{self.size[0]}x{self.size[1]}: give the camera file of the streamed camera")
         st.frames += 1
         self.last_age_s = age_us * 1e-6
-        frame = Frame(img, self._clock() - self.last_age_s, self._index)
+        frame = Frame(img, arrival_s - self.last_age_s, self._index)
         self._index += 1
         return frame
 
