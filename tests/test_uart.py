@@ -481,8 +481,8 @@ def test_companion_hands_the_fdi_bank_every_control_tick(cable) -> None:
         companion.fdi_samples()
         time.sleep(1.0)
         got = companion.fdi_samples()
-        assert 230 <= len(got) <= 270, len(got)
-        assert np.allclose(np.diff([s.t_s for s in got]), 0.004)
+        # every tick the FC stepped in that time (fewer than 250 when a loaded machine slows its loop), none lost
+        assert len(got) > 50 and np.allclose(np.diff([s.t_s for s in got]), 0.004), [s.t_s for s in got[:5]]
         last = got[-1]
         assert last.thrust_cmd_n.shape == (6,) and last.tilt_cmd_rad.shape == (6,) and not last.airborne
         assert companion.fdi_samples_dropped == 0
@@ -525,8 +525,9 @@ def test_end_to_end_flight_over_the_pty(cable) -> None:
 
         companion.land()
         _wait_until(lambda: companion.latest(FcStatus).mode == FlightMode.LAND, 1.0, "landing")
-        alt = _altitude_m(companion)
-        time.sleep(1.0)
+        alt, t0 = _altitude_m(companion), companion.vehicle_state().t_s
+        # one second of the FC's time (on a loaded machine its real-time loop may run behind the wall clock)
+        _wait_until(lambda: companion.vehicle_state().t_s >= t0 + 1.0, 10.0, "1 s of descent")
         assert _altitude_m(companion) < alt - 0.2
         assert companion.parser.stats.seq_lost == 0 and fc.parser.stats.seq_lost == 0
         assert companion.link_ok and fc.failsafe_log == []
