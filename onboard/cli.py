@@ -337,6 +337,14 @@ def _uart_runner(uart, bus, cam, camera, pad, allow_faults, airframe, controller
                                   fdi_enabled)
 
 
+def _wait_first_step(stepped, stop: threading.Event, timeout_s: float = 300.0) -> None:
+    """Say "ready" only once the simulated vehicle has stepped: on a fresh checkout the first step compiles
+    the simulator (numba, 15 s or more), and a ground station would hear nothing meanwhile."""
+    t_end = time.monotonic() + timeout_s
+    while not stepped() and not stop.is_set() and time.monotonic() < t_end:
+        stop.wait(0.05)
+
+
 def _early_error(message: str) -> int:
     typer.echo(f"error: {message}", err=True)
     return 2
@@ -407,6 +415,7 @@ def sitl(
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     node.start()
+    _wait_first_step(lambda: node.world.ticks > 0, stop)
     if node.frames is not None:
         a = node.frames.address
         typer.echo(f"sitl: camera frame stream on udp://{a[0]}:{a[1]} ({camera_fps:g} fps, {cam.width}x{cam.height} "
@@ -492,6 +501,7 @@ def fc_sim(
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     fc.start(realtime=True)
+    _wait_first_step(lambda: fc.vehicle.step_count > 0 or fc.error is not None, stop)
     if frames is not None:
         frames.start()
         typer.echo(f"fc-sim: camera frame stream on udp://{frames.address[0]}:{frames.address[1]} "
