@@ -1,5 +1,6 @@
-"""`onboard run` against a flight computer in another process (`onboard sitl`, `onboard fc-sim`): a mission through
-the API, a rotor failure injected during the descent, and what the runner and the flight computer's truth report."""
+"""`onboard run` against a flight computer in another process (`onboard sitl`, `onboard fc-sim`): a mission loaded
+and started with `ftground mission upload/start`, a rotor failure injected through the API during the descent,
+and what the runner (and `ftground status`) and the flight computer's truth report."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import httpx
 
-from cliproc import free_port, wait_for
+from cliproc import free_port, ftground, wait_for
 from ftground.client import VehicleClient
 
 ONBOARD = str(Path(sys.executable).parent / "onboard")
@@ -113,12 +114,17 @@ def fly_mission(link: str, camera: str, tmp_path: Path, fault_alt_m: float | Non
             except httpx.TransportError:
                 return False
         wait_for(up, 60.0, "the runner's API", 0.2)
-        with VehicleClient(url, (state / "api_token").read_text().strip()) as c:
+        token = (state / "api_token").read_text().strip()
+        with VehicleClient(url, token) as c:
             st = c.status()
             assert not st["simulated"] and st["mission"]["state"] == "idle", st
-            up_ = c.upload_mission(MISSION_YAML, "yaml")
-            assert up_["waypoints"] == 1 and up_["precision_landing"]
-            c.start_mission()
+            # the operator's commands, as on any other link: ftground mission upload / start (and status below)
+            plan = tmp_path / "mission.yaml"
+            plan.write_text(MISSION_YAML)
+            for args in (["mission", "upload", str(plan)], ["mission", "start"]):
+                done = ftground(*args, "--vehicle", url, "--token", token, cwd=tmp_path)
+                assert done.returncode == 0, (args, done.stdout, done.stderr)
+            assert c.status()["mission"]["items"] == 3
 
             def progressed() -> bool:
                 nonlocal injected
@@ -130,10 +136,15 @@ def fly_mission(link: str, camera: str, tmp_path: Path, fault_alt_m: float | Non
                 phase = (s["landing"] or {}).get("phase")
                 if (fault_alt_m is not None and not injected and phase == "descend"
                         and -s["vehicle"]["pos_ned_m"][2] <= fault_alt_m):
+                    # through the API at once (`ftground fault inject` takes a second to start, by when the
+                    # vehicle is too low to climb away: a different branch of the landing)
                     assert c.inject_fault(3)["rotor"] == 3
                     injected = True
                 return now == "landed"
             wait_for(progressed, 120.0, "the mission to land", 0.1)
+            status = ftground("status", "--vehicle", url, "--json", cwd=tmp_path)
+            assert status.returncode == 0 and json.loads(status.stdout.strip().splitlines()[-1])["mission"][
+                "state"] == "landed", status.stdout
             # the landed state may follow the disarm by a moment (MAVLink: EXTENDED_SYS_STATE at 2 Hz)
             ground = wait_for(lambda: (s := c.status())["vehicle"]["on_ground"] and s, 5.0, "the landed state")
         assert fault_alt_m is None or injected, seen
