@@ -21,14 +21,15 @@ from ftground.client import VehicleClient
 
 ONBOARD = str(Path(sys.executable).parent / "onboard")
 
-#: take-off to 4 m, 3 m north, a precision landing there (where the flight computer's pad lies: --pad-ne-m 3,0)
+#: take-off to 4 m, 3 m north, a precision landing there; the flight computer's pad lies 0.72 m from that point
+#: (--pad-ne-m 3.6,-0.4), so that only a landing guided by the camera ends on it
 MISSION_YAML = """frame: local
 items:
   - takeoff: {alt_m: 4}
   - waypoint: {north_m: 3, east_m: 0, alt_m: 4, speed_m_s: 1.5, acceptance_m: 0.5, hold_s: 1}
   - land: {north_m: 3, east_m: 0, precision: true}
 """
-PAD_NE = "3,0"
+PAD_NE = "3.6,-0.4"
 
 #: bounds of a landing by the frame stream, the in-process scenarios' own (tests/test_landing.py)
 MISSION_LAND_BOUND_M, FAULT_LANDING_BOUND_M = 0.05, 0.10
@@ -40,8 +41,10 @@ def check_landing(report: dict, seen: list[str], ground: dict, truth: dict, faul
     assert "waypoint" in seen and "landing" in seen and seen[-1] == "landed", seen
     assert not ground["armed"] and report["mission_state"] == "landed" and truth["crash"] is None, (report, truth)
     landing = report["landing"]
-    assert ground["frames"]["processed"] > 100 and landing["vision_fraction"] > 0.6, (ground["frames"], landing)
-    assert landing["fallback"] is None, landing  # landed by vision, not by a plain landing
+    # the camera saw the pad: on a loaded machine fewer frames are processed and fewer hold a detection
+    # (0.53 once in CI), so this only says vision ran; the landing error below says it guided the vehicle
+    assert ground["frames"]["processed"] > 100 and landing["vision_fraction"] > 0.3, (ground["frames"], landing)
+    assert landing["estimator"]["accepted"] > 50 and landing["fallback"] is None, landing  # not a plain landing
     if not fault:
         assert landing["aborts"] == 0
         assert truth["landing_error_m"] <= MISSION_LAND_BOUND_M, truth
