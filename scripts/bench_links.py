@@ -15,9 +15,11 @@ for ``--seconds``: frames per second against the SITL's 30, bytes per second, an
 left the SITL (rendering and encoding since the vehicle clock read its exposure time) and when it was
 decoded here (median, p95).
 
-``--uart`` adds the UART figures of scripts/bench_uart.py (pseudo-terminal latency).
+UART (``--no-uart`` leaves it out; scripts/bench_uart.py has more): the bytes per second at the paper's
+rates from real frames against a 921600-baud line, the same measured over a pseudo-terminal with the
+simulated FC in real time, and the frame-to-command latency over the pseudo-terminal.
 
-Usage: ``python scripts/bench_links.py [--seconds 3] [--round-trips 200] [--uart]``. The last line
+Usage: ``python scripts/bench_links.py [--seconds 3] [--round-trips 200] [--no-uart]``. The last line
 of the output is one JSON object.
 """
 
@@ -145,7 +147,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3.0, help="length of the telemetry measurement (s)")
     ap.add_argument("--round-trips", type=int, default=200, help="latency samples of each kind")
-    ap.add_argument("--uart", action="store_true", help="also the UART pseudo-terminal latency (bench_uart.py)")
+    ap.add_argument("--no-uart", action="store_true", help="leave out the UART figures (bench_uart.py's bandwidth "
+                    "at the paper's rates against 921600 baud, and the latency over a pseudo-terminal)")
     args = ap.parse_args()
     gcs_port = free_udp_port()
     node = subprocess.Popen([sys.executable, "-m", "onboard.cli", "sitl", "--mavlink-port", "0", "--gcs-port",
@@ -177,12 +180,16 @@ def main() -> None:
                                             "setpoint_round_trip": setpoints,
                                             "sitl": stopped[0] if stopped else out[-500:]},
               "frame_stream": frames}
-    if args.uart:
+    if not args.no_uart:
         sys.path.insert(0, str(Path(__file__).resolve().parent))
-        from bench_uart import PtyNullModem, round_trip_latency
+        from bench_uart import PtyNullModem, computed_bandwidth, measured_bandwidth, round_trip_latency
 
         with PtyNullModem() as cable:
-            result["uart"] = {"latency": round_trip_latency(cable, args.round_trips)}
+            samples, measured = measured_bandwidth(cable, args.seconds)
+        with PtyNullModem() as cable:
+            latency = round_trip_latency(cable, args.round_trips)
+        result["uart"] = {"bandwidth_at_paper_rates": computed_bandwidth(samples), "measured_over_pty": measured,
+                          "latency": latency}
         print(f"uart: {result['uart']}")
     print(json.dumps(result))
 
