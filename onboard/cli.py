@@ -182,8 +182,7 @@ def run(
         _fail("--fc-mission needs --link mavlink://... (the flight computer's mission mode)")
     if mavsdk_url is not None:
         world, runner = _mavsdk_runner(mavsdk_url, bus, cam, camera, pad, allow_faults, airframe, controller, fdi,
-                                       landing)
-        runner.fc_mission = fc_mission
+                                       landing, fc_mission)
     elif uart is not None:
         world, runner = _uart_runner(uart, bus, cam, camera, pad, allow_faults, airframe, controller, fdi, landing,
                                      not no_fdi)
@@ -275,7 +274,7 @@ def run(
         raise typer.Exit(1)
 
 
-def _mavsdk_runner(url, bus, cam, camera, pad, allow_faults, airframe, controller, fdi, landing):
+def _mavsdk_runner(url, bus, cam, camera, pad, allow_faults, airframe, controller, fdi, landing, fc_mission):
     """(None, a Runner over a connected MavsdkLink): no world; the runner's FDI bank is off (the FC runs its own)."""
     from onboard.links.mavsdk_link import MavsdkLink
 
@@ -286,10 +285,11 @@ def _mavsdk_runner(url, bus, cam, camera, pad, allow_faults, airframe, controlle
     except Exception as exc:
         _fail(f"--link mavlink://{url}: {exc}")
     return None, _hardware_runner(link, bus, cam, camera, pad, allow_faults, airframe, controller, fdi, landing,
-                                  fdi_enabled=False)
+                                  fdi_enabled=False, fc_mission=fc_mission)
 
 
-def _hardware_runner(link, bus, cam, camera, pad, allow_faults, airframe, controller, fdi, landing, fdi_enabled):
+def _hardware_runner(link, bus, cam, camera, pad, allow_faults, airframe, controller, fdi, landing, fdi_enabled,
+                     fc_mission=False):
     """A Runner over a connected flight link (closed again on a camera error), its camera stamped on the link's
     clock: a camera on this computer, or the frame stream of `onboard sitl` / `onboard fc-sim`."""
     from onboard.rt import Runner
@@ -303,7 +303,7 @@ def _hardware_runner(link, bus, cam, camera, pad, allow_faults, airframe, contro
         link.close()
         _fail(str(exc))
     return Runner(link, cam, source, bus, airframe=airframe, controller=controller, fdi=fdi, landing=landing,
-                  pad=pad, allow_faults=allow_faults, fdi_enabled=fdi_enabled)
+                  pad=pad, allow_faults=allow_faults, fdi_enabled=fdi_enabled, fc_mission=fc_mission)
 
 
 def _uart_device(link: str) -> tuple[str, int]:
@@ -435,6 +435,7 @@ def sitl(
     if json_out:
         sys.stdout.write(json.dumps(node.report(), default=str) + "\n")
 
+
 @app.command("fc-sim")
 def fc_sim(
     device: Optional[str] = typer.Argument(None, help="Serial device or pyserial URL of the flight computer's end "
@@ -457,11 +458,8 @@ def fc_sim(
     """Run the simulated vehicle behind the paper's UART protocol (PROTOCOL.md), the flight computer's end, until
     Ctrl-C: attitude, velocity, IMU and motor commands at 250 Hz, position at 50 Hz; velocity, reconfiguration and
     flight commands from the companion; the link-loss failsafe (hold after 0.5 s of silence, land 3 s later)."""
-    import numpy as np
-
-    from onboard.links.uart import DEFAULT_BAUD, PtyNullModem, UartFlightComputer, open_port
+    from onboard.links.uart import PtyNullModem, UartFlightComputer, open_port
     from onboard.links.uart_protocol import PROTOCOL_VERSION
-    from onboard.msgs import FlightMode, to_dict
 
     if (device is None) == (not pty):
         _fail("give the flight computer's serial DEVICE, or --pty (not both)")
@@ -475,25 +473,19 @@ def fc_sim(
     cable = PtyNullModem() if pty else None
     fc_device = cable.port_names[0] if cable is not None else device
     try:
-        fc = UartFlightComputer.simulated(open_port(fc_device, baud or DEFAULT_BAUD, 0.05), seed, wind_m_s=wind_m_s)
+        fc = UartFlightComputer.simulated(open_port(fc_device, baud, 0.05), seed, wind_m_s=wind_m_s)
     except (OSError, ValueError) as exc:  # serial.SerialException is an OSError
         if cable is not None:
             cable.close()
         _fail(f"{fc_device}: {exc}")
     frames = None
     if not no_camera:
-        from onboard.sim.camera import SimCamera
-        from onboard.sim.vision_landing import MILD
-        from onboard.sources.sim import stream_producer
-        from onboard.sources.stream import FrameStreamServer
+        from onboard.sources.sim import sim_camera_stream
         from onboard.vision.camera_files import default_camera_path, load_camera
-        from onboard.vision.pad import PadLayout
 
-        cam = load_camera(default_camera_path())
-        produce = stream_producer(fc, SimCamera(cam, PadLayout(), pad_pos_ne_m=pad), MILD,
-                                  np.random.default_rng([seed, 1]))
         try:
-            frames = FrameStreamServer(produce, camera_fps, bind=("127.0.0.1", camera_port))
+            frames = sim_camera_stream(fc, load_camera(default_camera_path()), pad, camera_fps,
+                                       ("127.0.0.1", camera_port), seed)
         except OSError as exc:
             fc.close()
             _fail(f"cannot open the camera's UDP port {camera_port}: {exc}")
@@ -518,14 +510,10 @@ def fc_sim(
         fc.close()
         if cable is not None:
             cable.close()
-    v = fc.vehicle
-    report = {"t_s": v.t_s, "crash": fc.crashed, "armed": v.mode != FlightMode.DISARMED, "pad_ne_m": list(pad),
-              "failure_state": to_dict(v.failure_state), "failsafes": [e.failsafe.name for e in fc.failsafe_log],
-              "frames_sent": None if frames is None else frames.frames_sent,
-              "error": None if fc.error is None else str(fc.error)}
-    report.update(v.touchdown_report(pad))
-    typer.echo(f"fc-sim: stopped at t={v.t_s:.1f} s" + ("" if fc.error is None else f": {fc.error}"))
+    typer.echo(f"fc-sim: stopped at t={fc.vehicle.t_s:.1f} s" + ("" if fc.error is None else f": {fc.error}"))
     if json_out:
+        report = fc.report(pad)
+        report["frames_sent"] = None if frames is None else frames.frames_sent
         sys.stdout.write(json.dumps(report, default=str) + "\n")
     if fc.error is not None:
         raise typer.Exit(1)

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import os
-import queue
 import signal
 import subprocess
 import sys
@@ -55,32 +54,32 @@ def check_landing(report: dict, seen: list[str], ground: dict, truth: dict, faul
 
 
 class FlightComputerProcess:
-    """A flight computer command (``onboard sitl ...`` or ``onboard fc-sim ...``) whose printed lines are collected."""
+    """A flight computer command (``onboard sitl ...`` or ``onboard fc-sim ...``), started and waited for until it
+    prints a line starting with ``ready``; ``lines`` collects what it prints."""
 
-    def __init__(self, *args: str, ready: str):
+    def __init__(self, *args: str, ready: str, timeout_s: float = 90.0):
         self.proc = subprocess.Popen([ONBOARD, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.lines: list[str] = []
-        self._q: queue.Queue = queue.Queue()
-        threading.Thread(target=self._read, daemon=True).start()
-        t_end = time.monotonic() + 90.0
+        self._printed = threading.Event()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        t_end = time.monotonic() + timeout_s  # a first start compiles / loads the numba caches
         while not any(line.startswith(ready) for line in self.lines):
             assert time.monotonic() < t_end and self.proc.poll() is None, "\n".join(self.lines)
-            try:
-                self._q.get(timeout=0.5)
-            except queue.Empty:
-                pass
+            self._printed.wait(0.5)
+            self._printed.clear()
 
     def _read(self) -> None:
         for line in self.proc.stdout:
             self.lines.append(line.rstrip("\n"))
-            self._q.put(line)
+            self._printed.set()
 
     def word_after(self, prefix: str, index: int) -> str:
         """Word ``index`` of the first printed line that starts with ``prefix``."""
         return next(line for line in self.lines if line.startswith(prefix)).split()[index]
 
-    def stop(self) -> dict:
-        """SIGINT, then the JSON report it printed last (it must exit 0)."""
+    def stop(self) -> int:
+        """SIGINT (killed after 30 s); its exit status, once everything it printed is in ``lines``."""
         if self.proc.poll() is None:
             os.kill(self.proc.pid, signal.SIGINT)
             try:
@@ -88,8 +87,11 @@ class FlightComputerProcess:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
-        time.sleep(0.2)  # the reader thread takes the last lines
-        assert self.proc.returncode == 0, "\n".join(self.lines)
+        self._reader.join(timeout=5.0)
+        return self.proc.returncode
+
+    def report(self) -> dict:
+        """The JSON object it printed last (its ``--json`` report)."""
         return json.loads(self.lines[-1])
 
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 import asyncio
 import math
 import os
-import queue
 import shutil
 import signal
 import socket
@@ -28,6 +27,7 @@ from pymavlink import mavutil, mavwp  # noqa: E402
 
 from onboard.landing.mission import global_to_local, local_to_global, mission_from_wpl  # noqa: E402
 from onboard.links.mavlink_sitl import PARAMS  # noqa: E402
+from runnerproc import FlightComputerProcess  # noqa: E402
 
 M = mavutil.mavlink
 HOME = (47.397742, 8.545594, 488.0)
@@ -40,53 +40,20 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-class SitlProcess:
-    """`onboard sitl` on two free ports; ``lines`` collects what it prints."""
+class SitlProcess(FlightComputerProcess):
+    """`onboard sitl` on two free ports (and a free camera port), started and ready."""
 
     def __init__(self, *extra: str):
         self.mavlink_port, self.gcs_port = free_udp_port(), free_udp_port()
-        cmd = [sys.executable, "-m", "onboard.cli", "sitl", "--mavlink-port", str(self.mavlink_port),
-               "--gcs-port", str(self.gcs_port), "--seed", "3", "--home", ",".join(map(str, HOME)),
-               "--camera-port", "0", *extra]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                     cwd=Path(__file__).resolve().parent.parent)
-        self.lines: list[str] = []
-        self._q: queue.Queue = queue.Queue()
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip("\n"))
-            self._q.put(line)
-
-    def wait_ready(self) -> str:
-        t_end = time.monotonic() + START_TIMEOUT_S
-        while time.monotonic() < t_end:
-            try:
-                line = self._q.get(timeout=0.5)
-            except queue.Empty:
-                assert self.proc.poll() is None, "\n".join(self.lines)
-                continue
-            if line.startswith("sitl: MAVLink autopilot"):
-                return line
-        raise AssertionError("onboard sitl did not start:\n" + "\n".join(self.lines))
-
-    def stop(self) -> int:
-        if self.proc.poll() is None:
-            os.kill(self.proc.pid, signal.SIGINT)
-            try:
-                self.proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        return self.proc.returncode
+        super().__init__("sitl", "--mavlink-port", str(self.mavlink_port), "--gcs-port", str(self.gcs_port),
+                         "--seed", "3", "--home", ",".join(map(str, HOME)), "--camera-port", "0", *extra,
+                         ready="sitl: MAVLink autopilot", timeout_s=START_TIMEOUT_S)
 
 
 @pytest.fixture
 def sitl():
     node = SitlProcess()
     try:
-        node.wait_ready()
         yield node
     finally:
         rc = node.stop()

@@ -126,7 +126,9 @@ def test_onboard_run_over_mavlink_lands_on_the_pad_by_the_frame_stream(tmp_path,
                                            node.word_after("sitl: camera frame stream on ", 5), tmp_path, fault_alt_m,
                                            *(["--fc-mission"] if fc_mission else []))
     finally:
-        truth = node.stop()  # the SITL's report: where the vehicle really touched down
+        rc = node.stop()
+    assert rc == 0, "\n".join(node.lines)
+    truth = node.report()  # the SITL's report: where the vehicle really touched down
     assert ground["link"] == "mavsdk" and truth["errors"] == 0, truth
     check_landing(report, seen, ground, truth, fault_alt_m is not None)
     if fc_mission:  # the SITL flew the waypoints in AUTO.MISSION: one waypoint (with its speed item), reached

@@ -31,7 +31,9 @@ def test_fault_landing_over_the_uart_link_with_the_companions_fdi(tmp_path):
         stream = fc.word_after("fc-sim: camera frame stream on ", 5)
         report, seen, ground = fly_mission(f"uart://{device}", stream, tmp_path, fault_alt_m=3.0)
     finally:
-        truth = fc.stop()
+        rc = fc.stop()
+    assert rc == 0, "\n".join(fc.lines)
+    truth = fc.report()
     assert ground["link"] == "uart" and truth["error"] is None and truth["failsafes"] == [], truth
     check_landing(report, seen, ground, truth, fault=True)
     # the runner's own bank found it, within the in-process figures (bench_fdi: 32 ms median, 44 ms max)

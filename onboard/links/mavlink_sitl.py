@@ -1355,18 +1355,12 @@ def build_sitl(*, seed: int = 0, home: Home = DEFAULT_HOME, mavlink_port: int = 
                        fdi_enabled=fdi_enabled)
     node.pad_ne_m = (float(pad_ne_m[0]), float(pad_ne_m[1]))
     if camera_bind is not None:
-        from onboard.sim.camera import SimCamera
-        from onboard.sim.vision_landing import MILD
-        from onboard.sources.sim import stream_producer
-        from onboard.sources.stream import FrameStreamServer
+        from onboard.sources.sim import sim_camera_stream
         from onboard.vision.camera_files import default_camera_path, load_camera
-        from onboard.vision.pad import PadLayout
 
-        camera = camera or load_camera(default_camera_path())
-        sim_camera = SimCamera(camera, PadLayout(), pad_pos_ne_m=node.pad_ne_m)
-        produce = stream_producer(world, sim_camera, MILD, np.random.default_rng([seed, 1]))
         try:
-            node.frames = FrameStreamServer(produce, camera_fps, bind=camera_bind)
+            node.frames = sim_camera_stream(world, camera or load_camera(default_camera_path()), node.pad_ne_m,
+                                            camera_fps, camera_bind, seed)
         except OSError:
             node.sock.close()
             raise

@@ -123,11 +123,9 @@ class MavsdkLink:
     simulated = False
     name = "mavsdk"
 
-    def __init__(self, url: str, *, connect_timeout_s: float = 30.0, reconfiguration: dict | None = None):
+    def __init__(self, url: str, *, connect_timeout_s: float = 30.0):
         self.url = mavsdk_url(url)
         self.connect_timeout_s = connect_timeout_s
-        #: rotor -> FailureState: what :meth:`reconfigure` sends when the onboard bank identifies a rotor
-        self.reconfiguration = reconfiguration or {}
         self._t0 = time.monotonic()
         self._lock = threading.Lock()
         self._fresh = threading.Event()

@@ -39,7 +39,7 @@ from onboard.links.uart_protocol import (ACKED_TYPES, PROTOCOL_VERSION, AckResul
                                          CommandKind, Decoded, Failsafe, FcStatus, FrameEncoder, FrameParser,
                                          Heartbeat, PositionNed, Reconfigure, TelemetryRates, VelocityNed, spec_of)
 from onboard.msgs import (FaultEvent, FaultKind, FlightMode, ImuSample, MotorCommands, VehicleState,
-                          VelocitySetpoint)
+                          VelocitySetpoint, to_dict)
 from onboard.sim.vehicle import SimVehicle
 from onboard.sim.wind import WindModel
 
@@ -531,6 +531,17 @@ class UartFlightComputer(_LinkEnd):
         if self.crashed is None and v.rotor_strike:
             self.crashed = "rotor strike"
         self._send_telemetry(v.step_count // v.ctrl_div)
+
+    def report(self, pad_ne_m=None) -> dict:
+        """What happened, from the simulated vehicle's truth: touchdown (and landing error from ``pad_ne_m``),
+        the failure state it flew in, the failsafes taken, the error that stopped it (``onboard fc-sim --json``)."""
+        v = self.vehicle
+        out = {"t_s": v.t_s, "crash": self.crashed, "armed": v.mode != FlightMode.DISARMED,
+               "pad_ne_m": None if pad_ne_m is None else list(pad_ne_m), "failure_state": to_dict(v.failure_state),
+               "failsafes": [e.failsafe.name for e in self.failsafe_log],
+               "error": None if self.error is None else str(self.error)}
+        out.update(v.touchdown_report(pad_ne_m))
+        return out
 
     def truth_snapshot_wall(self) -> tuple[float, np.ndarray, float]:
         """(vehicle time s, a copy of the true rigid-body state, the wall clock of that step): for a camera.

@@ -58,14 +58,22 @@ def _render(sim_camera: SimCamera, rb: np.ndarray, degradation: Degradation, rng
         return None
 
 
-def stream_producer(world, sim_camera: SimCamera, degradation: Degradation, rng: np.random.Generator):
-    """What :class:`onboard.sources.stream.FrameStreamServer` sends for ``world``: JPEG frames of its true pose."""
-    from onboard.sources.stream import EncodedFrame
+def sim_camera_stream(world, camera, pad_ne_m, rate_hz: float, bind: tuple[str, int], seed: int):
+    """The simulated downward camera of ``world`` as a frame stream (not started), the pad at ``pad_ne_m``.
 
-    cam = sim_camera.camera
+    ``world`` is anything with ``truth_snapshot_wall()`` (a :class:`onboard.sim.realtime.PacedWorld`, the
+    UART flight computer); frames are degraded as the runner's simulated camera's ("mild") and seeded from
+    ``seed`` as it is. Raises OSError when ``bind`` cannot be had.
+    """
+    from onboard.sim.vision_landing import MILD
+    from onboard.sources.stream import EncodedFrame, FrameStreamServer
+    from onboard.vision.pad import PadLayout
+
+    sim_camera = SimCamera(camera, PadLayout(), pad_pos_ne_m=pad_ne_m)
+    rng = np.random.default_rng([seed, 1])
 
     def produce() -> EncodedFrame | None:
         t_s, rb, wall_s = world.truth_snapshot_wall()
-        jpeg = _render(sim_camera, rb, degradation, rng, encode=True)
-        return None if jpeg is None else EncodedFrame(jpeg, t_s, wall_s, cam.width, cam.height)
-    return produce
+        jpeg = _render(sim_camera, rb, MILD, rng, encode=True)
+        return None if jpeg is None else EncodedFrame(jpeg, t_s, wall_s, camera.width, camera.height)
+    return FrameStreamServer(produce, rate_hz, bind=bind)
