@@ -572,7 +572,9 @@ def test_companion_reports_link_lost_when_telemetry_stops(cable) -> None:
         t0 = time.monotonic()
         with pytest.raises(LinkError, match="no acknowledgement of hold from the flight computer \\(3 tries"):
             companion.hold()
-        assert time.monotonic() - t0 == pytest.approx(3 * companion.ack_timeout_s, abs=0.05)
+        # three tries (the message says so), each waiting its full ack timeout; the upper bound only catches a
+        # hang (a loaded machine adds to the 0.3 s: 0.37 s once in CI)
+        assert 3 * companion.ack_timeout_s - 0.01 <= time.monotonic() - t0 <= 3 * companion.ack_timeout_s + 0.5
         assert companion.vehicle_state().mode == FlightMode.DISARMED  # the newest values stay readable
     finally:
         companion.close()
