@@ -147,7 +147,8 @@ def _wait_until(predicate, timeout_s: float, what: str, poll_s: float = 0.002) -
 
 def _flying_pair(cable, **fc_kwargs) -> tuple[UartFlightComputer, UartCompanionLink]:
     fc = UartFlightComputer.open(cable.port_names[0], **fc_kwargs)
-    companion = UartCompanionLink.open(cable.port_names[1])
+    # acks wait 0.5 s, not the default 0.1 s: on a loaded CI machine the in-process FC's loop answered later
+    companion = UartCompanionLink.open(cable.port_names[1], ack_timeout_s=0.5)
     companion.wait_for_telemetry(20.0)  # the first control step may compile the simulator
     return fc, companion
 
