@@ -1,0 +1,62 @@
+"""The golden lockstep flights: a fixed set of scenario / seed / fault cases whose flight reports must
+stay bit for bit (``tests/golden/flight_reports.json``, written by ``scripts/record_golden.py``).
+
+Work that changes flight behaviour on purpose re-records the file in the same commit and says why
+(case by case) in the commit message. The cases marked ``slow`` fly the full vision-landing
+scenarios (about half a minute of CPU each); the default run flies the shortened ones.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+from onboard.msgs import FaultKind, to_dict
+from onboard.sim.scenarios import SCENARIOS, FaultPlan, Waypoint, run_scenario
+
+#: the report fields that depend on the wall clock, not on the flight
+WALL_CLOCK_FIELDS = ("wall_s", "realtime_factor")
+
+_SHORT_LAND = replace(SCENARIOS["mission-land"], takeoff_alt_m=5.0, land_ne_m=(4.0, 2.0), duration_s=90.0,
+                      waypoints=(Waypoint((4.0, 2.0, -4.0), speed_m_s=2.0, hold_s=1.0),))
+_SHORT_FAULT_LANDING = replace(SCENARIOS["fault-landing"], takeoff_alt_m=6.0, land_ne_m=(4.0, 2.0),
+                               duration_s=120.0, waypoints=(Waypoint((4.0, 2.0, -5.5), speed_m_s=2.0, hold_s=1.0),))
+
+#: name -> (whether it is slow, the keyword arguments of run_scenario)
+CASES: dict[str, tuple[bool, dict]] = {
+    "hover-s0": (False, dict(scenario="hover", seed=0)),
+    "hover-s7-wind3": (False, dict(scenario="hover", seed=7, wind_m_s=3.0)),
+    "waypoints-s0": (False, dict(scenario="waypoints", seed=0)),
+    **{f"fault-hover-r{r}-s{r}": (False, dict(scenario="fault-hover", seed=r,
+                                              faults=[FaultPlan(rotor=r, at_t_s=15.0)])) for r in range(1, 7)},
+    "fault-hover-r2-loe-s11": (False, dict(scenario="fault-hover", seed=11,
+                                           faults=[FaultPlan(rotor=2, at_t_s=15.0, kind=FaultKind.LOE,
+                                                             factor=0.3)])),
+    "fault-hover-r5-nofdi-s0": (False, dict(scenario="fault-hover", seed=0, fdi_enabled=False,
+                                            faults=[FaultPlan(rotor=5, at_t_s=15.0)])),
+    "short-land-s1-offset": (False, dict(scenario=_SHORT_LAND, seed=1, pad_offset_m=(0.8, -0.6))),
+    "short-fault-landing-r4-s3": (False, dict(scenario=_SHORT_FAULT_LANDING, seed=3,
+                                              faults=[FaultPlan(rotor=4, below_alt_m=4.0)])),
+    "mission-land-s0": (True, dict(scenario="mission-land", seed=0)),
+    "fault-landing-r3-s0": (True, dict(scenario="fault-landing", seed=0,
+                                       faults=[FaultPlan(rotor=3, below_alt_m=4.0)])),
+}
+
+
+def _exact(x):
+    """Floats as their exact repr (JSON would print -0.0, nan and inf ambiguously), recursively."""
+    if isinstance(x, float):
+        return "nan" if math.isnan(x) else repr(x)
+    if isinstance(x, dict):
+        return {k: _exact(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_exact(v) for v in x]
+    return x
+
+
+def fly(name: str) -> dict:
+    """The flight report of case ``name`` as a JSON-ready dict, wall-clock fields left out, floats exact."""
+    report = to_dict(run_scenario(**CASES[name][1]))
+    for k in WALL_CLOCK_FIELDS:
+        report.pop(k)
+    return _exact(report)
