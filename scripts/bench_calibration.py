@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Calibration benchmark: detection time per view, calibration time for 40 views at 1280x720, errors.
 
-The views are rendered by ftground.calibration.BoardRenderer through the synthetic
-camera (ftground.calibration.synthetic_camera: SR305-like 1280 x 720, fx != fy, an
+The views are rendered by BoardRenderer of tests/calib_views.py through the synthetic
+camera (calib_views.synthetic_camera: SR305-like 1280 x 720, fx != fy, an
 off-centre principal point, k1 -0.14 k2 0.09 p1 p2 k3), random seeded board poses
 aimed at the image's corners, edges and centre, defocus 0.4-1.2 px, noise 1-4 DN.
 One thread, one core (as scripts/bench_vision.py).
@@ -50,13 +50,13 @@ def _errors(e: dict) -> dict:
             "model_max_px": round(e["model_max_px"], 3)}
 
 
-def bench_board(cal, truth, spec, n: int, seed: int) -> dict:
+def bench_board(cal, synth, truth, spec, n: int, seed: int) -> dict:
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
-    rend = cal.BoardRenderer(truth, spec)
+    rend = synth.BoardRenderer(truth, spec)
     t_setup = time.perf_counter() - t0
     t0 = time.perf_counter()
-    views = cal.render_board_views(truth, spec, n, rng, renderer=rend)
+    views = synth.render_board_views(truth, spec, n, rng, renderer=rend)
     t_render = time.perf_counter() - t0
     print(f"{spec.describe()}: rendered {n} views in {t_render:.1f} s", file=sys.stderr)
     det = cal.BoardDetector(spec)
@@ -84,7 +84,7 @@ def bench_board(cal, truth, spec, n: int, seed: int) -> dict:
         "render_s_per_view": round(t_render / n, 3), "renderer_setup_s": round(t_setup, 3),
         "views_used": len(r.views), "dropped": len(r.dropped), "outlier_rounds": fit.outlier_rounds,
         "rms_px": round(r.rms_px, 4), "coverage": round(r.coverage, 3), "verdict": r.verdict.level,
-        "errors": _errors(cal.intrinsic_errors(r.camera, truth)),
+        "errors": _errors(synth.intrinsic_errors(r.camera, truth)),
         "rel_std_pct": {k: round(100 * v, 4) for k, v in r.rel_std.items()},
     }
 
@@ -125,12 +125,15 @@ def main() -> None:
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     sys.path.insert(0, str(ROOT))
+    sys.path.insert(0, str(ROOT / "tests"))  # the synthetic views: tests/calib_views.py
+    import calib_views as synth
+
     from ftground import calibration as cal
 
-    truth = cal.synthetic_camera(1280, 720)
+    truth = synth.synthetic_camera(1280, 720)
     t0 = time.perf_counter()
-    charuco = bench_board(cal, truth, cal.charuco_spec(), args.views, args.seed)
-    chess = bench_board(cal, truth, cal.parse_board("chessboard:9x6:25"), args.views, args.seed + 1)
+    charuco = bench_board(cal, synth, truth, cal.charuco_spec(), args.views, args.seed)
+    chess = bench_board(cal, synth, truth, cal.parse_board("chessboard:9x6:25"), args.views, args.seed + 1)
     real = bench_real(cal)
     result = {
         "truth": {"fx": round(truth.fx, 3), "fy": round(truth.fy, 3), "cx": round(truth.cx, 3),

@@ -1,7 +1,7 @@
 """Camera calibration (`ftground calibrate`): boards and their print files, synthetic views with known
 intrinsics and distortion, the real UIUC chessboard photos, video input, bad input, the verdict.
 
-Synthetic views are rendered by ftground.calibration.BoardRenderer (board texture, exact inverse lens
+Synthetic views are rendered by BoardRenderer of tests/calib_views.py (board texture, exact inverse lens
 distortion per pixel, defocus, noise), seeded. Sizes in mm on the printed page, metres in board.yaml,
 pixels in images.
 """
@@ -21,6 +21,7 @@ import pytest
 from ftground import calibration as cal
 from onboard.vision.camera_files import load_camera, load_camera_with_extra
 
+from calib_views import BoardRenderer, intrinsic_errors, random_board_poses, render_board_views, synthetic_camera
 from cliproc import ftground, one_error_line, last_json
 
 UIUC = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "calibration" / "uiuc_chessboard"
@@ -32,7 +33,7 @@ N_VIEWS = 20
 
 @pytest.fixture(scope="module")
 def truth():
-    return cal.synthetic_camera()
+    return synthetic_camera()
 
 
 @pytest.fixture(scope="module")
@@ -43,9 +44,9 @@ def synth(tmp_path_factory, truth) -> dict:
     corners only in about half of random 20-view sets: see the report of issue 5.)"""
     spec = cal.parse_board("charuco:12x8:20:15")
     rng = np.random.default_rng(20240605)
-    rend = cal.BoardRenderer(truth, spec)
-    views = cal.render_board_views(truth, spec, N_VIEWS, rng, renderer=rend)
-    (near_r, near_t), = cal.random_board_poses(truth, spec, 1, np.random.default_rng(99), fill=(0.9, 1.0),
+    rend = BoardRenderer(truth, spec)
+    views = render_board_views(truth, spec, N_VIEWS, rng, renderer=rend)
+    (near_r, near_t), = random_board_poses(truth, spec, 1, np.random.default_rng(99), fill=(0.9, 1.0),
                                                tilt_deg=(5, 15))
     blurred = rend.render(near_r, near_t, rng, blur_px=3.5, noise_dn=2.0)  # close: the markers still decode
     duplicate = rend.render(views[3].rvec, views[3].tvec, rng, blur_px=views[3].blur_px + 0.1, noise_dn=3.0)
@@ -122,7 +123,7 @@ def test_legacy_layout_differs_and_is_diagnosed(truth) -> None:
                           cal.parse_board("charuco:7x5:30:22:legacy").black_squares())  # odd rows: the same
     cam = truth.scaled(640, 360)
     rng = np.random.default_rng(3)
-    (view,) = cal.render_board_views(cam, old, 1, rng, fill=(0.6, 0.7), tilt_deg=(5, 15))
+    (view,) = render_board_views(cam, old, 1, rng, fill=(0.6, 0.7), tilt_deg=(5, 15))
     det = cal.BoardDetector(new).detect(view.image)
     assert not det.found and "--legacy" in det.reason
     assert "add --legacy" in cal.diagnose_no_board([view.image], new)
@@ -198,7 +199,7 @@ def test_board_files_are_true_scale_and_detect(tmp_path: Path) -> None:
 
 def test_synthetic_views_calibrate_to_the_truth(synth_outcome, truth) -> None:
     r = synth_outcome.result
-    e = cal.intrinsic_errors(r.camera, truth)
+    e = intrinsic_errors(r.camera, truth)
     assert abs(e["fx_rel"]) < 0.005 and abs(e["fy_rel"]) < 0.005
     assert abs(e["cx_px"]) < 2.0 and abs(e["cy_px"]) < 2.0
     assert e["dist_max_px"] < 0.3  # the distortion reprojects within 0.3 px of the truth across the image
@@ -233,8 +234,8 @@ def test_outlier_views_are_dropped(synth_outcome) -> None:
 
 def test_blur_figure_follows_the_blur(truth) -> None:
     cam, spec = truth.scaled(640, 360), cal.charuco_spec()
-    rend, det = cal.BoardRenderer(cam, spec), cal.BoardDetector(spec)
-    (rv, tv), = cal.random_board_poses(cam, spec, 1, np.random.default_rng(8), fill=(0.8, 0.9), tilt_deg=(10, 20))
+    rend, det = BoardRenderer(cam, spec), cal.BoardDetector(spec)
+    (rv, tv), = random_board_poses(cam, spec, 1, np.random.default_rng(8), fill=(0.8, 0.9), tilt_deg=(10, 20))
     rng = np.random.default_rng(2)
     figs = [det.detect(rend.render(rv, tv, rng, blur_px=b, noise_dn=2.0)).blur_px for b in (0.0, 1.0, 2.0, 3.0)]
     assert figs[0] < 1.0 and all(b > a + 0.4 for a, b in itertools.pairwise(figs))
@@ -249,9 +250,9 @@ def test_blur_figure_follows_the_blur(truth) -> None:
 def test_chessboard_synthetic(truth) -> None:
     spec = cal.parse_board("chessboard:9x6:25")
     cam = truth.scaled(960, 540)
-    views = cal.render_board_views(cam, spec, 14, np.random.default_rng(7))
+    views = render_board_views(cam, spec, 14, np.random.default_rng(7))
     out = cal.run_calibration([cal.Frame(f"c{i}", v.image, i) for i, v in enumerate(views)], spec)
-    e = cal.intrinsic_errors(out.result.camera, cam)
+    e = intrinsic_errors(out.result.camera, cam)
     assert len(out.result.views) == 14 and out.result.rms_px < 0.3
     assert abs(e["fx_rel"]) < 0.005 and abs(e["fy_rel"]) < 0.005 and abs(e["cx_px"]) < 2 and abs(e["cy_px"]) < 2
     assert e["dist_max_px"] < 0.5
@@ -296,8 +297,8 @@ def test_cli_run_on_a_video(truth, tmp_path: Path) -> None:
     cam = truth.scaled(640, 360)
     spec = cal.charuco_spec()
     rng = np.random.default_rng(11)
-    rend = cal.BoardRenderer(cam, spec)
-    poses = cal.random_board_poses(cam, spec, 8, rng)
+    rend = BoardRenderer(cam, spec)
+    poses = random_board_poses(cam, spec, 8, rng)
     path = tmp_path / "board.avi"
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (640, 360), False)
     assert writer.isOpened(), "this OpenCV cannot write MJPG .avi"
@@ -353,7 +354,7 @@ def small_views(truth, tmp_path_factory) -> Path:
     """Six small views (640 x 360) of the default ChArUco board, as JPG files."""
     cam = truth.scaled(640, 360)
     folder = tmp_path_factory.mktemp("small")
-    for i, v in enumerate(cal.render_board_views(cam, cal.charuco_spec(), 6, np.random.default_rng(5))):
+    for i, v in enumerate(render_board_views(cam, cal.charuco_spec(), 6, np.random.default_rng(5))):
         cv2.imwrite(str(folder / f"s{i}.jpg"), v.image)
     return folder
 
@@ -371,8 +372,8 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, small_views: Path) -> 
     (junk / "b.png").write_bytes(b"")
     chess = tmp_path / "chess"
     chess.mkdir()
-    cam = cal.synthetic_camera(640, 360)
-    for i, v in enumerate(cal.render_board_views(cam, cal.parse_board("chessboard:9x6:25"), 2,
+    cam = synthetic_camera(640, 360)
+    for i, v in enumerate(render_board_views(cam, cal.parse_board("chessboard:9x6:25"), 2,
                                                  np.random.default_rng(4), tilt_deg=(5, 20), fill=(0.6, 0.8))):
         cv2.imwrite(str(chess / f"c{i}.png"), v.image)
     board4 = cal.parse_board("charuco:7x5:30:22:DICT_4X4_50").save(tmp_path / "board4.yaml")

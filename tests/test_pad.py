@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 import pytest
 
-from ftground import padgen
+from ftground import padgen, printing
 from onboard.vision.pad import PadLayout, aruco_dictionary, marker_cells
 
 FTGROUND = str(Path(sys.executable).parent / "ftground")
@@ -418,16 +418,16 @@ def test_tiles(made: dict, paper: str) -> None:
     if R > 1:  # y up: the next row's window lies below, its top edge 10 mm above this one's bottom
         assert windows[C][1] + windows[C][3] - windows[0][1] == pytest.approx(ov, abs=0.01)
     # the library's layout says the same
-    t = padgen.tile_layout(W, H, paper, ov)
+    t = printing.tile_layout(W, H, paper, ov)
     assert (t.rows, t.cols, t.orientation) == (R, C, r["orientation"])
 
 
 def test_tile_arithmetic() -> None:
-    t = padgen.tile_layout(800.0, 800.0, "a4", 10.0, margin_mm=10.0)
+    t = printing.tile_layout(800.0, 800.0, "a4", 10.0, margin_mm=10.0)
     # window 190 x 277 mm portrait: ceil(790 / 180) = 5 columns, ceil(790 / 267) = 3 rows
     assert (t.orientation, t.cols, t.rows, t.pages) == ("portrait", 5, 3, 15)
     assert t.window(2, 4) == (4 * 180.0, 2 * 267.0, 190.0, 277.0)
-    assert padgen.tile_layout(100.0, 100.0, "a3").pages == 1
+    assert printing.tile_layout(100.0, 100.0, "a3").pages == 1
 
 
 # --------------------------------------------------------------------------- refusals
