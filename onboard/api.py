@@ -15,7 +15,7 @@ import math
 import threading
 import time
 from collections import deque
-from typing import Any, Literal, Optional
+from typing import Any, Callable, Optional
 
 import uvicorn
 from fastapi import Depends, FastAPI, HTTPException, Query, Request, WebSocket, WebSocketDisconnect
@@ -23,13 +23,13 @@ from fastapi.responses import PlainTextResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel, ConfigDict, Field
 
-from onboard.landing.mission import FORMATS, MissionError, format_mission, parse_mission, sniff_format, validate
+from onboard.commands import (Abort, ClearFault, Command, CommandError, Hold, InjectFault, Land, SetLandingParams,
+                              StartMission, UploadMission)
+from onboard.mission import FORMATS, MissionError, format_mission, parse_mission, sniff_format, validate
 from onboard.msgs import to_dict
 from onboard.params import ParamError
-from onboard.rt import CommandError, Runner
-
-#: topics that are events: never rate-limited, never dropped
-EVENT_TOPICS = frozenset({"events", "faults"})
+from onboard.rt import Runner
+from onboard.topics import EVENT_TOPICS
 MAX_RATE_HZ = 100.0
 #: landing parameters the API may change (the rest need a restart with another file)
 SETTABLE_LANDING = ("gain_h_1_s", "gain_z_1_s", "max_speed_h_m_s", "align_radius_m", "align_time_s",
@@ -37,15 +37,19 @@ SETTABLE_LANDING = ("gain_h_1_s", "gain_z_1_s", "max_speed_h_m_s", "align_radius
 
 
 class FaultInject(BaseModel):
+    """The body of a fault injection; the values are checked by :class:`onboard.commands.InjectFault`."""
+
     model_config = ConfigDict(extra="forbid")
-    rotor: int = Field(ge=1, le=6, description="Rotor number, 1..6 (CONVENTIONS.md)")
-    kind: Literal["loss", "loe"] = Field("loss", description="loss: total loss; loe: loss of effectiveness")
-    factor: Optional[float] = Field(None, gt=0.0, lt=1.0, description="Thrust left for loe (0..1, exclusive)")
+    rotor: Any = Field(description="Rotor number, 1..6 (CONVENTIONS.md)")
+    kind: Any = Field("loss", description="loss: total loss; loe: loss of effectiveness")
+    factor: Any = Field(None, description="Thrust left for loe, strictly between 0 and 1")
 
 
 class FaultClear(BaseModel):
+    """The body of a fault clearing; the rotor is checked by :class:`onboard.commands.ClearFault`."""
+
     model_config = ConfigDict(extra="forbid")
-    rotor: Optional[int] = Field(None, ge=1, le=6, description="Rotor 1..6, or null for all")
+    rotor: Any = Field(None, description="Rotor 1..6, or null for all")
 
 
 def _bad(status: int, detail: str) -> HTTPException:
@@ -63,9 +67,9 @@ def create_app(runner: Runner, token: str) -> FastAPI:
             raise HTTPException(401, "a valid bearer token is needed (Authorization: Bearer <token>)",
                                 headers={"WWW-Authenticate": "Bearer"})
 
-    def run(name: str, **kw: Any) -> Any:
+    def run(cmd: Command | Callable[[], Command]) -> Any:
         try:
-            return runner.command(name, **kw)
+            return runner.command(cmd() if callable(cmd) else cmd)
         except CommandError as exc:
             raise _bad(exc.status, str(exc)) from None
 
@@ -91,7 +95,7 @@ def create_app(runner: Runner, token: str) -> FastAPI:
             validate(mission)
         except MissionError as exc:
             raise _bad(400, str(exc)) from None
-        result = run("upload_mission", mission=mission)
+        result = run(UploadMission(mission))
         return {**result, "format": fmt}
 
     @app.get("/api/mission", response_class=PlainTextResponse)
@@ -107,31 +111,27 @@ def create_app(runner: Runner, token: str) -> FastAPI:
 
     @app.post("/api/mission/start", dependencies=[Depends(authorised)])
     def start_mission() -> dict:
-        return run("start_mission")
+        return run(StartMission())
 
     @app.post("/api/land", dependencies=[Depends(authorised)])
     def land() -> dict:
-        return run("land")
+        return run(Land())
 
     @app.post("/api/abort", dependencies=[Depends(authorised)])
     def abort() -> dict:
-        return run("abort")
+        return run(Abort())
 
     @app.post("/api/hold", dependencies=[Depends(authorised)])
     def hold() -> dict:
-        return run("hold")
+        return run(Hold())
 
     @app.post("/api/fault/inject", dependencies=[Depends(authorised)])
     def inject(body: FaultInject) -> dict:
-        if body.kind == "loe" and body.factor is None:
-            raise _bad(400, "a loss of effectiveness (kind loe) needs a factor, the thrust left (0..1)")
-        if body.kind == "loss" and body.factor is not None:
-            raise _bad(400, "a total loss (kind loss) takes no factor")
-        return run("inject_fault", rotor=body.rotor, kind=body.kind, factor=body.factor)
+        return run(lambda: InjectFault.of(body.rotor, body.kind, body.factor))
 
     @app.post("/api/fault/clear", dependencies=[Depends(authorised)])
     def clear(body: FaultClear) -> dict:
-        return run("clear_fault", rotor=body.rotor)
+        return run(lambda: ClearFault(body.rotor))
 
     def _params() -> dict:
         ps = runner.landing_params
@@ -157,7 +157,7 @@ def create_app(runner: Runner, token: str) -> FastAPI:
             runner.landing_params.with_values(**landing)  # all or nothing: check before sending
         except ParamError as exc:
             raise _bad(400, str(exc)) from None
-        return run("set_landing_params", values=landing)
+        return run(SetLandingParams(landing))
 
     @app.websocket("/api/telemetry")
     async def telemetry(ws: WebSocket, topics: Optional[str] = None, rate_hz: float = 20.0) -> None:

@@ -2,7 +2,7 @@
 
 `onboard run` is the real-time runner (onboard.rt) with its API (onboard.api);
 `onboard sitl` serves the simulated vehicle as a PX4-like MAVLink autopilot
-(onboard.links.mavlink_sitl); `onboard params check` validates parameter files.
+(onboard.sim.autopilot); `onboard params check` validates parameter files.
 """
 
 from __future__ import annotations
@@ -118,9 +118,10 @@ def run(
     flown down before the runner exits), the log is closed, and the report is printed.
     """
     from onboard.api import ApiServer, create_app
-    from onboard.landing.mission import MissionError, load_mission, validate
+    from onboard.mission import MissionError, load_mission, validate
     from onboard.log import FlightLogWriter
-    from onboard.rt import CommandError
+    from onboard.topics import TOPICS
+    from onboard.commands import CommandError, StartMission, UploadMission
     from onboard.sim.realtime import build_sim_runner
     from onboard.sources.opencv import CameraSourceError
     from onboard.sources.stream import FrameStreamError, parse_stream_url
@@ -175,7 +176,7 @@ def run(
     pad_fixed = pad_ne_m is not None
     pad_ne = _pair(pad_ne_m, "--pad-ne-m") if pad_fixed else None
 
-    from onboard.runner import Bus
+    from onboard.bus import Bus
 
     bus = Bus()
     if fc_mission and mavsdk_url is None:
@@ -206,8 +207,8 @@ def run(
     log_lock = threading.Lock()
 
     def to_log(topic: str, msg) -> None:
-        if isinstance(msg, dict):
-            return  # camera frames and waypoint lists are for the stream, not the log
+        if not TOPICS[topic].logged:
+            return  # camera frames are for the stream, not the log
         with log_lock:
             if not writer.closed:
                 writer.write(topic, msg)
@@ -236,9 +237,9 @@ def run(
         typer.echo(f"log: {log_path}")
         sys.stdout.flush()
         if plan is not None:
-            runner.command("upload_mission", mission=plan)
+            runner.command(UploadMission(plan))
             if start_mission:
-                runner.command("start_mission")
+                runner.command(StartMission())
         t_end = None if duration_s is None else time.monotonic() + duration_s
         while not stop.is_set():
             if runner.error is not None:
@@ -377,12 +378,12 @@ def sitl(
     json_out: bool = typer.Option(False, "--json", help="Print the final report (truth: touchdown, landing error "
                                   "from the pad, faults, FDI) as one JSON object, last."),
 ) -> None:
-    """Run the simulated vehicle as a PX4-like MAVLink autopilot (onboard.links.mavlink_sitl) until Ctrl-C.
+    """Run the simulated vehicle as a PX4-like MAVLink autopilot (onboard.sim.autopilot) until Ctrl-C.
 
     With the camera on (the default), the simulated downward camera is served as a frame stream that
     `onboard run --link mavlink://udpin:127.0.0.1:14540 --camera udp://127.0.0.1:5600` lands by.
     """
-    from onboard.links.mavlink_sitl import build_sitl, parse_home
+    from onboard.sim.autopilot import build_sitl, parse_home
     from onboard.vision.camera_files import CameraFileError, default_camera_path, load_camera
 
     try:
@@ -458,8 +459,9 @@ def fc_sim(
     """Run the simulated vehicle behind the paper's UART protocol (PROTOCOL.md), the flight computer's end, until
     Ctrl-C: attitude, velocity, IMU and motor commands at 250 Hz, position at 50 Hz; velocity, reconfiguration and
     flight commands from the companion; the link-loss failsafe (hold after 0.5 s of silence, land 3 s later)."""
-    from onboard.links.uart import PtyNullModem, UartFlightComputer, open_port
+    from onboard.links.uart import open_port
     from onboard.links.uart_protocol import PROTOCOL_VERSION
+    from onboard.sim.uart_fc import PtyNullModem, UartFlightComputer
 
     if (device is None) == (not pty):
         _fail("give the flight computer's serial DEVICE, or --pty (not both)")
@@ -480,7 +482,7 @@ def fc_sim(
         _fail(f"{fc_device}: {exc}")
     frames = None
     if not no_camera:
-        from onboard.sources.sim import sim_camera_stream
+        from onboard.sim.camera_source import sim_camera_stream
         from onboard.vision.camera_files import default_camera_path, load_camera
 
         try:

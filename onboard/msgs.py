@@ -177,6 +177,14 @@ class FaultEvent:
     cleared: bool = False
 
 
+def fault_text(ev: FaultEvent) -> str:
+    """The one sentence for an injected or cleared fault (events, notifications)."""
+    if ev.cleared:
+        return "faults cleared" if ev.rotor is None else f"rotor {ev.rotor}: fault cleared"
+    what = "total loss" if ev.kind == FaultKind.LOSS else f"loss of effectiveness, factor {ev.factor:g}"
+    return f"rotor {ev.rotor}: {what} injected"
+
+
 @dataclass(frozen=True, slots=True)
 class FdiStatus(_Sized):
     """Fault detection and identification at the FDI rate.
@@ -252,6 +260,37 @@ class LandingStatus(_Sized):
     horizontal_error_m: Optional[float]
     retries: int = 0
     _lengths: typing.ClassVar = {"pad_pos_ned_m": 3}
+
+
+@dataclass(frozen=True, slots=True)
+class MissionWaypoints:
+    """The waypoints of the uploaded mission (NED, m, from the take-off point) and where it lands (north, east, m)."""
+
+    t_s: float
+    waypoints_ned_m: tuple[Vec3, ...]
+    land_ne_m: tuple[float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class FrameMarker:
+    """A marker outlined in a camera frame: its id and its four corners (px, in the full-size image)."""
+
+    id: int
+    corners_px: tuple[tuple[float, float], ...]
+
+
+@dataclass(frozen=True, slots=True)
+class CameraFrame:
+    """A reduced copy of a camera frame for a person to look at (JPEG, base64), with the markers found in it.
+
+    ``width`` and ``height`` are the full-size image's (px); the JPEG may be smaller. Not logged.
+    """
+
+    t_s: float
+    width: int
+    height: int
+    jpeg_b64: str
+    markers: tuple[FrameMarker, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -369,5 +408,5 @@ MESSAGE_TYPES: dict[str, type] = {
     cls.__name__: cls
     for cls in (VehicleState, ImuSample, GnssFix, MotorCommands, MotorThrusts, AllocationStatus,
                 PositionSetpoint, VelocitySetpoint, Wind, FaultEvent, FdiStatus, MarkerObservation,
-                PadObservation, PadTruth, LandingStatus, Event, FlightReport)
+                PadObservation, PadTruth, LandingStatus, Event, FlightReport, MissionWaypoints)
 }

@@ -33,7 +33,7 @@ import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from ftground.client import VehicleClient  # noqa: E402
+from onboard.client import VehicleClient  # noqa: E402
 
 ONBOARD = str(Path(sys.executable).parent / "onboard")
 LAND_MISSION = """frame: local
@@ -90,7 +90,7 @@ def stream_part(n_clients: int, seconds: float, n_events: int) -> dict:
     from websockets.sync.client import connect
 
     from onboard.api import ApiServer, create_app
-    from onboard.runner import Bus
+    from onboard.bus import Bus
     from onboard.sim.realtime import build_sim_runner
 
     bus = Bus()

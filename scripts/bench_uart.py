@@ -22,9 +22,10 @@ import json
 import statistics
 import time
 
-from onboard.links.uart import DEFAULT_BAUD, PtyNullModem, UartCompanionLink, UartFlightComputer, open_port
+from onboard.links.uart import DEFAULT_BAUD, UartCompanionLink, open_port
 from onboard.links.uart_protocol import (BITS_PER_BYTE, Attitude, FrameEncoder, FrameParser, Heartbeat,
                                          PositionNed, TelemetryRates, VelocityNed, VelocitySetpoint, encode_frame)
+from onboard.sim.uart_fc import PtyNullModem, UartFlightComputer
 
 LINE_BYTES_S = DEFAULT_BAUD / BITS_PER_BYTE
 VISION_RATES_HZ = (25, 60)

@@ -16,7 +16,7 @@ from pathlib import Path
 import httpx
 
 from cliproc import free_port, ftground, wait_for
-from ftground.client import VehicleClient
+from onboard.client import VehicleClient
 
 ONBOARD = str(Path(sys.executable).parent / "onboard")
 
@@ -143,7 +143,7 @@ def fly_mission(link: str, camera: str, tmp_path: Path, fault_alt_m: float | Non
                         and -s["vehicle"]["pos_ned_m"][2] <= fault_alt_m):
                     # through the API at once (`ftground fault inject` takes a second to start, by when the
                     # vehicle is too low to climb away: a different branch of the landing)
-                    assert c.inject_fault(3)["rotor"] == 3
+                    assert c.inject_fault(3).rotor == 3
                     injected = True
                 return now == "landed"
             wait_for(progressed, 120.0, "the mission to land", 0.1)

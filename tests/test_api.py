@@ -21,8 +21,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ftground.client import VehicleClient, VehicleError
+from onboard.client import VehicleClient, VehicleError
 from onboard.log import IncompleteLogWarning, read_log
+from onboard.msgs import FaultEvent, FaultKind, FdiStatus
 from cliproc import free_port, wait_for
 
 ONBOARD = str(Path(sys.executable).parent / "onboard")
@@ -136,10 +137,12 @@ def test_openapi_schema_lists_the_routes(runner) -> None:
 
 
 @pytest.mark.parametrize("body,status,words", [
-    ({"rotor": 0}, 422, "rotor"), ({"rotor": 7}, 422, "rotor"), ({"rotor": "three"}, 422, "rotor"),
-    ({"rotor": 3, "kind": "melt"}, 422, "kind"), ({"rotor": 3, "kind": "loe"}, 400, "factor"),
-    ({"rotor": 3, "kind": "loe", "factor": 1.5}, 422, "factor"), ({"rotor": 3, "kind": "loss", "factor": 0.5}, 400,
-                                                                  "no factor"),
+    ({"rotor": 0}, 400, "rotor 0 is not a rotor number"), ({"rotor": 7}, 400, "rotor"),
+    ({"rotor": "three"}, 400, "rotor"), ({"rotor": True}, 400, "rotor True is not"), ({"rotor": 2.5}, 400, "rotor"),
+    ({"rotor": 3, "kind": "melt"}, 400, "kind"), ({"rotor": 3, "kind": "loe"}, 400, "factor"),
+    ({"rotor": 3, "kind": "loe", "factor": 1.5}, 400, "factor"), ({"rotor": 3, "kind": "loe", "factor": 0}, 400,
+                                                                  "strictly between"),
+    ({"rotor": 3, "kind": "loss", "factor": 0.5}, 400, "no thrust factor"),
     ({"rotor": 3, "colour": "red"}, 422, "colour"), ({}, 422, "rotor"),
 ])
 def test_bad_fault_bodies_get_a_reason(runner, body, status, words) -> None:
@@ -233,30 +236,30 @@ def test_mission_round_trip_and_flight_with_a_fault_on_the_stream(runner) -> Non
         stream = c.telemetry(["fdi/status", "events", "faults", "fc/vehicle_state"], rate_hz=50)
         seen: dict[str, list] = {"fdi/status": [], "events": [], "faults": [], "fc/vehicle_state": []}
         t0 = time.monotonic()
-        for m in stream:
-            seen[m["topic"]].append(m["msg"])
+        for topic, msg in stream:  # typed messages (onboard.topics.decode)
+            seen[topic].append(msg)
             if time.monotonic() - t0 > 1.5:
                 break
         fdi = seen["fdi/status"]
         assert len(fdi) >= 25, len(fdi)  # about 50 Hz asked
-        assert all(len(s["residuals"]) == 7 and len(s["thresholds"]) == 7 for s in fdi)
-        assert not any(s["detected"] for s in fdi)  # no false alarm while flying the mission
+        assert all(isinstance(s, FdiStatus) and len(s.residuals) == 7 and len(s.thresholds) == 7 for s in fdi)
+        assert not any(s.detected for s in fdi)  # no false alarm while flying the mission
 
         ev = c.inject_fault(3, "loss")
-        assert ev["rotor"] == 3 and ev["kind"] == "loss"
+        assert isinstance(ev, FaultEvent) and ev.rotor == 3 and ev.kind == FaultKind.LOSS
         handled = None
         texts = []
         t0 = time.monotonic()
-        for m in stream:
-            if m["topic"] == "events":
-                texts.append(m["msg"]["text"])
-            if m["topic"] == "fdi/status" and m["msg"]["handled_rotor"] is not None:
-                handled = m["msg"]
+        for topic, msg in stream:
+            if topic == "events":
+                texts.append(msg.text)
+            if topic == "fdi/status" and msg.handled_rotor is not None:
+                handled = msg
             if (handled and any("reconfigure" in t or "allocation switched" in t for t in texts)) \
                     or time.monotonic() - t0 > 30:
                 break
         stream.close()
-        assert handled is not None and handled["handled_rotor"] == 3 and handled["detected"]
+        assert handled is not None and handled.handled_rotor == 3 and handled.detected
         assert any("rotor 3: total loss injected" in t for t in texts)
         assert any("rotor 3 identified" in t for t in texts)
         s = c.status()

@@ -11,6 +11,7 @@ where signals, the live screen and a link that drops matter.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
@@ -27,8 +28,11 @@ from typer.testing import CliRunner
 
 from ftground.cli import vehicle as vcli
 from ftground.cli.main import app
-from ftground.client import VehicleClient, VehicleError
-from onboard.landing import mission as mm
+from onboard.client import VehicleClient, VehicleError, decode_frame
+from onboard import mission as mm
+from onboard.msgs import (AllocationStatus, Event, FaultEvent, FaultKind, FdiStatus, FlightMode, LandingPhase,
+                          LandingStatus, VehicleState, to_dict)
+from onboard.topics import TopicError, decode
 from cliproc import FTGROUND, free_port, last_json, one_error_line
 
 ONBOARD = str(Path(sys.executable).parent / "onboard")
@@ -151,6 +155,7 @@ def start_watch(r: Runner, *args: str, wait: bool = True) -> subprocess.Popen:
     return p
 
 
+
 def residual_rows(text: str) -> dict[str, float]:
     """Hypothesis -> residual (rad/s) from the residual table that `watch` printed last."""
     rows = {}
@@ -172,10 +177,11 @@ DEAD_URL = f"http://127.0.0.1:{free_port()}"  # nothing listens: a call that wen
     (["fault", "clear", "--rotor", "7"], "--rotor 7 is not a rotor number 1..6"),
     (["fault", "clear", "--rotor", "three"], "--rotor three is not a rotor number 1..6"),
     (["fault", "inject"], "--rotor is required"),
-    (["fault", "inject", "--rotor", "2", "--kind", "loe"], "--kind loe needs --factor"),
+    (["fault", "inject", "--rotor", "2", "--kind", "loe"], "--kind loe: a loss of effectiveness (kind loe) needs a thrust factor"),
     (["fault", "inject", "--rotor", "2", "--kind", "loe", "--factor", "1.5"], "got 1.5"),
-    (["fault", "inject", "--rotor", "2", "--factor", "0.5"], "--factor applies to --kind loe"),
-    (["fault", "inject", "--rotor", "2", "--kind", "half"], "--kind 'half' is not loss or loe"),
+    (["fault", "inject", "--rotor", "2", "--factor", "0.5"], "takes no thrust factor"),
+    (["fault", "inject", "--rotor", "2", "--kind", "half"], "fault kind 'half' is not one of loss, loe"),
+    (["fault", "inject", "--rotor", "2", "--kind", "loe", "--factor", "0"], "strictly between 0 and 1"),
     (["mission", "download", "--format", "kml"], "--format 'kml' is not one of plan, wpl, yaml"),
     (["mission", "download", "--format", "yaml", "--out", "m.plan"], "does not match --out"),
     (["watch", "--rate-hz", "500"], "--rate-hz 500 is outside 1..100 Hz"),
@@ -213,19 +219,22 @@ def test_unreachable_vehicle_and_bad_url_give_one_line():
 # --------------------------------------------------------------------------- the watch view (pure)
 
 def test_watch_view_shows_every_hypothesis_and_the_failure():
+    """The screen from typed messages, as the client's stream yields them (decoded from the API's JSON)."""
     from rich.console import Console
 
-    fdi = {"t_s": 3.0, "detected": True, "detected_rotor": 3, "handled_rotor": 3,
-           "residuals": [0.9, 0.7, 0.8, 0.02, 0.6, 0.75, 0.65], "thresholds": [0.3, 0, 0, 0, 0, 0, 0]}
+    fdi = FdiStatus(3.0, True, 3, 3, (0.9, 0.7, 0.8, 0.02, 0.6, 0.75, 0.65), (0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     latest = {"fdi/status": fdi,
-              "landing/status": {"t_s": 3.0, "phase": "descend", "pad_pos_ned_m": [0.4, -0.3, 4.0],
-                                 "horizontal_error_m": 0.5, "retries": 1},
-              "fc/vehicle_state": {"t_s": 3.0, "pos_ned_m": [1.0, 2.0, -4.5], "mode": "velocity", "armed": True},
-              "fc/allocation_status": {"t_s": 3.0, "failed_rotor": 3, "tilted_rotor": 6,
-                                       "tilt_rad": math.radians(20), "saturated": [False] * 6}}
-    history = [[0.01] * 7, fdi["residuals"]]
+              "landing/status": decode("landing/status", {"t_s": 3.0, "phase": "descend",
+                                                          "pad_pos_ned_m": [0.4, -0.3, 4.0],
+                                                          "horizontal_error_m": 0.5, "retries": 1}),
+              "fc/vehicle_state": VehicleState(3.0, (1.0, 2.0, -4.5), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0),
+                                               (0.0, 0.0, 0.0), True, FlightMode.VELOCITY, False),
+              "fc/allocation_status": AllocationStatus(3.0, 3, 6, math.radians(20), (0.0,) * 4, (0.0,) * 4,
+                                                       (False, False, False, False, True, False)),
+              "faults": FaultEvent(2.5, 3, FaultKind.LOSS, 0.0)}
+    history = [(0.01,) * 7, fdi.residuals]
     console = Console(width=200, record=True, color_system=None)
-    console.print(vcli.watch_view(latest, history, [{"t_s": 2.9, "kind": "fdi", "text": "rotor 3 identified"}]))
+    console.print(vcli.watch_view(latest, history, [Event(2.9, "fdi", "rotor 3 identified")]))
     text = console.export_text()
     rows = residual_rows(text)
     assert rows == dict(zip(HYPOTHESES, [0.9, 0.7, 0.8, 0.02, 0.6, 0.75, 0.65]))
@@ -236,7 +245,8 @@ def test_watch_view_shows_every_hypothesis_and_the_failure():
     assert "failure: detected rotor 3, handled rotor 3" in text
     assert "rotor 6 tilted 20.0 deg" in text
     assert "phase descend" in text and "N +0.40 E -0.30 D +4.00 m" in text and "0.50 m horizontally" in text
-    assert "altitude 4.50 m" in text and "rotor 3 identified" in text
+    assert "altitude 4.50 m" in text and "mode velocity, armed" in text and "rotor 3 identified" in text
+    assert "saturated rotors 5" in text and "last injected: fault injected: rotor 3 lost at t = 2.50 s" in text
     # The bars share one scale (0.9 rad/s here): nominal fills its bar but for the threshold mark at 0.3/0.9.
     bar = {name: re.search(r"[█·|]{20}", line).group() for name, line in (("nominal", nominal), ("rotor 3", rotor3))}
     assert bar["nominal"] == "█" * 7 + "|" + "█" * 12
@@ -250,11 +260,82 @@ def test_watch_view_before_any_message_and_with_missing_values():
     console = Console(width=160, record=True, color_system=None)
     console.print(vcli.watch_view({}))
     assert "waiting for fdi/status" in console.export_text()
-    console.print(vcli.watch_view({"fdi/status": {"detected": True, "detected_rotor": None, "handled_rotor": None,
-                                                  "residuals": [float("nan"), 1, 1, 1, 1, 1, 1],
-                                                  "thresholds": [0.3] + [0] * 6}}))
+    console.print(vcli.watch_view({"fdi/status": FdiStatus(1.0, True, None, None, (float("nan"),) + (1.0,) * 6,
+                                                           (0.3,) + (0.0,) * 6)}))
     text = console.export_text()
     assert "rotor not yet identified" in text and "nan" not in text.lower()
+
+
+def test_watch_summary_is_the_json_of_before():
+    """The summary's JSON from typed messages: the values the dicts of the stream gave (enums by value)."""
+    latest = {"fdi/status": FdiStatus(4.0, True, 2, None, (0.5,) * 7, (0.2,) + (0.0,) * 6),
+              "landing/status": LandingStatus(4.1, LandingPhase.ALIGN, (0.1, 0.2, 3.0), 0.22)}
+    got = vcli.watch_summary(latest, {"fdi/status": 3}, 1.23456, "http://v", "duration")
+    assert got == {"vehicle": "http://v", "watched_s": 1.235, "stopped": "duration", "messages": {"fdi/status": 3},
+                   "t_s": 4.0, "fdi": vcli.fdi_rows(latest["fdi/status"]), "detected": True, "detected_rotor": 2,
+                   "handled_rotor": None, "landing_phase": "align", "pad_pos_ned_m": [0.1, 0.2, 3.0],
+                   "horizontal_error_m": 0.22}
+    assert got["fdi"][0] == {"hypothesis": "nominal", "residual_rad_s": 0.5, "threshold_rad_s": 0.2}
+    assert vcli.watch_summary({}, {}, 0.0, "http://v", "lost")["landing_phase"] is None
+
+
+def test_status_lines_decode_the_landing_and_fdi_parts():
+    st = {"t_s": 1.0, "vehicle": {"pos_ned_m": [0.0, 0.0, -2.0], "vel_ned_m_s": [0.0, 0.0, 0.0]},
+          "landing": to_dict(LandingStatus(1.0, LandingPhase.DESCEND, None, None, 2)),
+          "fdi": to_dict(FdiStatus(1.0, True, 4, 4, (0.1,) * 7, (0.2,) + (0.0,) * 6))}
+    lines = vcli.status_lines(st)
+    assert "landing: phase descend, pad not seen, 2 retries" in lines
+    assert "failure: detected rotor 4, handled rotor 4" in lines
+    bad = vcli.status_lines(dict(st, fdi={"t_s": 1.0}))
+    assert any(line.startswith("failure: unreadable fdi/status") for line in bad), bad
+    assert "failure: no FDI status" in vcli.status_lines(dict(st, fdi=None))
+
+
+# --------------------------------------------------------------------------- the client's stream (typed)
+
+def test_decode_frame_gives_the_typed_message_or_says_why_not():
+    fdi = FdiStatus(2.0, False, None, None, (0.01,) * 7, (0.2,) + (0.0,) * 6)
+    assert decode_frame(json.dumps({"topic": "fdi/status", "msg": to_dict(fdi)})) == ("fdi/status", fdi)
+    with pytest.raises(TopicError):
+        decode_frame('{"topic": "some/new_topic", "msg": {}}')
+    for text in ("not json", "[1, 2]", '{"topic": "fdi/status"}', '{"topic": 3, "msg": {}}',
+                 '{"topic": "fdi/status", "msg": {"t_s": 1.0}}', '{"topic": "faults", "msg": [1]}',
+                 '{"topic": "fdi/status", "msg": {"t_s": 1.0, "detected": false, "detected_rotor": null, '
+                 '"handled_rotor": null, "residuals": [1, 2], "thresholds": [1, 2]}}'):
+        with pytest.raises(ValueError) as info:
+            decode_frame(text)
+        assert not isinstance(info.value, TopicError), text
+
+
+def test_the_stream_yields_typed_messages_and_skips_what_does_not_decode():
+    """A stream server sending good frames among broken ones: the client yields the good ones, typed, counts
+    the others and goes on to the end of the stream."""
+    import threading
+
+    from websockets.sync.server import serve
+
+    fdi = FdiStatus(2.0, True, 3, None, (0.4,) * 7, (0.2,) + (0.0,) * 6)
+    ev = Event(2.1, "fdi", "rotor 3 identified")
+    frames = [json.dumps({"topic": "fdi/status", "msg": to_dict(fdi)}), "not json",
+              json.dumps({"topic": "fdi/status", "msg": {"t_s": 1.0}}),
+              json.dumps({"topic": "some/new_topic", "msg": {"t_s": 1.0}}),
+              json.dumps({"topic": "events", "msg": to_dict(ev)})]
+    paths = []
+
+    def handler(ws):
+        paths.append(ws.request.path)
+        for f in frames:
+            ws.send(f)
+
+    port = free_port()
+    with serve(handler, "127.0.0.1", port) as server:
+        threading.Thread(target=server.serve_forever, daemon=True).start()
+        with VehicleClient(f"http://127.0.0.1:{port}") as c:
+            got = list(c.telemetry(["fdi/status", "events"], rate_hz=10, idle_timeout_s=5.0))
+            assert got == [("fdi/status", fdi), ("events", ev)]
+            assert isinstance(got[0][1], FdiStatus) and c.bad_frames == 2 and c.unknown_frames == 1
+        server.shutdown()
+    assert paths == ["/api/telemetry?topics=fdi%2Fstatus%2Cevents&rate_hz=10"]
 
 
 # --------------------------------------------------------------------------- against the runner, in flight order
@@ -384,8 +465,10 @@ def test_land_then_abort_then_hold(runner):
 
 
 def test_watch_stops_cleanly_on_ctrl_c(runner):
+    # the stream opens with the latest message of every topic (API.md): with an FDI status on the bus, the
+    # first burst that makes watch say "watching" carries the residuals
+    wait_for("an FDI status on the runner's bus", lambda: runner.status()["fdi"] is not None, timeout_s=15)
     watch = start_watch(runner)
-    time.sleep(0.5)
     watch.send_signal(signal.SIGINT)
     out, err = watch.communicate(timeout=15)
     assert watch.returncode == 0, err
@@ -395,8 +478,7 @@ def test_watch_stops_cleanly_on_ctrl_c(runner):
 
 def test_watch_says_when_the_link_is_lost(runner):
     """Last: kills the runner."""
-    watch = start_watch(runner, "--timeout-s", "2")
-    time.sleep(0.3)
+    watch = start_watch(runner, "--timeout-s", "2")  # once it said "watching": telemetry flows
     runner.proc.kill()
     runner.proc.wait()
     killed = time.monotonic()

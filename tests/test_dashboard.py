@@ -20,7 +20,11 @@ import cv2
 import numpy as np
 import pytest
 
-from ftground.client import VehicleClient
+from onboard.client import VehicleClient
+from onboard.commands import CommandError, InjectFault
+from onboard.msgs import (AllocationStatus, CameraFrame, Event, FaultEvent, FaultKind, FdiStatus, FlightMode,
+                          FrameMarker, LandingPhase, LandingStatus, VehicleState, to_dict)
+from onboard.topics import decode
 from web.frames import R_ZUP_NED, ned_to_zup, wxyz_pad_zup, wxyz_z_to, wxyz_zup_frd
 from web.state import DashboardState, RotorState, camera_image
 from cliproc import free_port
@@ -67,41 +71,44 @@ def test_local_z_onto_axis_and_pad_heading():
 
 
 # --------------------------------------------------------------------------- state
+# The state ingests (topic, message) with the typed messages of onboard.msgs, as the client's stream yields them.
 
 def _fdi(t, detected=False, rotor=None, handled=None, r0=0.02):
-    return {"topic": "fdi/status", "msg": {"t_s": t, "detected": detected, "detected_rotor": rotor,
-                                           "handled_rotor": handled, "residuals": [r0] + [0.05] * 6,
-                                           "thresholds": [0.2] + [0.0] * 6}}
+    return "fdi/status", FdiStatus(t, detected, rotor, handled, (r0,) + (0.05,) * 6, (0.2,) + (0.0,) * 6)
 
 
 def _vs(t, pos=(0.0, 0.0, -3.0), on_ground=False):
-    return {"topic": "fc/vehicle_state", "msg": {"t_s": t, "pos_ned_m": list(pos), "vel_ned_m_s": [0.5, 0.0, 0.0],
-                                                 "q_ned_frd": [1.0, 0, 0, 0], "omega_frd_rad_s": [0, 0, 0],
-                                                 "armed": True, "mode": "position", "on_ground": on_ground}}
+    return "fc/vehicle_state", VehicleState(t, tuple(pos), (0.5, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                                            True, FlightMode.POSITION, on_ground)
 
 
 def _alloc(t, failed=None, tilted=None, tilt=0.0):
-    return {"topic": "fc/allocation_status", "msg": {"t_s": t, "failed_rotor": failed, "tilted_rotor": tilted,
-                                                     "tilt_rad": tilt, "wrench_cmd": [0] * 4,
-                                                     "unallocated_wrench": [0] * 4, "saturated": [False] * 6}}
+    return "fc/allocation_status", AllocationStatus(t, failed, tilted, tilt, (0.0,) * 4, (0.0,) * 4, (False,) * 6)
+
+
+def _fault(t, rotor, kind=FaultKind.LOSS, factor=0.0, cleared=False):
+    return "faults", FaultEvent(t, rotor, kind, factor, cleared)
 
 
 def test_failure_sequence_notifies_once_and_colours_rotor_3():
     s = DashboardState()
     for k in range(10):
-        s.ingest(_fdi(0.1 * k))
+        s.ingest(*_fdi(0.1 * k))
     assert s.pop_notices() == []
     assert len(s.residual_series()[0]) == 10
     assert s.rotor_states() == [RotorState.NORMAL] * 6
-    s.ingest({"topic": "faults", "msg": {"t_s": 1.0, "rotor": 3, "kind": "loss", "factor": 0.0, "cleared": False}})
+    # the faults message as the API's stream sends it, decoded as the client does
+    s.ingest("faults", decode("faults", {"t_s": 1.0, "rotor": 3, "kind": "loss", "factor": 0.0, "cleared": False}))
     assert s.rotor_states()[2] == RotorState.INJECTED
     for k in range(10, 20):  # detected, not yet identified, every sample
-        s.ingest(_fdi(0.1 * k, detected=True, r0=0.9))
-    titles = [n.title for n in s.pop_notices()]
-    assert titles == ["Fault injected: rotor 3", "Failure detected"]
-    s.ingest(_alloc(2.0, failed=3, tilted=6, tilt=math.radians(20.0)))
+        s.ingest(*_fdi(0.1 * k, detected=True, r0=0.9))
+    notes = s.pop_notices()
+    assert [n.title for n in notes] == ["Fault injected: rotor 3", "Failure detected"]
+    # the flight core's sentence for the fault (onboard.core.flight.fault_text), as its event says it
+    assert notes[0].body == "Rotor 3: total loss injected (t = 1.0 s)."
+    s.ingest(*_alloc(2.0, failed=3, tilted=6, tilt=math.radians(20.0)))
     for k in range(20, 30):
-        s.ingest(_fdi(0.1 * k, detected=True, rotor=3, handled=3, r0=0.9))
+        s.ingest(*_fdi(0.1 * k, detected=True, rotor=3, handled=3, r0=0.9))
     notes = s.pop_notices()
     assert [n.title for n in notes] == ["Rotor 3 identified", "Failure handled"]
     assert "rotor 6 tilts +20.0 deg" in notes[1].body
@@ -116,43 +123,57 @@ def test_failure_sequence_notifies_once_and_colours_rotor_3():
 
 def test_detection_after_a_withdrawal_is_a_new_event():
     s = DashboardState()
-    s.ingest(_fdi(0.0, detected=True))
-    s.ingest(_fdi(0.1, detected=False))
-    s.ingest(_fdi(0.2, detected=True))
+    s.ingest(*_fdi(0.0, detected=True))
+    s.ingest(*_fdi(0.1, detected=False))
+    s.ingest(*_fdi(0.2, detected=True))
     assert [n.title for n in s.pop_notices()] == ["Failure detected", "Failure detected"]
 
 
 def test_handled_without_allocation_message_still_colours_failed():
     s = DashboardState()
-    s.ingest(_fdi(1.0, detected=True, rotor=3, handled=3))
+    s.ingest(*_fdi(1.0, detected=True, rotor=3, handled=3))
     assert s.rotor_states()[2] == RotorState.FAILED
+
+
+def test_loe_fault_notice_and_clearing():
+    s = DashboardState()
+    s.ingest(*_fdi(1.0))
+    s.ingest(*_fault(1.2, 2, FaultKind.LOE, 0.5))
+    s.ingest(*_fault(1.3, 5))
+    assert [n.body for n in s.pop_notices()] == ["Rotor 2: loss of effectiveness, factor 0.5 injected (t = 1.2 s).",
+                                                 "Rotor 5: total loss injected (t = 1.3 s)."]
+    assert [st == RotorState.INJECTED for st in s.rotor_states()] == [False, True, False, False, True, False]
+    s.ingest(*_fault(1.4, 2, None, 0.0, cleared=True))
+    assert s.rotor_states()[1] == RotorState.NORMAL and s.rotor_states()[4] == RotorState.INJECTED
+    s.ingest(*_fault(1.5, None, None, 0.0, cleared=True))
+    assert s.rotor_states() == [RotorState.NORMAL] * 6 and s.pop_notices() == []
 
 
 def test_window_is_bounded_in_time_and_points():
     s = DashboardState(window_s=5.0, max_points=40)
     for k in range(200):
-        s.ingest(_fdi(0.1 * k))
+        s.ingest(*_fdi(0.1 * k))
     t = s.residual_series()[0]
     assert len(t) <= 40 and t[-1] == pytest.approx(19.9) and t[-1] - t[0] <= 5.0
-    s.ingest(_fdi(19.5))  # older than the newest (a replay after reconnecting): ignored
+    s.ingest(*_fdi(19.5))  # older than the newest (a replay after reconnecting): ignored
     assert s.residual_series()[0][-1] == pytest.approx(19.9)
 
 
 def test_trail_landing_and_replayed_events():
     s = DashboardState(trail_step_m=0.5)
-    s.ingest(_vs(0.0, (0, 0, 0), on_ground=True))
+    s.ingest(*_vs(0.0, (0.0, 0.0, 0.0), on_ground=True))
     for k in range(1, 21):
-        s.ingest(_vs(0.1 * k, (0.1 * k, 0.0, -2.0)))
+        s.ingest(*_vs(0.1 * k, (0.1 * k, 0.0, -2.0)))
     trail = s.trail_ned()
     assert 3 <= len(trail) <= 6 and np.all(np.linalg.norm(np.diff(trail, axis=0), axis=1) >= 0.5 - 1e-9)
     alt = s.altitude_series()
     assert alt[1][-1] == pytest.approx(2.0) and math.isnan(alt[2][-1])  # no truth on a real vehicle
-    landed = {"topic": "events", "msg": {"t_s": 3.0, "kind": "landed", "text": "landed 0.04 m from the pad"}}
-    s.ingest(landed)
-    s.ingest({"topic": "landing/status", "msg": {"t_s": 3.1, "phase": "disarm", "pad_pos_ned_m": [0.0, 0.0, 0.2],
-                                                 "horizontal_error_m": 0.04}})
-    s.ingest(landed)  # replayed after a reconnect
-    assert [n.title for n in s.pop_notices()] == ["Landed"]
+    landed = Event(3.0, "landed", "landed 0.04 m from the pad")
+    s.ingest("events", landed)
+    s.ingest("landing/status", LandingStatus(3.1, LandingPhase.DISARM, (0.0, 0.0, 0.2), 0.04))
+    s.ingest("events", Event(3.0, "landed", "landed 0.04 m from the pad"))  # replayed after a reconnect
+    notes = s.pop_notices()
+    assert [n.title for n in notes] == ["Landed"] and notes[0].body == "Landed 0.04 m from the pad (t = 3.0 s)"
     assert len(s.events) == 1
     assert s.pad_estimate_ned() == pytest.approx([2.0, 0.0, -1.8])
 
@@ -164,31 +185,36 @@ def test_link_notices_once_per_drop_and_bad_messages_are_counted():
     s.link_restored()
     s.link_lost("telemetry dropped.")
     assert [n.title for n in s.pop_notices()] == ["Link lost", "Link restored", "Link lost"]
-    s.ingest({"topic": "fdi/status", "msg": {"t_s": 1.0, "residuals": [1, 2]}})
-    s.ingest({"nothing": 1})
-    s.ingest({"topic": "some/new_topic", "msg": {"t_s": 1.0}})
-    assert s.bad_messages == 2 and s.fdi is None
+    s.ingest("fdi/status", to_dict(_fdi(1.0)[1]))  # a dict is not the topic's message
+    s.ingest("fdi/status", _vs(1.0)[1])  # nor another topic's
+    s.ingest(*_alloc(1.0, failed=7))  # no rotor 7
+    s.ingest(*_vs(1.0, (math.nan, 0.0, -2.0)))  # a position the scene cannot draw
+    s.ingest("some/new_topic", object())  # a topic the dashboard does not draw: ignored, not counted
+    assert s.bad_messages == 4 and s.messages == 5
+    assert s.fdi is None and s.allocation is None and s.fc_state is None and len(s.trail_ned()) == 0
+    s.ingest(*_fdi(1.1))
+    assert s.bad_messages == 4 and s.fdi is not None
 
 
 def test_clock_restart_clears_the_flight():
     s = DashboardState()
     for k in range(20):
-        s.ingest(_vs(10.0 + k))
-        s.ingest(_fdi(10.0 + k, detected=k > 10))
-    s.ingest(_vs(0.5))
+        s.ingest(*_vs(10.0 + k))
+        s.ingest(*_fdi(10.0 + k, detected=k > 10))
+    s.ingest(*_vs(0.5))
     assert len(s.altitude_series()[0]) == 1 and s.fdi is None and s.run == 1
 
 
 def test_old_latched_messages_after_a_reconnect_keep_the_flight():
     s = DashboardState()
     for k in range(20):
-        s.ingest(_vs(40.0 + 0.1 * k))
-        s.ingest(_fdi(40.0 + 0.1 * k))
-    s.ingest({"topic": "faults", "msg": {"t_s": 40.5, "rotor": 3, "kind": "loss", "factor": 0.0, "cleared": False}})
+        s.ingest(*_vs(40.0 + 0.1 * k))
+        s.ingest(*_fdi(40.0 + 0.1 * k))
+    s.ingest(*_fault(40.5, 3))
     # a new stream starts with the latest message of every topic: the mission uploaded at t = 6.7 s
-    s.ingest({"topic": "mission/waypoints", "msg": {"t_s": 6.7, "waypoints_ned_m": [[0.0, 0.0, -3.0]],
-                                                    "land_ne_m": [0.0, 0.0]}})
-    s.ingest({"topic": "events", "msg": {"t_s": 7.0, "kind": "mode", "text": "position"}})
+    s.ingest("mission/waypoints", decode("mission/waypoints", {"t_s": 6.7, "waypoints_ned_m": [[0.0, 0.0, -3.0]],
+                                                               "land_ne_m": [0.0, 0.0]}))
+    s.ingest("events", Event(7.0, "mode", "position"))
     assert s.run == 0 and len(s.residual_series()[0]) == 20 and s.rotor_states()[2] == RotorState.INJECTED
     assert s.waypoints_ned_m is not None and s.t_s == pytest.approx(41.9)
 
@@ -196,14 +222,22 @@ def test_old_latched_messages_after_a_reconnect_keep_the_flight():
 def test_camera_image_outlines_markers_in_the_sent_resolution():
     img = np.full((90, 160, 3), 128, np.uint8)
     ok, jpg = cv2.imencode(".jpg", img)
-    frame = {"t_s": 1.0, "width": 320, "height": 180, "jpeg_b64": base64.b64encode(jpg.tobytes()).decode(),
-             "markers": [{"id": 16, "corners_px": [[100, 40], [200, 40], [200, 140], [100, 140]]}]}
+    # the camera/frame message as the API's stream sends it, decoded as the client does
+    frame = decode("camera/frame", {"t_s": 1.0, "width": 320, "height": 180,
+                                    "jpeg_b64": base64.b64encode(jpg.tobytes()).decode(),
+                                    "markers": [{"id": 16,
+                                                 "corners_px": [[100, 40], [200, 40], [200, 140], [100, 140]]}]})
+    assert isinstance(frame, CameraFrame) and frame.markers[0] == FrameMarker(16, ((100.0, 40.0), (200.0, 40.0),
+                                                                                   (200.0, 140.0), (100.0, 140.0)))
     out = camera_image(frame)
     assert out.shape == (90, 160, 3)
     g = out[:, :, 1].astype(int) - out[:, :, 0].astype(int)  # outline drawn in green, at half the coordinates
     assert g[45, 50] > 60 and g[45, 75] < 20
+    s = DashboardState()
+    s.ingest("camera/frame", frame)
+    assert s.camera_frame is frame and s.camera_seq == 1
     with pytest.raises(ValueError):
-        camera_image(dict(frame, jpeg_b64=base64.b64encode(b"not a jpeg").decode()))
+        camera_image(CameraFrame(1.0, 320, 180, base64.b64encode(b"not a jpeg").decode()))
 
 
 # --------------------------------------------------------------------------- CLI
@@ -218,6 +252,69 @@ def test_cli_rejects_bad_input_in_one_line():
     assert r.exit_code != 0 and "error: --host" in r.output
     r = CliRunner().invoke(app, ["dashboard", "--airframe", "/nonexistent/airframe.yaml"])
     assert r.exit_code != 0 and r.output.strip().startswith("error: ")
+
+
+class _FakeVehicle:
+    """Stands in for the VehicleClient behind the page's controls: records the fault injections asked of it."""
+
+    url, token = "http://127.0.0.1:1", "token"
+
+    def __init__(self):
+        self.injected = []
+
+    def inject_fault(self, rotor, kind="loss", factor=None):
+        self.injected.append((rotor, kind, factor))
+        return FaultEvent(1.0, rotor, FaultKind(kind), 0.0 if factor is None else factor)
+
+
+class _FakePage:
+    """A browser page's handle: the notifications it was shown."""
+
+    def __init__(self):
+        self.notices = []
+
+    def add_notification(self, title, body, color=None, auto_close_seconds=None):
+        self.notices.append((title, body, color))
+
+
+def test_fault_form_refuses_what_the_cli_and_the_api_refuse():
+    """The page's failure form goes through onboard.commands.InjectFault: a refused value never reaches the
+    vehicle, and the red notification says what the CLI (and the API's 400) say for the same values."""
+    from types import SimpleNamespace
+
+    from typer.testing import CliRunner
+
+    from ftground.cli.dashboard import build_dashboard
+    from ftground.cli.main import app
+    from web.dashboard import fault_command
+
+    assert fault_command("3", "loss", 0.5) == InjectFault(3)  # the slider counts for loe only
+    assert fault_command("2", "loe", 0.25) == InjectFault(2, FaultKind.LOE, 0.25)
+    vehicle = _FakeVehicle()
+    dash = build_dashboard(vehicle, port=free_port())
+    try:
+        page = _FakePage()
+        event = SimpleNamespace(client=page)
+        dash._fault_rotor.value = "2"
+        dash._fault_kind.value = "loe"
+        for left in (1.0, 0.0):  # the slider's ends: no fault at all, a total loss
+            dash._fault_factor.value = left
+            dash._on_inject(event)
+            with pytest.raises(CommandError) as info:
+                InjectFault.of(2, "loe", left)
+            cli = CliRunner().invoke(app, ["fault", "inject", "--rotor", "2", "--kind", "loe", "--factor", str(left),
+                                           "--vehicle", f"http://127.0.0.1:{free_port()}", "--token", "x"])
+            assert cli.exit_code == 2 and str(info.value) in cli.stderr, cli.stderr
+            assert page.notices[-1] == ("Fault on rotor 2 refused", str(info.value), "red")
+        assert vehicle.injected == [] and len(page.notices) == 2
+        dash._fault_factor.value = 0.5
+        dash._on_inject(event)
+        dash._fault_rotor.value = "3"
+        dash._fault_kind.value = "loss"
+        dash._on_inject(event)
+        assert vehicle.injected == [(2, "loe", 0.5), (3, "loss", None)] and len(page.notices) == 2
+    finally:
+        dash.stop()
 
 
 def test_share_tunnel_is_refused():

@@ -12,7 +12,7 @@ from onboard import params
 from onboard.fdi.bank import FdiBank
 from onboard.log import read_log
 from onboard.msgs import FaultEvent, FaultKind, FdiStatus, FlightOutcome
-from onboard.runner import Bus
+from onboard.bus import Bus
 from onboard.sim.scenarios import FaultPlan, run_scenario
 
 BIN = Path(sys.executable).parent
@@ -185,20 +185,27 @@ def test_cli_refuses_fault_options_that_make_no_sense(tmp_path):
 
 
 def test_link_injects_and_clears_faults():
-    from onboard.links.sim import SimFlightLink
+    from onboard.commands import ClearFault, CommandError, InjectFault
+    from onboard.sim.link import SimFlightLink
     from onboard.sim.vehicle import SimVehicle
 
     v = SimVehicle(AIRFRAME, params.load("controller"), params.load("sim"), np.random.default_rng(0))
     link = SimFlightLink(v)
-    ev = link.inject_fault(2, FaultKind.LOE, 0.4)
+    ev = link.inject_fault(InjectFault(2, FaultKind.LOE, 0.4))
     assert ev == FaultEvent(0.0, 2, FaultKind.LOE, 0.4) and v.ws.thrust_factor.tolist() == [1, 0.4, 1, 1, 1, 1]
-    link.inject_fault(5, FaultKind.LOSS, 0.9)  # a total loss ignores any factor
+    link.inject_fault(InjectFault(5))
     assert v.ws.thrust_factor[4] == 0.0
-    cleared = link.clear_fault(2)
+    cleared = link.clear_fault(ClearFault(2))
     assert cleared.cleared and cleared.rotor == 2 and v.ws.thrust_factor.tolist() == [1, 1, 1, 1, 0, 1]
-    link.clear_fault()
+    link.clear_fault(ClearFault())
     assert v.ws.thrust_factor.tolist() == [1.0] * 6
-    with pytest.raises(ValueError, match="strictly between 0 and 1"):
-        link.inject_fault(1, FaultKind.LOE, 1.0)
-    with pytest.raises(ValueError, match="rotor number"):
-        link.inject_fault(0, FaultKind.LOSS)
+    # the one rule for each value, whoever builds the command
+    with pytest.raises(CommandError, match="strictly between 0 and 1"):
+        InjectFault(1, FaultKind.LOE, 1.0)
+    with pytest.raises(CommandError, match="takes no thrust factor"):
+        InjectFault.of(5, "loss", 0.9)
+    with pytest.raises(CommandError, match="rotor number"):
+        InjectFault(0)
+    with pytest.raises(CommandError, match="rotor True is not a rotor number"):
+        InjectFault.of(True)
+    assert InjectFault.of("3", "loe", 0.5) == InjectFault(3, FaultKind.LOE, 0.5)

@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 import pytest
 
+from cliproc import wait_for
 from onboard.sources import open_source
 from onboard.sources.stream import (
     HEADER,
@@ -56,7 +57,7 @@ def test_frames_cross_loopback_udp_and_are_stamped_on_the_receivers_clock():
 
     server = FrameStreamServer(produce, 50.0, bind=("127.0.0.1", 0), chunk_bytes=4000).start()
     try:
-        time.sleep(0.6)
+        wait_for(lambda: server.idle_passes >= 2, 5.0, "the sender to find nobody listening twice")
         assert produced == []  # nobody listens: nothing is rendered
         t0 = time.monotonic()
         src = FrameStreamSource(*server.address, clock=lambda: time.monotonic() - t0, size=(320, 240))
@@ -68,10 +69,12 @@ def test_frames_cross_loopback_udp_and_are_stamped_on_the_receivers_clock():
             # stamped as (arrival - age): 30 ms and a little before it was read
             assert -0.2 < f.t_s < time.monotonic() - t0 - 0.029
         assert len(jpeg) > 4000 and src.stats.frames == 10 and src.stats.bad_datagrams == 0
-        time.sleep(0.3)
+        wait_for(lambda: server.subscribers == [], 5.0, "the receiver's goodbye")
+        idle = server.idle_passes
+        wait_for(lambda: server.idle_passes > idle, 5.0, "the sender to go idle")
         n = len(produced)
-        time.sleep(0.5)
-        assert len(produced) <= n + 1  # the receiver said goodbye: the server stops rendering
+        wait_for(lambda: server.idle_passes > idle + 2, 5.0, "two more idle passes")
+        assert len(produced) == n  # the receiver said goodbye: the server stops rendering
         assert server.frames_sent >= 10 and server.subscribers == []
     finally:
         server.stop()
@@ -153,7 +156,9 @@ def test_hello_from_another_protocol_version_is_ignored():
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             s.sendto(MAGIC_HELLO + bytes([VERSION + 1]), server.address)
             s.sendto(b"hello", server.address)
-            time.sleep(0.5)
+            wait_for(lambda: server.bad_requests == 2, 5.0, "the server to read both requests")
+            idle = server.idle_passes
+            wait_for(lambda: server.idle_passes > idle, 5.0, "the sender to look for listeners again")
         assert server.subscribers == [] and calls == [] and server.bad_requests == 2
     finally:
         server.stop()

@@ -13,7 +13,7 @@ from onboard import params
 from onboard.landing.controller import LandingController, LandingInput
 from onboard.msgs import FlightOutcome, LandingPhase
 from onboard.sim.scenarios import SCENARIOS, FaultPlan, Waypoint, run_scenario
-from onboard.sim.vision_landing import Blinding
+from onboard.sim.lockstep_camera import Blinding
 
 LANDING = params.load("landing")
 BIN = Path(sys.executable).parent
@@ -135,7 +135,7 @@ def test_a_blinded_camera_is_re_acquired_and_the_vehicle_still_lands_on_the_pad(
 
 def test_fault_landing_at_4_m_aborts_recovers_restarts_and_lands(tmp_path):
     from onboard.log import FlightLogWriter
-    from onboard.runner import Bus
+    from onboard.bus import Bus
 
     bus = Bus()
     log = tmp_path / "fl.mcap"

@@ -28,6 +28,7 @@ from onboard.log import (
 )
 from onboard.msgs import (
     MESSAGE_TYPES,
+    MissionWaypoints,
     AllocationStatus,
     Event,
     FaultEvent,
@@ -103,6 +104,7 @@ def one_of_each(t: float) -> list[tuple[str, object]]:
         ("landing/status", LandingStatus(t, LandingPhase.DESCEND, (4.0, 5.0, 0.0), 0.25, retries=1)),
         ("landing/status_idle", LandingStatus(t, LandingPhase.IDLE, None, None)),
         ("events", Event(t, "fault", "rotor 2 lost 60 % of its thrust")),
+        ("mission/waypoints", MissionWaypoints(t, ((15.0, 0.0, -10.0), (30.0, 10.0, -6.0)), (30.0, 10.0))),
         (
             "report",
             FlightReport(

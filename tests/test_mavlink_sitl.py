@@ -25,8 +25,8 @@ os.environ.setdefault("MAVLINK20", "1")
 import pytest  # noqa: E402
 from pymavlink import mavutil, mavwp  # noqa: E402
 
-from onboard.landing.mission import global_to_local, local_to_global, mission_from_wpl  # noqa: E402
-from onboard.links.mavlink_sitl import PARAMS  # noqa: E402
+from onboard.mission import global_to_local, local_to_global, mission_from_wpl  # noqa: E402
+from onboard.sim.autopilot import PARAMS  # noqa: E402
 from runnerproc import FlightComputerProcess  # noqa: E402
 
 M = mavutil.mavlink

@@ -19,6 +19,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_mavlink_sitl import free_udp_port, sitl  # noqa: E402,F401  (the SITL fixture, shared with that file)
 
+from onboard.commands import CommandError, InjectFault  # noqa: E402
 from onboard.flight.geometry import FailureState  # noqa: E402
 from onboard.links.mavsdk_link import MavsdkLink, mavsdk_url  # noqa: E402
 from onboard.msgs import FaultKind, FlightMode  # noqa: E402
@@ -56,22 +57,21 @@ def test_link_flies_the_sitl_and_hears_its_fdi(sitl):
         start = link.vehicle_state().pos_ned_m
         link.set_velocity((1.0, 0.0, 0.0))
         assert link.vehicle_state().mode == FlightMode.VELOCITY
-        time.sleep(2.5)
-        st = link.vehicle_state()
+        t0 = link.vehicle_state().t_s
+        st = wait_for(lambda: (s := link.vehicle_state()).pos_ned_m[0] - start[0] > 1.5 and s, 15.0, "1.5 m north")
         assert link._fc_mode == "OFFBOARD" and st.mode == FlightMode.VELOCITY
         moved_n, moved_e = st.pos_ned_m[0] - start[0], st.pos_ned_m[1] - start[1]
-        assert 1.0 < moved_n < 3.5 and abs(moved_e) < 0.5, (moved_n, moved_e)
+        assert moved_n < 1.0 * (st.t_s - t0) + 0.5 and abs(moved_e) < 0.5, (moved_n, moved_e, st.t_s - t0)
         assert st.vel_ned_m_s[0] == pytest.approx(1.0, abs=0.3)
-        assert link.setpoints_sent > 2.0 * 20  # streamed at >= 20 Hz by the loop thread
+        assert link.setpoints_sent > 20  # streamed at >= 20 Hz by the loop thread, for more than a second
 
         link.hold()
-        time.sleep(1.5)
-        st = link.vehicle_state()
-        assert link._fc_mode == "HOLD" and st.mode == FlightMode.POSITION
-        assert abs(st.vel_ned_m_s[0]) < 0.4
+        st = wait_for(lambda: (s := link.vehicle_state()).mode == FlightMode.POSITION and abs(s.vel_ned_m_s[0]) < 0.4
+                      and s, 10.0, "a hold, at rest")
+        assert link._fc_mode == "HOLD"
 
         link.reconfigure(FailureState())  # nominal already: idempotent, no change
-        link.inject_fault(2, FaultKind.LOSS)
+        link.inject_fault(InjectFault(2))
         status = wait_for(lambda: (f := link.fc_fdi_status()) is not None and f.handled_rotor == 2 and f,
                             8.0, "the FC's FDI to handle rotor 2")
         assert status.detected and status.residuals[0] > 0.0 and status.thresholds[0] > 0.0
@@ -81,9 +81,10 @@ def test_link_flies_the_sitl_and_hears_its_fdi(sitl):
         kinds = {k for k, _ in link.take_events()}
         assert {"fdi", "reconfigure"} <= kinds
         n_texts = len(link.status_texts)
-        with pytest.raises(ValueError):  # a partial loss cannot be injected over MAVLink
-            link.inject_fault(2, FaultKind.LOE, 0.5)
-        time.sleep(1.0)
+        with pytest.raises(CommandError, match="only loss"):  # a partial loss cannot be injected over MAVLink
+            link.inject_fault(InjectFault(2, FaultKind.LOE, 0.5))
+        t1 = link.vehicle_state().t_s
+        wait_for(lambda: link.vehicle_state().t_s >= t1 + 1.0, 10.0, "a second more of the FC's clock")
         assert -link.vehicle_state().pos_ned_m[2] > 2.0  # reconfigured: still flying
         assert not any("commanded" in t for _, _, t in link.status_texts[n_texts:])
 
@@ -106,7 +107,7 @@ def test_reconfigure_command_switches_the_sitl_allocation(sitl):
         link.reconfigure(FailureState(3, 4, 0.1))
         link.reconfigure(FailureState())
         wait_for(lambda: any("nominal (commanded)" in t for _, _, t in link.status_texts), 3.0, "nominal text")
-        time.sleep(0.5)
+        # the repeat came before the return to nominal: a text of its own would have come before that one
         assert sum("(commanded)" in t for _, _, t in link.status_texts) == 2
     finally:
         link.close()

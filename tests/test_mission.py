@@ -1,4 +1,4 @@
-"""Mission model and files (onboard/landing/mission.py) and `ftground mission` as a real process."""
+"""Mission model and files (onboard/mission/) and `ftground mission` as a real process."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from onboard.landing import mission as mm
-from onboard.landing.mission import (
+from onboard import mission as mm
+from onboard.mission import (
     GlobalPosition,
     Home,
     ItemKind,

@@ -22,9 +22,9 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
+from onboard.commands import ClearFault, CommandError, InjectFault
 from onboard.flight.geometry import FailureState
-from onboard.links.uart import (CommandRejected, LinkError, PtyNullModem, UartCompanionLink, UartFlightComputer,
-                                open_port)
+from onboard.links.uart import CommandRejected, LinkError, UartCompanionLink, open_port
 from onboard.links.uart_protocol import (CRC_LEN, HEADER_LEN, MAX_FRAME_LEN, PROTOCOL_VERSION, SPECS, SPECS_BY_TYPE, SYNC, AckResult,
                                          Attitude, Command, CommandAck, CommandKind, Failsafe, FcStatus,
                                          FrameEncoder, FrameParser, Heartbeat, PositionNed, Reconfigure,
@@ -32,6 +32,7 @@ from onboard.links.uart_protocol import (CRC_LEN, HEADER_LEN, MAX_FRAME_LEN, PRO
                                          encode_frame, encode_payload)
 from onboard.msgs import (FaultEvent, FaultKind, FlightMode, ImuSample, MotorCommands, VehicleState,
                           VelocitySetpoint)
+from onboard.sim.uart_fc import PtyNullModem, UartFlightComputer
 
 ROOT = Path(__file__).resolve().parents[1]
 MARGIN_S = 0.05  # scheduling slack on top of every timeout (the supervision itself runs every 4 ms)
@@ -480,8 +481,8 @@ def test_companion_hands_the_fdi_bank_every_control_tick(cable) -> None:
     fc, companion = _flying_pair(cable)
     try:
         companion.fdi_samples()
-        time.sleep(1.0)
-        got = companion.fdi_samples()
+        got = []
+        _wait_until(lambda: got.extend(companion.fdi_samples()) or len(got) > 100, 10.0, "100 FDI samples")
         # every tick the FC stepped in that time (fewer than 250 when a loaded machine slows its loop), none lost
         assert len(got) > 50 and np.allclose(np.diff([s.t_s for s in got]), 0.004), [s.t_s for s in got[:5]]
         last = got[-1]
@@ -586,9 +587,12 @@ def test_commands_are_acknowledged_rejected_or_unsupported(cable) -> None:
     try:
         with pytest.raises(CommandRejected, match="refused take-off to -1 m: rejected"):
             companion.takeoff(-1.0)
-        with pytest.raises(CommandRejected, match="refused inject a loe fault on rotor 2 \\(factor 1\\): rejected"):
-            companion.inject_fault(2, FaultKind.LOE, 1.0)
-        ev = companion.inject_fault(2, FaultKind.LOSS)
+        with pytest.raises(CommandError, match="strictly between 0 and 1"):  # the one rule, before sending
+            companion.inject_fault(InjectFault(2, FaultKind.LOE, 1.0))
+        # the FC applies the same rule to what arrives on the wire
+        with pytest.raises(CommandRejected, match="refused a bad fault: rejected"):
+            companion._command(FaultEvent(0.0, 2, FaultKind.LOE, 1.0), "a bad fault")
+        ev = companion.inject_fault(InjectFault(2))
         assert (ev.rotor, ev.kind, ev.factor) == (2, FaultKind.LOSS, 0.0)
         assert fc.vehicle.ws.thrust_factor[1] == 0.0
         state = fc.vehicle.reconfiguration[2]
@@ -596,7 +600,7 @@ def test_commands_are_acknowledged_rejected_or_unsupported(cable) -> None:
         _assert_close(state, fc.vehicle.failure_state)  # as quantised on the wire
         _wait_until(lambda: companion.latest(FcStatus).failure_state.failed_rotor == 2, 1.0, "failure state reported")
         _assert_close(state, companion.latest(FcStatus).failure_state)
-        cleared = companion.clear_fault()
+        cleared = companion.clear_fault(ClearFault())
         assert cleared.cleared and cleared.rotor is None
         assert list(fc.vehicle.ws.thrust_factor) == [1.0] * 6
     finally:
@@ -608,7 +612,7 @@ def test_a_real_flight_computer_refuses_fault_injection(cable) -> None:
     fc, companion = _flying_pair(cable, fault_injection=False)
     try:
         with pytest.raises(CommandRejected, match="unsupported"):
-            companion.inject_fault(1, FaultKind.LOSS)
+            companion.inject_fault(InjectFault(1))
         assert fc.vehicle.ws.thrust_factor[0] == 1.0
     finally:
         companion.close()

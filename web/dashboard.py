@@ -1,15 +1,18 @@
 """The browser dashboard: viser wiring around :class:`web.state.DashboardState`.
 
 A pure subscriber of the onboard API (API.md): one thread reads the telemetry
-stream through :class:`ftground.client.VehicleClient` into the state (reconnecting
-when the link drops), one polls ``/api/status`` for the mission and the fault
-permission, and one pushes what changed to the page: notices at ``redraw_hz``, charts
-and the status text at ``chart_hz`` (decimated to ``chart_points``), the 3D scene at
+stream through :class:`onboard.client.VehicleClient` into the state as typed
+messages (:mod:`onboard.msgs`; reconnecting when the link drops), one polls
+``/api/status`` for the mission and the fault permission, and one pushes what
+changed to the page: notices at ``redraw_hz``, charts and the status text at
+``chart_hz`` (decimated to ``chart_points``), the 3D scene at
 ``scene_hz`` and only when the vehicle moved visibly. Every scene change makes the
 browser render the WebGL view for a while; on a machine without a GPU (software
 WebGL) rendering at the telemetry rate starves the whole page, so the scene is kept
 cheap: no shadows, few updates. The buttons
-call the client's REST methods with the operator's token. Nothing here knows
+call the client's REST methods with the operator's token; the failure form builds its
+command through :class:`onboard.commands.InjectFault` first, so it refuses what the CLI and
+the API refuse, in the same words. Nothing here knows
 whether the vehicle is simulated, except that it draws the truth topics when they
 come.
 
@@ -24,13 +27,16 @@ import logging
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import viser
 import viser.uplot as uplot
 
-from ftground.client import VehicleClient, VehicleError
+from onboard.client import VehicleClient, VehicleError
+from onboard.commands import CommandError, InjectFault
 from onboard.flight.geometry import N_ROTORS, RotorGeometry, rotor_axes, rotor_number
+from onboard.msgs import CameraFrame, FaultKind, LandingPhase, VehicleState
 from onboard.vision.camera import CameraModel
 from onboard.vision.pad import PadLayout
 from web.frames import ned_to_zup, wxyz_of_matrix, wxyz_pad_zup, wxyz_z_to, wxyz_zup_frd
@@ -45,6 +51,12 @@ TOPICS = ("fc/vehicle_state", "truth/vehicle_state", "fc/allocation_status", "tr
 _RES_COLOURS = ("#111111", "#e6194b", "#3cb44b", "#f58231", "#4363d8", "#911eb4", "#42d4f4", "#ff0000")
 _MISSION_FORMATS = {".plan": "plan", ".waypoints": "wpl", ".wpl": "wpl", ".txt": "wpl", ".yaml": "yaml",
                     ".yml": "yaml"}
+
+
+def fault_command(rotor: str, kind: str, thrust_left: float) -> InjectFault:
+    """The fault the failure form asks for (its rotor, kind and "Thrust left" slider; the slider counts for
+    ``loe`` only), checked by the one rule (:meth:`onboard.commands.InjectFault.of`): CommandError otherwise."""
+    return InjectFault.of(rotor, kind, thrust_left if kind == FaultKind.LOE.value else None)
 
 
 class _LocalOnlyServer(viser.ViserServer):
@@ -241,7 +253,8 @@ class Dashboard:
         for c in targets:
             c.add_notification(title, body, color=color, auto_close_seconds=6.0 if color != "red" else 12.0)
 
-    def _call(self, event: viser.GuiEvent, what: str, fn, *args) -> dict | None:
+    def _call(self, event: viser.GuiEvent, what: str, fn, *args) -> Any:
+        """``fn(*args)``'s answer (None when the vehicle refused it: a red notification says why)."""
         try:
             answer = fn(*args)
         except VehicleError as exc:
@@ -272,10 +285,14 @@ class Dashboard:
             self._tell(event.client, f"{which}: sent", "The vehicle accepted the command.", "blue")
 
     def _on_inject(self, event: viser.GuiEvent) -> None:
-        rotor = int(self._fault_rotor.value)
-        kind = self._fault_kind.value
-        factor = float(self._fault_factor.value) if kind == "loe" else None
-        self._call(event, f"Fault on rotor {rotor}", self.client.inject_fault, rotor, kind, factor)
+        rotor = self._fault_rotor.value
+        try:
+            cmd = fault_command(rotor, self._fault_kind.value, self._fault_factor.value)
+        except CommandError as exc:  # the sentence the CLI and the API give for the same values
+            self._tell(event.client, f"Fault on rotor {rotor} refused", str(exc), "red")
+            return
+        factor = cmd.factor if cmd.kind == FaultKind.LOE else None
+        self._call(event, f"Fault on rotor {cmd.rotor}", self.client.inject_fault, cmd.rotor, cmd.kind.value, factor)
         # success shows up as the "faults" event of the stream, like any other client's injection
 
     def _on_clear(self, event: viser.GuiEvent) -> None:
@@ -300,11 +317,11 @@ class Dashboard:
         backoff = 0.5
         while not self._stop.is_set():
             try:
-                for frame in self.client.telemetry(list(TOPICS), rate_hz=self.rate_hz, idle_timeout_s=3.0):
+                for topic, msg in self.client.telemetry(list(TOPICS), rate_hz=self.rate_hz, idle_timeout_s=3.0):
                     with self.lock:
                         if not self.state.link_up:
                             self.state.link_restored()
-                        self.state.ingest(frame)
+                        self.state.ingest(topic, msg)
                     backoff = 0.5
                     if self._stop.is_set():
                         return
@@ -396,8 +413,8 @@ class Dashboard:
             if wp is not None:
                 self._draw_waypoints(*wp)
             if pad_truth is not None:
-                self._pad_truth.position = tuple(ned_to_zup(pad_truth["pos_ned_m"]) + np.array([0.0, 0.0, 0.003]))
-                self._pad_truth.wxyz = wxyz_pad_zup(pad_truth["yaw_rad"])
+                self._pad_truth.position = tuple(ned_to_zup(pad_truth.pos_ned_m) + np.array([0.0, 0.0, 0.003]))
+                self._pad_truth.wxyz = wxyz_pad_zup(pad_truth.yaw_rad)
                 self._pad_truth.visible = True
             if pad_est is not None:
                 p = ned_to_zup(pad_est)
@@ -423,16 +440,16 @@ class Dashboard:
             self._vel_chart.data = self._decimated(vel)
         self._charts_drawn = charts
 
-    def _draw_camera(self, frame: dict) -> None:
+    def _draw_camera(self, frame: CameraFrame) -> None:
         try:
             self._image.image = camera_image(frame)
-            self._image.label = f"t = {float(frame['t_s']):.1f} s, {len(frame.get('markers') or [])} marker(s)"
-        except (ValueError, KeyError, TypeError) as exc:
+            self._image.label = f"t = {float(frame.t_s):.1f} s, {len(frame.markers)} marker(s)"
+        except (ValueError, TypeError) as exc:
             log.warning("camera frame not shown: %s", exc)
 
-    def _move_vehicle(self, fc: dict) -> None:
+    def _move_vehicle(self, fc: VehicleState) -> None:
         """Move the vehicle only when it moved visibly: each scene update costs the page a render."""
-        pos, wxyz = ned_to_zup(fc["pos_ned_m"]), np.asarray(wxyz_zup_frd(fc["q_ned_frd"]), float)
+        pos, wxyz = ned_to_zup(fc.pos_ned_m), np.asarray(wxyz_zup_frd(fc.q_ned_frd), float)
         if self._pose_drawn is not None:
             pos0, wxyz0 = self._pose_drawn
             angle = 2.0 * np.arccos(min(1.0, abs(float(np.dot(wxyz, wxyz0)))))
@@ -486,18 +503,18 @@ class Dashboard:
             if not st.get("faults_allowed"):
                 lines.append("fault injection not allowed on this vehicle")
         fc = s.fc_state
-        if fc:
-            pos, vel = np.asarray(fc["pos_ned_m"]), np.asarray(fc["vel_ned_m_s"])
+        if fc is not None:
+            pos, vel = np.asarray(fc.pos_ned_m), np.asarray(fc.vel_ned_m_s)
             lines.append(f"altitude {-pos[2]:.2f} m, N {pos[0]:+.2f} m, E {pos[1]:+.2f} m, "
                          f"speed {np.linalg.norm(vel):.2f} m/s")
-        if s.fdi:
-            f = s.fdi
-            lines.append("FDI: " + ("**failure detected**" if f.get("detected") else "nominal")
-                         + (f", rotor {f['detected_rotor']} identified" if f.get("detected_rotor") else "")
-                         + (f", handled (rotor {f['handled_rotor']})" if f.get("handled_rotor") else ""))
-        if s.landing and s.landing.get("phase") not in (None, "idle"):
-            e = s.landing.get("horizontal_error_m")
-            lines.append(f"landing: {s.landing['phase']}" + (f", pad {e:.2f} m off" if e is not None else ""))
+        f = s.fdi
+        if f is not None:
+            lines.append("FDI: " + ("**failure detected**" if f.detected else "nominal")
+                         + (f", rotor {f.detected_rotor} identified" if f.detected_rotor is not None else "")
+                         + (f", handled (rotor {f.handled_rotor})" if f.handled_rotor is not None else ""))
+        if s.landing is not None and s.landing.phase != LandingPhase.IDLE:
+            e = s.landing.horizontal_error_m
+            lines.append(f"landing: {s.landing.phase.value}" + (f", pad {e:.2f} m off" if e is not None else ""))
         if self.client.token is None:
             lines.append("_no API token: view only_")
         return "  \n".join(lines)

@@ -12,7 +12,7 @@ import typer
 
 from ftground.cli.common import fail
 from ftground.cli.vehicle import Token, VehicleUrl
-from ftground.client import DEFAULT_URL, VehicleClient, VehicleError, read_token
+from onboard.client import DEFAULT_URL, VehicleClient, VehicleError, read_token
 
 
 def dashboard(

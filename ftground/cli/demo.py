@@ -53,7 +53,7 @@ def demo(
     json_out: bool = typer.Option(False, "--json", help="Print the flight report as one JSON object, last."),
 ) -> None:
     """Fly the full demo in real time: mission, rotor failure, recovery, precision landing on the pad."""
-    from ftground.client import VehicleClient, VehicleError
+    from onboard.client import VehicleError
 
     sdir = state_dir or Path(tempfile.mkdtemp(prefix="ftground-demo-"))
     if api_port == 0:
@@ -116,7 +116,7 @@ def demo(
 
 
 def _wait_for_runner(proc: subprocess.Popen, url: str, sdir: Path, out_path: Path):
-    from ftground.client import VehicleClient, VehicleError, read_token
+    from onboard.client import VehicleClient, VehicleError, read_token
 
     t_end = time.monotonic() + 60.0
     while True:

@@ -1,4 +1,4 @@
-"""`ftground mission`: check and convert mission files (.plan, QGC WPL 110, YAML; onboard/landing/mission.py)."""
+"""`ftground mission`: check and convert mission files (.plan, QGC WPL 110, YAML; onboard/mission/)."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from rich.table import Table
 
 from ftground.cli.common import fail, print_json, user_errors
 from ftground.cli.vehicle import Token, VehicleUrl, vehicle_client
-from ftground.client import DEFAULT_URL
-from onboard.landing import mission as mm
+from onboard.client import DEFAULT_URL
+from onboard import mission as mm
 
 app = typer.Typer(
     help="Missions: a take-off, waypoints and the precision landing at the pad, in QGroundControl .plan, "

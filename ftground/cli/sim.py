@@ -83,7 +83,7 @@ def run(
     """
     from onboard import params
     from onboard.msgs import FlightOutcome, to_dict
-    from onboard.runner import Bus
+    from onboard.bus import Bus
     from onboard.msgs import FaultKind
     from onboard.sim.scenarios import SCENARIOS, FaultPlan, run_scenario
 
@@ -91,7 +91,7 @@ def run(
         fail(f"unknown scenario '{scenario}' (known: {', '.join(SCENARIOS)})")
     flown = scenario
     if mission is not None:
-        from onboard.landing.mission import MissionError, load_mission, validate
+        from onboard.mission import MissionError, load_mission, validate
         from onboard.sim.scenarios import scenario_from_mission
 
         try:
@@ -112,7 +112,7 @@ def run(
         fault_below_m = fault_alt_m
     if fault_at_s is not None and fault_below_m is not None:
         fail("give --fault-at-s or --fault-below-m, not both")
-    from onboard.sim.vision_landing import DEGRADATIONS, Blinding
+    from onboard.sim.lockstep_camera import DEGRADATIONS, Blinding
 
     if camera not in DEGRADATIONS:
         fail(f"--camera-degradation must be one of {', '.join(DEGRADATIONS)}, got '{camera}'")

@@ -1,13 +1,16 @@
 """`ftground status | land | abort | hold | fault | watch`: commands against a running vehicle (API.md).
 
-Every call goes through :class:`ftground.client.VehicleClient`. The options shared by every vehicle
+Every call goes through :class:`onboard.client.VehicleClient`. The options shared by every vehicle
 command (`--vehicle`, `--token`) and the one-line error handling live here; `ftground mission
-upload|download|start` use them too. Units and rotor numbers are those of CONVENTIONS.md.
+upload|download|start` use them too. Units and rotor numbers are those of CONVENTIONS.md. The lines
+and the watch screen read typed messages (:mod:`onboard.msgs`): the telemetry stream's, and the
+status object's landing and FDI parts decoded the same way (:func:`onboard.topics.decode`).
 """
 
 from __future__ import annotations
 
 import math
+import signal
 import threading
 import time
 from collections import deque
@@ -22,8 +25,12 @@ from rich.table import Table
 from rich.text import Text
 
 from ftground.cli.common import fail, print_json
-from ftground.client import DEFAULT_URL, TOKEN_FILE_NAME, VehicleClient, VehicleError, read_token
+from onboard import commands
+from onboard.client import DEFAULT_URL, TOKEN_FILE_NAME, VehicleClient, VehicleError, read_token
 from onboard.constants import N_ROTORS
+from onboard.msgs import (AllocationStatus, Event, FaultEvent, FaultKind, FdiStatus, LandingStatus, VehicleState,
+                          to_dict)
+from onboard.topics import decode
 
 # --------------------------------------------------------------------------- shared options and errors
 
@@ -53,14 +60,12 @@ def vehicle_client(url: str, token: Optional[str] = None) -> Iterator[VehicleCli
 
 
 def check_rotor(text: str, option: str = "--rotor") -> int:
-    """The rotor number 1..6 (CONVENTIONS.md) that ``text`` names, else exit with one line."""
+    """The rotor number 1..6 (CONVENTIONS.md) that ``text`` names (the one rule, onboard.commands), else exit
+    with one line."""
     try:
-        rotor = int(text)
-    except ValueError:
-        rotor = 0
-    if not 1 <= rotor <= N_ROTORS:
-        fail(f"{option} {text} is not a rotor number 1..{N_ROTORS} (CONVENTIONS.md)")
-    return rotor
+        return commands.check_rotor(text, option)
+    except commands.CommandError as exc:
+        fail(str(exc))
 
 
 def _fmt(x: Any, spec: str = ".2f", none: str = "-") -> str:
@@ -94,8 +99,8 @@ def status_lines(st: Mapping[str, Any]) -> list[str]:
         lines.append(f"mission: {m.get('items')} items, {m.get('state')}, leg {m.get('leg')} of {m.get('legs')}")
     else:
         lines.append(f"mission: none loaded ({m.get('state', '-')})")
-    lines.append(landing_line(st.get("landing")))
-    lines.append(failure_line(st.get("fdi")))
+    lines.append(_decoded_line(landing_line, "landing", "landing/status", st.get("landing")))
+    lines.append(_decoded_line(failure_line, "failure", "fdi/status", st.get("fdi")))
     r = st.get("report")
     if r:
         lines.append(f"flight report: {r.get('outcome')}, landing error {_fmt(r.get('landing_error_m'))} m, "
@@ -103,27 +108,37 @@ def status_lines(st: Mapping[str, Any]) -> list[str]:
     return lines
 
 
-def landing_line(ls: Optional[Mapping[str, Any]]) -> str:
+def _decoded_line(line: Callable[[Any], str], what: str, topic: str, data: Optional[Mapping[str, Any]]) -> str:
+    """``line`` of the status object's part ``data`` decoded as the message of ``topic`` (None: none yet)."""
+    if data is None:
+        return line(None)
+    try:
+        return line(decode(topic, dict(data)))
+    except (ValueError, TypeError) as exc:
+        return f"{what}: unreadable {topic} in the status ({_one_line(str(exc))})"
+
+
+def landing_line(ls: Optional[LandingStatus]) -> str:
     """LandingStatus as one line: phase and the pad estimate (pad minus vehicle, NED, m)."""
-    if not ls:
+    if ls is None:
         return "landing: no landing status"
-    pad = ls.get("pad_pos_ned_m")
+    pad = ls.pad_pos_ned_m
     seen = "pad not seen" if not pad else (
         f"pad at N {_fmt(pad[0], '+.2f')} E {_fmt(pad[1], '+.2f')} D {_fmt(pad[2], '+.2f')} m from the vehicle, "
-        f"{_fmt(ls.get('horizontal_error_m'))} m horizontally")
-    retries = ls.get("retries") or 0
-    return f"landing: phase {ls.get('phase', '-')}, {seen}" + (f", {retries} retries" if retries else "")
+        f"{_fmt(ls.horizontal_error_m)} m horizontally")
+    retries = ls.retries or 0
+    return f"landing: phase {ls.phase.value}, {seen}" + (f", {retries} retries" if retries else "")
 
 
-def failure_line(fdi: Optional[Mapping[str, Any]]) -> str:
+def failure_line(fdi: Optional[FdiStatus]) -> str:
     """FdiStatus as one line: the detected and the handled failure."""
-    if not fdi:
+    if fdi is None:
         return "failure: no FDI status"
-    if not fdi.get("detected"):
+    if not fdi.detected:
         return "failure: none detected"
-    det = fdi.get("detected_rotor")
+    det = fdi.detected_rotor
     what = _rotor(det) if det is not None else "inconsistent with the nominal vehicle, rotor not yet identified"
-    return f"failure: detected {what}, handled {_rotor(fdi.get('handled_rotor'))}"
+    return f"failure: detected {what}, handled {_rotor(fdi.handled_rotor)}"
 
 
 def status(
@@ -196,14 +211,14 @@ fault_app = typer.Typer(help="Inject or clear rotor faults (a simulated vehicle,
                         "allows faults). Rotors are numbered 1..6 as in CONVENTIONS.md.", no_args_is_help=True)
 
 
-def fault_line(ev: Mapping[str, Any]) -> str:
+def fault_line(ev: FaultEvent) -> str:
     """A FaultEvent as one line."""
-    at = f"at t = {_fmt(ev.get('t_s'), '.2f')} s"
-    if ev.get("cleared"):
-        return f"fault cleared: {'all rotors' if ev.get('rotor') is None else _rotor(ev['rotor'])} {at}"
-    if ev.get("kind") == "loe":
-        return f"fault injected: {_rotor(ev.get('rotor'))} keeps {_fmt(ev.get('factor'), '.0%')} of its thrust {at}"
-    return f"fault injected: {_rotor(ev.get('rotor'))} lost {at}"
+    at = f"at t = {_fmt(ev.t_s, '.2f')} s"
+    if ev.cleared:
+        return f"fault cleared: {'all rotors' if ev.rotor is None else _rotor(ev.rotor)} {at}"
+    if ev.kind == FaultKind.LOE:
+        return f"fault injected: {_rotor(ev.rotor)} keeps {_fmt(ev.factor, '.0%')} of its thrust {at}"
+    return f"fault injected: {_rotor(ev.rotor)} lost {at}"
 
 
 @fault_app.command("inject")
@@ -212,7 +227,8 @@ def fault_inject(
     kind: Annotated[str, typer.Option("--kind", help="loss (no thrust at all) or loe (partial loss of "
                                       "effectiveness: the rotor keeps --factor of its thrust).")] = "loss",
     factor: Annotated[Optional[float], typer.Option("--factor", help="For --kind loe: the fraction of its thrust "
-                                                    "the rotor keeps, 0..1 (required with loe).")] = None,
+                                                    "the rotor keeps, strictly between 0 and 1 (required with loe; "
+                                                    "0 would be a loss, 1 no fault).")] = None,
     vehicle: VehicleUrl = DEFAULT_URL,
     token: Token = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the fault event (t_s, rotor, kind, factor, "
@@ -228,17 +244,14 @@ def fault_inject(
     if rotor is None:
         fail("--rotor is required: the rotor to fail, 1..6")
     number = check_rotor(rotor)
-    if kind not in ("loss", "loe"):
-        fail(f"--kind {kind!r} is not loss or loe")
-    if kind == "loss" and factor is not None:
-        fail("--factor applies to --kind loe only (a loss leaves no thrust)")
-    if kind == "loe" and (factor is None or not 0.0 <= factor <= 1.0):
-        fail("--kind loe needs --factor between 0 and 1 (the fraction of thrust the rotor keeps)"
-             + ("" if factor is None else f", got {factor:g}"))
+    try:  # the one rule for a fault's kind and factor (onboard.commands), as the API applies it
+        cmd = commands.InjectFault.of(number, kind, factor)
+    except commands.CommandError as exc:
+        fail(f"--kind {kind} --factor {factor}: {exc}" if factor is not None else f"--kind {kind}: {exc}")
     with vehicle_client(vehicle, token) as client:
-        ev = client.inject_fault(number, kind, factor)
+        ev = client.inject_fault(cmd.rotor, cmd.kind.value, factor)
     if json_out:
-        print_json(ev)
+        print_json(to_dict(ev))
         return
     typer.echo(fault_line(ev))
 
@@ -263,7 +276,7 @@ def fault_clear(
     with vehicle_client(vehicle, token) as client:
         ev = client.clear_fault(number)
     if json_out:
-        print_json(ev)
+        print_json(to_dict(ev))
         return
     typer.echo(fault_line(ev))
 
@@ -304,11 +317,11 @@ def _sparkline(values: Sequence[Optional[float]], scale: float, width: int = SPA
     return "".join(cells)
 
 
-def fdi_rows(fdi: Mapping[str, Any]) -> list[dict[str, Any]]:
+def fdi_rows(fdi: FdiStatus) -> list[dict[str, Any]]:
     """One row per hypothesis (nominal, rotor 1..6): name, residual and threshold (rad/s, None when absent).
 
     A threshold of 0 (the rotor hypotheses: identification is relative, see FdiStatus) is None."""
-    res, thr = list(fdi.get("residuals") or ()), list(fdi.get("thresholds") or ())
+    res, thr = list(fdi.residuals), list(fdi.thresholds)
     rows = []
     for i, name in enumerate(HYPOTHESES):
         t = _finite(thr[i]) if i < len(thr) else None
@@ -317,13 +330,13 @@ def fdi_rows(fdi: Mapping[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
-def fdi_table(fdi: Optional[Mapping[str, Any]], history: Sequence[Sequence[Any]] = ()) -> Table:
+def fdi_table(fdi: Optional[FdiStatus], history: Sequence[Sequence[Any]] = ()) -> Table:
     """Residual and threshold of every hypothesis (rad/s) as bars, with a sparkline of ``history`` (oldest
     first, one residual tuple per FDI message) on one scale shared by all rows."""
     table = Table("hypothesis", "residual", "threshold", "0 .. scale", f"last {HISTORY_S:g} s", "",
                   title="FDI residuals, rad/s (| on a bar: the detection threshold)", title_justify="left",
                   box=box.SIMPLE_HEAD)
-    if not fdi:
+    if fdi is None:
         table.add_row("(waiting for fdi/status)", "", "", "", "", "")
         return table
     rows = fdi_rows(fdi)
@@ -335,9 +348,9 @@ def fdi_table(fdi: Optional[Mapping[str, Any]], history: Sequence[Sequence[Any]]
     for i, r in enumerate(rows):
         value, thr = r["residual_rad_s"], r["threshold_rad_s"]
         marks = []
-        if i and fdi.get("detected_rotor") == i:
+        if i and fdi.detected_rotor == i:
             marks.append("detected")
-        if i and fdi.get("handled_rotor") == i:
+        if i and fdi.handled_rotor == i:
             marks.append("handled")
         over = i == 0 and value is not None and thr is not None and value > thr
         style = "bold red" if over else ("bold yellow" if marks else "")
@@ -350,44 +363,43 @@ def fdi_table(fdi: Optional[Mapping[str, Any]], history: Sequence[Sequence[Any]]
     return table
 
 
-def _header(latest: Mapping[str, Mapping[str, Any]]) -> str:
-    v = latest.get("fc/vehicle_state")
-    if not v:
+def _header(latest: Mapping[str, Any]) -> str:
+    v: Optional[VehicleState] = latest.get("fc/vehicle_state")
+    if v is None:
         return "vehicle: no state yet"
-    pos = v.get("pos_ned_m") or (None, None, None)
-    return (f"t = {_fmt(v.get('t_s'), '.2f')} s   mode {v.get('mode', '-')}, "
-            f"{'armed' if v.get('armed') else 'disarmed'}   N {_fmt(pos[0], '+.1f')} m  E {_fmt(pos[1], '+.1f')} m  "
+    pos = v.pos_ned_m
+    return (f"t = {_fmt(v.t_s, '.2f')} s   mode {v.mode.value}, "
+            f"{'armed' if v.armed else 'disarmed'}   N {_fmt(pos[0], '+.1f')} m  E {_fmt(pos[1], '+.1f')} m  "
             f"altitude {_fmt(-pos[2] if _finite(pos[2]) is not None else None, '.2f')} m")
 
 
-def _allocation_line(a: Optional[Mapping[str, Any]]) -> str:
-    if not a:
+def _allocation_line(a: Optional[AllocationStatus]) -> str:
+    if a is None:
         return "allocation: no status yet"
-    tilt = _finite(a.get("tilt_rad"))
-    tilted = "" if a.get("tilted_rotor") is None else \
-        f", {_rotor(a['tilted_rotor'])} tilted {_fmt(None if tilt is None else math.degrees(tilt), '.1f')} deg"
-    sat = [str(i + 1) for i, s in enumerate(a.get("saturated") or ()) if s]
-    failed = "all rotors working" if a.get("failed_rotor") is None else f"failed {_rotor(a['failed_rotor'])}"
+    tilt = _finite(a.tilt_rad)
+    tilted = "" if a.tilted_rotor is None else \
+        f", {_rotor(a.tilted_rotor)} tilted {_fmt(None if tilt is None else math.degrees(tilt), '.1f')} deg"
+    sat = [str(i + 1) for i, s in enumerate(a.saturated) if s]
+    failed = "all rotors working" if a.failed_rotor is None else f"failed {_rotor(a.failed_rotor)}"
     return f"allocation: {failed}{tilted}" + \
         (f", saturated rotors {' '.join(sat)}" if sat else "")
 
 
-def watch_view(latest: Mapping[str, Mapping[str, Any]], history: Sequence[Sequence[Any]] = (),
-               events: Sequence[Mapping[str, Any]] = (), footer: str = "") -> RenderableType:
-    """The `ftground watch` screen from the latest message of each topic (``{"fdi/status": {...}, ...}``, the
-    ``msg`` of the telemetry frames), the recent FDI residual tuples (oldest first) and the recent events."""
+def watch_view(latest: Mapping[str, Any], history: Sequence[Sequence[Any]] = (),
+               events: Sequence[Event] = (), footer: str = "") -> RenderableType:
+    """The `ftground watch` screen from the latest message of each topic (``{"fdi/status": FdiStatus(...), ...}``,
+    as the telemetry stream yields them), the recent FDI residual tuples (oldest first) and the recent events."""
     parts: list[RenderableType] = [Text(_header(latest), style="bold"), fdi_table(latest.get("fdi/status"), history)]
-    fdi = latest.get("fdi/status")
+    fdi: Optional[FdiStatus] = latest.get("fdi/status")
     fail_text = Text(failure_line(fdi))
-    if fdi and fdi.get("detected"):
+    if fdi is not None and fdi.detected:
         fail_text.stylize("bold red")
     parts += [fail_text, Text(_allocation_line(latest.get("fc/allocation_status"))),
               Text(landing_line(latest.get("landing/status")))]
-    if latest.get("faults"):
+    if latest.get("faults") is not None:
         parts.append(Text("last injected: " + fault_line(latest["faults"])))
     for ev in list(events)[-4:]:
-        parts.append(Text(f"event t = {_fmt(ev.get('t_s'), '.2f')} s  {ev.get('kind', '')}: {ev.get('text', '')}",
-                          style="dim"))
+        parts.append(Text(f"event t = {_fmt(ev.t_s, '.2f')} s  {ev.kind}: {ev.text}", style="dim"))
     if footer:
         parts.append(Text(footer, style="dim"))
     return Group(*parts)
@@ -396,15 +408,16 @@ def watch_view(latest: Mapping[str, Mapping[str, Any]], history: Sequence[Sequen
 # --------------------------------------------------------------------------- watch: the feed and the command
 
 class TelemetryFeed:
-    """The telemetry stream read on a background thread: the latest message per topic, the recent FDI
-    residuals and events, and why the stream ended (``error``)."""
+    """The telemetry stream read on a background thread: the latest (typed) message per topic, the recent
+    FDI residuals and events, and why the stream ended (``error``). Frames that do not decode are skipped
+    by the client (``client.bad_frames`` counts them)."""
 
     def __init__(self, client: VehicleClient, topics: Sequence[str], rate_hz: float, history_len: int):
         self._client, self._topics, self._rate_hz = client, list(topics), rate_hz
         self._lock = threading.Lock()
-        self.latest: dict[str, dict] = {}
+        self.latest: dict[str, Any] = {}
         self.history: deque[Sequence[Any]] = deque(maxlen=history_len)
-        self.events: deque[dict] = deque(maxlen=8)
+        self.events: deque[Event] = deque(maxlen=8)
         self.counts: dict[str, int] = {}
         self.first_rx: Optional[float] = None
         self.last_rx: Optional[float] = None
@@ -417,30 +430,28 @@ class TelemetryFeed:
 
     def _run(self) -> None:
         try:
-            for frame in self._client.telemetry(self._topics, self._rate_hz):
-                self._take(frame["topic"], frame["msg"])
+            for topic, msg in self._client.telemetry(self._topics, self._rate_hz):
+                self._take(topic, msg)
             self.error = "the vehicle closed the telemetry stream"
         except VehicleError as exc:
             self.error = _one_line(str(exc))
-        except (KeyError, TypeError, ValueError) as exc:  # a frame that is not {"topic", "msg"} JSON
-            self.error = f"unreadable telemetry frame ({exc.__class__.__name__}: {exc})"
         finally:
             self.got_first.set()
 
-    def _take(self, topic: str, msg: dict) -> None:
+    def _take(self, topic: str, msg: Any) -> None:
         now = time.monotonic()
         with self._lock:
             self.latest[topic] = msg
             self.counts[topic] = self.counts.get(topic, 0) + 1
             if topic == "fdi/status":
-                self.history.append(tuple(msg.get("residuals") or ()))
+                self.history.append(msg.residuals)
             elif topic == "events":
                 self.events.append(msg)
             self.first_rx = self.first_rx or now
             self.last_rx = now
         self.got_first.set()
 
-    def snapshot(self) -> tuple[dict[str, dict], list[Sequence[Any]], list[dict], dict[str, int]]:
+    def snapshot(self) -> tuple[dict[str, Any], list[Sequence[Any]], list[Event], dict[str, int]]:
         """Copies of (latest message per topic, FDI residual history, recent events, messages per topic)."""
         with self._lock:
             return dict(self.latest), list(self.history), list(self.events), dict(self.counts)
@@ -454,17 +465,20 @@ class TelemetryFeed:
         return None
 
 
-def watch_summary(latest: Mapping[str, Mapping[str, Any]], counts: Mapping[str, int], watched_s: float,
+def watch_summary(latest: Mapping[str, Any], counts: Mapping[str, int], watched_s: float,
                   url: str, stopped: str) -> dict[str, Any]:
     """What `ftground watch` saw, as the JSON object of its last line."""
-    fdi = latest.get("fdi/status") or {}
-    ls = latest.get("landing/status") or {}
+    fdi: Optional[FdiStatus] = latest.get("fdi/status")
+    ls: Optional[LandingStatus] = latest.get("landing/status")
+    last = latest.get("fc/vehicle_state") or fdi
+    pad = None if ls is None or ls.pad_pos_ned_m is None else list(ls.pad_pos_ned_m)
     return {"vehicle": url, "watched_s": round(watched_s, 3), "stopped": stopped, "messages": dict(counts),
-            "t_s": (latest.get("fc/vehicle_state") or fdi).get("t_s"),
-            "fdi": fdi_rows(fdi) if fdi else [], "detected": fdi.get("detected"),
-            "detected_rotor": fdi.get("detected_rotor"), "handled_rotor": fdi.get("handled_rotor"),
-            "landing_phase": ls.get("phase"), "pad_pos_ned_m": ls.get("pad_pos_ned_m"),
-            "horizontal_error_m": ls.get("horizontal_error_m")}
+            "t_s": None if last is None else last.t_s,
+            "fdi": [] if fdi is None else fdi_rows(fdi), "detected": None if fdi is None else fdi.detected,
+            "detected_rotor": None if fdi is None else fdi.detected_rotor,
+            "handled_rotor": None if fdi is None else fdi.handled_rotor,
+            "landing_phase": None if ls is None else ls.phase.value, "pad_pos_ned_m": pad,
+            "horizontal_error_m": None if ls is None else ls.horizontal_error_m}
 
 
 def watch(
@@ -508,8 +522,13 @@ def watch(
             return
         if feed.last_rx is None:
             fail(feed.error or f"no telemetry from {client.url} within {timeout_s + 5.0:g} s", code=1)
-        typer.echo(f"watching {client.url} (Ctrl-C to stop)", err=True)
-        stopped, lost = _watch_loop(feed, client.url, duration_s, once, timeout_s)
+        interrupted = threading.Event()  # Ctrl-C from now on ends the loop between two screens, never half-way
+        previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
+        try:
+            typer.echo(f"watching {client.url} (Ctrl-C to stop)", err=True)
+            stopped, lost = _watch_loop(feed, client.url, duration_s, once, timeout_s, interrupted)
+        finally:
+            signal.signal(signal.SIGINT, previous)
         latest, _, _, counts = feed.snapshot()
         watched_s = (feed.last_rx or 0.0) - (feed.first_rx or 0.0)
         summary = watch_summary(latest, counts, watched_s, client.url, stopped)
@@ -525,7 +544,7 @@ def watch(
 
 
 def _watch_loop(feed: TelemetryFeed, url: str, duration_s: float, once: bool,
-                timeout_s: float) -> tuple[str, Optional[str]]:
+                timeout_s: float, interrupted: threading.Event) -> tuple[str, Optional[str]]:
     """Draw until Ctrl-C, the duration, one screen (``once``) or a lost link; (how it stopped, why lost)."""
     start = time.monotonic()
 
@@ -536,28 +555,26 @@ def _watch_loop(feed: TelemetryFeed, url: str, duration_s: float, once: bool,
 
     stopped, lost = "ctrl-c", None
     console = Console(highlight=False)
-    try:
-        with Live(view(start), console=console, refresh_per_second=REFRESH_HZ) as live:
-            while True:
-                now = time.monotonic()
-                lost = feed.lost(now, timeout_s)
-                live.update(view(now))
-                if once and "fdi/status" in feed.latest:
-                    stopped = "once"
-                    break
-                if lost:
-                    stopped = "lost"
-                    break
-                if duration_s and now - start >= duration_s:
-                    stopped = "duration"
-                    break
-                if once and now - start > timeout_s:
-                    lost = "no FDI status arrived"
-                    stopped = "lost"
-                    break
-                time.sleep(1.0 / REFRESH_HZ)
-    except KeyboardInterrupt:
-        stopped = "ctrl-c"
+    with Live(view(start), console=console, refresh_per_second=REFRESH_HZ) as live:
+        while not interrupted.is_set():
+            now = time.monotonic()
+            lost = feed.lost(now, timeout_s)
+            live.update(view(now))
+            if once and "fdi/status" in feed.latest:
+                stopped = "once"
+                break
+            if lost:
+                stopped = "lost"
+                break
+            if duration_s and now - start >= duration_s:
+                stopped = "duration"
+                break
+            if once and now - start > timeout_s:
+                lost = "no FDI status arrived"
+                stopped = "lost"
+                break
+            interrupted.wait(1.0 / REFRESH_HZ)
+        live.update(view(time.monotonic()))  # the last screen shows everything that arrived
     if not console.is_terminal:  # Live printed its last screen without ending the line
         console.line()
     return stopped, lost

@@ -1,8 +1,8 @@
 """What the companion computer (or the flight computer) does with each FDI sample: step the bank,
 report detection, withdrawal and identification, and switch the allocation on identification.
 
-One function for every place the bank runs: the lockstep scenarios, the real-time runner and
-the MAVLink SITL.
+One function for every place the bank runs: the flight core (lockstep and real time) and the
+simulated MAVLink autopilot's own FDI.
 """
 
 from __future__ import annotations
@@ -15,12 +15,12 @@ from onboard.flight.geometry import FailureState
 
 
 def fdi_update(bank: FdiBank, link, s, event: Callable[[str, str], None],
-               table: dict[int, FailureState] | None = None) -> bool:
+               table: dict[int, FailureState]) -> bool:
     """Feed one FDI sample to ``bank``; on identification reconfigure ``link`` (lockstep, runner and SITL).
 
     ``event(kind, text)`` hears of detection, withdrawal, identification and reconfiguration.
-    ``table`` (rotor -> failure state) is the reconfiguration table; None takes the simulated
-    vehicle's behind ``link`` (a link to real hardware has none: pass the airframe's).
+    ``table`` (rotor -> failure state) is the reconfiguration table: the airframe's
+    (:func:`onboard.flight.reconfig.table_from_airframe`); a rotor missing from it is switched off without a tilt.
     Returns True when this sample brought the detection.
     """
     before = (bank.decision.detected_t_s, bank.decision.identified_rotor, bank.decision.withdrawn)
@@ -32,8 +32,6 @@ def fdi_update(bank: FdiBank, link, s, event: Callable[[str, str], None],
         event("fdi", "detection withdrawn: no hypothesis explained it and the residual settled")
     if d.identified_rotor is not None and before[1] is None:
         event("fdi", f"rotor {d.identified_rotor} identified as failed")
-        if table is None:
-            table = getattr(getattr(link, "vehicle", None), "reconfiguration", {})
         state = table.get(d.identified_rotor, FailureState(failed_rotor=d.identified_rotor))
         link.reconfigure(state)
         bank.mark_handled(d.identified_rotor, s.t_s)

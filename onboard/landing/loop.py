@@ -1,11 +1,10 @@
 """The landing loop: pad observations -> estimator -> landing controller -> velocity setpoints.
 
-What runs on the companion computer once the vehicle is over the pad, the same in
-lockstep simulation (:mod:`onboard.sim.vision_landing`, which renders and detects
-frames itself) and in the real-time runner (:mod:`onboard.rt`, whose camera and
-detection threads hand observations in with :meth:`LandingLoop.observe`). The
-estimator is predicted with the flight computer's velocity and attitude at every
-tick; observations are applied when they arrive (stamped with their image time).
+What runs on the companion computer once the vehicle is over the pad. The flight core
+(:mod:`onboard.core.flight`) owns it, the same in lockstep and in real time: observations are
+handed in with :meth:`LandingLoop.observe` (from the runner's vision thread, or from the lockstep
+camera), the estimator is predicted with the flight computer's velocity and attitude at every
+tick, and observations are applied when they arrive (stamped with their image time).
 """
 
 from __future__ import annotations

@@ -1,20 +1,23 @@
 """Flight links: how the onboard runner talks to a flight computer.
 
 :class:`FlightLink` is the interface (DESIGN.md section 9); implementations are the
-simulated flight computer (:mod:`onboard.links.sim`) and, in later releases, MAVLink
-(MAVSDK) and the paper's UART protocol. Fault injection goes through the link too,
+MAVLink flight computer (:mod:`onboard.links.mavsdk_link`), the paper's UART protocol
+(:mod:`onboard.links.uart`) and, behind the same interface on the simulator's side, the
+simulated flight computer (:mod:`onboard.sim.link`). Fault injection goes through the link too,
 so that the API, the CLI and MAVLink (MAV_CMD_INJECT_FAILURE) share one path.
 Rotor numbers are 1-based (CONVENTIONS.md).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
 import numpy as np
 
 from onboard.flight.geometry import FailureState
-from onboard.msgs import FaultEvent, FaultKind, ImuSample, MotorCommands, VehicleState
+from onboard.commands import ClearFault, CommandError, InjectFault
+from onboard.msgs import FaultEvent, FaultKind, FdiStatus, MotorCommands, VehicleState
 
 
 class FdiSample(NamedTuple):
@@ -28,21 +31,63 @@ class FdiSample(NamedTuple):
     altitude_m: float  # above the take-off point, from the flight computer's estimate
 
 
+@dataclass(frozen=True)
+class LinkCapabilities:
+    """What a flight link carries and can do, declared by the link (the runner never probes for methods).
+
+    - ``simulated``: the far end is a simulated vehicle (fault injection always allowed, a truth exists);
+    - ``fdi_samples``: the link streams the gyro and motor commands the companion's FDI bank needs
+      (:meth:`FlightLink.fdi_samples`); without it the flight computer runs its own FDI;
+    - ``fc_fdi``: the flight computer reports its own FDI (:meth:`FlightLink.fc_fdi_status`);
+    - ``motor_commands``: the link carries the allocation's rotor commands;
+    - ``fc_mission``: the flight computer can fly the waypoints in its own mission mode;
+    - ``telemetry_clock``: :meth:`FlightLink.wait_telemetry` blocks until new state arrives, so the
+      control step runs on the flight computer's stream rather than on a timer;
+    - ``fault_kinds``: the fault kinds the link can inject.
+    """
+
+    simulated: bool = False
+    fdi_samples: bool = False
+    fc_fdi: bool = False
+    motor_commands: bool = False
+    fc_mission: bool = False
+    telemetry_clock: bool = False
+    fault_kinds: frozenset = frozenset({FaultKind.LOSS, FaultKind.LOE})
+
+
 class FlightLink(Protocol):
-    """A flight computer, seen from the companion computer."""
+    """A flight computer, seen from the companion computer. Every method exists on every link;
+    what a link cannot carry answers empty (``[]``, None) as its :class:`LinkCapabilities` say."""
 
+    name: str
+    capabilities: LinkCapabilities
+
+    # what arrives
     def vehicle_state(self) -> VehicleState: ...
-    def imu(self) -> ImuSample: ...
-    def motor_commands(self) -> MotorCommands: ...
-    def fdi_sample(self) -> FdiSample: ...
+    def motor_commands(self) -> MotorCommands | None: ...
+    def fdi_samples(self) -> list[FdiSample]: ...
+    def fc_fdi_status(self) -> FdiStatus | None: ...
+    def take_events(self) -> list[tuple[str, str]]: ...
+    def wait_telemetry(self, timeout_s: float) -> bool: ...
+    def mission_progress(self) -> tuple[int, int]: ...
 
+    # what is sent
     def takeoff(self, altitude_m: float) -> None: ...
     def goto(self, pos_ned_m, speed_m_s: float | None = None) -> None: ...
     def hold(self) -> None: ...
     def set_velocity(self, vel_ned_m_s, yaw_rate_rad_s: float = 0.0) -> None: ...
     def land(self, target_ne_m=None) -> None: ...
     def disarm(self, after_landing: bool = False) -> None: ...
+    def fly_mission(self, takeoff_alt_m: float, waypoints) -> None: ...
 
     def reconfigure(self, state: FailureState) -> None: ...
-    def inject_fault(self, rotor: int, kind: FaultKind, factor: float = 0.0) -> FaultEvent: ...
-    def clear_fault(self, rotor: int | None = None) -> FaultEvent: ...
+    def inject_fault(self, cmd: InjectFault) -> FaultEvent: ...
+    def clear_fault(self, cmd: ClearFault) -> FaultEvent: ...
+    def close(self) -> None: ...
+
+
+def refuse_fault_kind(link, cmd: InjectFault) -> None:
+    """CommandError (409) when ``link`` cannot inject the kind of fault ``cmd`` asks for."""
+    if cmd.kind not in link.capabilities.fault_kinds:
+        kinds = " or ".join(sorted(k.value for k in link.capabilities.fault_kinds))
+        raise CommandError(f"the {link.name} link can inject only {kinds} faults, not {cmd.kind.value}", 409)

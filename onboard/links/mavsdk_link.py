@@ -76,8 +76,9 @@ from typing import Any
 
 import numpy as np
 
-from onboard.flight.geometry import FailureState, N_ROTORS, rotor_index
-from onboard.links import FdiSample
+from onboard.commands import ClearFault, InjectFault
+from onboard.flight.geometry import FailureState, N_ROTORS
+from onboard.links import FdiSample, LinkCapabilities, refuse_fault_kind
 from onboard.msgs import FaultEvent, FaultKind, FdiStatus, FlightMode, ImuSample, VehicleState
 
 log = logging.getLogger(__name__)
@@ -120,8 +121,9 @@ def mavsdk_url(link: str) -> str:
 class MavsdkLink:
     """A flight computer reached through MAVSDK (module docstring). Call :meth:`connect` first, :meth:`close` last."""
 
-    simulated = False
     name = "mavsdk"
+    capabilities = LinkCapabilities(fc_fdi=True, fc_mission=True, telemetry_clock=True,
+                                    fault_kinds=frozenset({FaultKind.LOSS}))
 
     def __init__(self, url: str, *, connect_timeout_s: float = 30.0):
         self.url = mavsdk_url(url)
@@ -373,9 +375,6 @@ class MavsdkLink:
         """None: a flight computer does not stream its rotor commands over MAVLink."""
         return None
 
-    def fdi_sample(self) -> FdiSample:
-        raise NotImplementedError("a MAVLink flight computer does not stream what the FDI bank needs")
-
     def fdi_samples(self) -> list[FdiSample]:
         """Always ``[]``: the flight computer runs its own FDI (module docstring)."""
         return []
@@ -493,7 +492,7 @@ class MavsdkLink:
         """
         from mavsdk.plugins.mission import MissionItem, MissionPlan
 
-        from onboard.landing.mission import Home, local_to_global
+        from onboard.mission import Home, local_to_global
 
         t_end = time.monotonic() + HOME_WAIT_S  # HOME_POSITION comes at 0.5 Hz from PX4 and the SITL
         while self._home is None and time.monotonic() < t_end:
@@ -526,25 +525,21 @@ class MavsdkLink:
         """(items reached, items) of the mission the flight computer flies (MISSION_CURRENT / ITEM_REACHED)."""
         return self._progress
 
-    def inject_fault(self, rotor: int, kind: FaultKind, factor: float = 0.0) -> FaultEvent:
-        """Total loss of ``rotor`` (MAV_CMD_INJECT_FAILURE, motor off); partial losses cannot be sent (ValueError)."""
+    def inject_fault(self, cmd: InjectFault) -> FaultEvent:
+        """Total loss of ``cmd.rotor`` (MAV_CMD_INJECT_FAILURE, motor off); partial losses cannot be sent
+        (the capabilities say so, CommandError)."""
         from mavsdk.plugins.failure import FailureType, FailureUnit
 
-        kind = FaultKind(kind)
-        if kind != FaultKind.LOSS:
-            raise ValueError("over MAVLink only a total loss (motor off) can be injected")
-        rotor_index(rotor)
-        self._run("inject failure", lambda: self.failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OFF, int(rotor)))
-        return FaultEvent(self.now(), rotor, kind, 0.0)
+        refuse_fault_kind(self, cmd)
+        self._run("inject failure", lambda: self.failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OFF, cmd.rotor))
+        return FaultEvent(self.now(), cmd.rotor, cmd.kind, 0.0)
 
-    def clear_fault(self, rotor: int | None = None) -> FaultEvent:
+    def clear_fault(self, cmd: ClearFault) -> FaultEvent:
         from mavsdk.plugins.failure import FailureType, FailureUnit
 
-        if rotor is not None:
-            rotor_index(rotor)
         self._run("clear failure", lambda: self.failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OK,
-                                                                int(rotor or 0)))
-        return FaultEvent(self.now(), rotor, None, 1.0, cleared=True)
+                                                                int(cmd.rotor or 0)))
+        return FaultEvent(self.now(), cmd.rotor, None, 1.0, cleared=True)
 
     def reconfigure(self, state: FailureState) -> None:
         """COMMAND_LONG MAV_CMD_RECONFIGURE: p1 failed rotor, p2 tilted rotor (0: none), p3 tilt (rad)."""

@@ -1,7 +1,8 @@
 """The paper's compact UART protocol between flight computer (FC) and companion computer: pure code.
 
 Framing, fixed-point payload layouts, encoding and a streaming parser; no I/O and
-no threads (those live in :mod:`onboard.links.uart`). PROTOCOL.md at the root of
+no threads (those live in :mod:`onboard.links.uart`, the companion's end, and in
+:mod:`onboard.sim.uart_fc`, the simulated FC's end). PROTOCOL.md at the root of
 the repository is the specification; this module is its one implementation, and
 ``tests/test_uart.py`` checks that the two agree.
 

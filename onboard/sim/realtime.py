@@ -19,9 +19,9 @@ import numpy as np
 
 from onboard import params as params_mod
 from onboard.flight.reconfig import table_from_airframe
-from onboard.links import FdiSample
-from onboard.links.sim import SimFlightLink
-from onboard.msgs import Wind
+from onboard.links import FdiSample, LinkCapabilities
+from onboard.sim.link import SimFlightLink
+from onboard.msgs import PadTruth, Wind
 from onboard.params import ParamSet
 from onboard.sim.vehicle import SimVehicle
 from onboard.sim.wind import WindModel
@@ -150,8 +150,8 @@ def _locked(name: str):
 class RealtimeSimLink(SimFlightLink):
     """The flight link to a :class:`PacedWorld`: every call is made under the world's lock."""
 
-    simulated = True
     name = "sim"
+    capabilities = LinkCapabilities(simulated=True, fdi_samples=True, motor_commands=True, telemetry_clock=True)
 
     def __init__(self, world: PacedWorld):
         super().__init__(world.vehicle)
@@ -174,6 +174,50 @@ class RealtimeSimLink(SimFlightLink):
     del _name
 
 
+class PacedTruth:
+    """The truth of a :class:`PacedWorld` for the runner (:class:`onboard.rt.WorldTruth`): the truth topics,
+    a crash, the touchdown and landing error, and the pad, laid at each uploaded mission's land point
+    unless it was fixed."""
+
+    def __init__(self, world: PacedWorld, sim_camera, pad_fixed: bool):
+        self.world, self.sim_camera, self.pad_fixed = world, sim_camera, pad_fixed
+
+    @property
+    def pad_ne_m(self) -> tuple[float, float]:
+        return tuple(float(x) for x in self.sim_camera.pad_pos_ne_m)
+
+    def publish(self, bus) -> None:
+        w, v = self.world, self.world.vehicle
+        with w.lock:
+            truth, thrusts, alloc = v.truth(), v.motor_thrusts(), v.allocation_status()
+        bus.publish("truth/vehicle_state", truth)
+        bus.publish("truth/motor_thrusts", thrusts)
+        bus.publish("fc/allocation_status", alloc)
+        bus.publish("truth/wind", w.wind_message())
+
+    def crashed(self) -> str | None:
+        return self.world.crashed
+
+    def touchdown_summary(self) -> dict:
+        from onboard.sim.scenarios import landing_error_m
+
+        td = self.world.vehicle.touchdown()
+        if td is None:
+            return {}
+        return {"touchdown_t_s": td.t_s, "touchdown_speed_m_s": abs(td.vertical_speed_m_s),
+                "landing_error_m": landing_error_m(td, self.pad_ne_m)}
+
+    def publish_pad(self, bus) -> None:
+        ne = self.pad_ne_m
+        bus.publish("truth/pad", PadTruth(self.world.vehicle.t_s, (ne[0], ne[1], 0.0), self.sim_camera.pad_yaw_rad,
+                                          self.sim_camera.pad.board_size_m))
+
+    def on_plan(self, plan, bus) -> None:
+        if not self.pad_fixed:  # the operator lays the pad where the mission lands
+            self.sim_camera.pad_pos_ne_m = np.array(plan.land_ne_m, dtype=float)
+            self.publish_pad(bus)
+
+
 def build_sim_runner(bus, *, seed: int = 0, camera=None, camera_source: str = "sim", camera_fps: float = 60.0,
                      pad=None, pad_ne_m: tuple[float, float] | None = None, wind_m_s: float | None = None,
                      allow_faults: bool = True, fdi_enabled: bool = True, params: dict | None = None):
@@ -187,9 +231,9 @@ def build_sim_runner(bus, *, seed: int = 0, camera=None, camera_source: str = "s
     """
     from onboard.rt import Runner
     from onboard.sim.camera import SimCamera
-    from onboard.sim.vision_landing import MILD
+    from onboard.sim.camera_source import SimCameraSource
+    from onboard.sim.lockstep_camera import MILD
     from onboard.sources import open_source
-    from onboard.sources.sim import SimCameraSource
     from onboard.vision.camera_files import default_camera_path, load_camera
     from onboard.vision.pad import PadLayout
 
@@ -205,13 +249,6 @@ def build_sim_runner(bus, *, seed: int = 0, camera=None, camera_source: str = "s
     else:
         source = open_source(camera_source, lambda: world.vehicle.t_s, (camera.width, camera.height))
     runner = Runner(world.link(), camera, source, bus, airframe=ps["airframe"], controller=ps["controller"],
-                    fdi=ps["fdi"], landing=ps["landing"], pad=pad, world=world,
-                    pad_truth_ne_m=tuple(sim_camera.pad_pos_ne_m.tolist()), allow_faults=allow_faults,
-                    fdi_enabled=fdi_enabled)
-    if pad_ne_m is None:
-        def move_pad(scn) -> None:  # the operator lays the pad where the mission lands
-            runner.pad_truth_ne_m = tuple(float(x) for x in scn.land_ne_m)
-            sim_camera.pad_pos_ne_m = np.array(runner.pad_truth_ne_m, dtype=float)
-            runner.publish_pad_truth()
-        runner.on_mission = move_pad
+                    fdi=ps["fdi"], landing=ps["landing"], pad=pad, truth=PacedTruth(world, sim_camera, pad_ne_m is not None),
+                    allow_faults=allow_faults, fdi_enabled=fdi_enabled)
     return world, runner

@@ -29,18 +29,19 @@ from typing import Callable, Sequence
 import numpy as np
 
 from onboard import params as params_mod
+from onboard.bus import Bus
+from onboard.commands import InjectFault, check_fault, check_rotor
+from onboard.core.flight import FlightCore
+from onboard.core.plan import FlightPlan, Waypoint, plan_from_mission
+from onboard.core.vision import PadVision
 from onboard.fdi.bank import FdiBank
-from onboard.fdi.handling import fdi_update
-from onboard.flight.geometry import rotor_index
 from onboard.flight.reconfig import table_from_airframe
 from onboard.flight.rotations import quat_to_euler
-from onboard.links.sim import SimFlightLink
-from onboard.msgs import (Event, FaultEvent, FaultKind, FlightMode, FlightOutcome, FlightReport,
-                          PositionSetpoint, Wind)
+from onboard.msgs import FaultKind, FlightMode, FlightOutcome, FlightReport, PadTruth, Wind
 from onboard.params import ParamError, ParamSet
-from onboard.runner import Bus
+from onboard.sim.link import SimFlightLink
 from onboard.sim.vehicle import SimVehicle
-from onboard.sim.vision_landing import Blinding, VisionLanding
+from onboard.sim.lockstep_camera import Blinding, LockstepCamera
 from onboard.sim.wind import WindModel
 from onboard.vision.camera import sr305_camera
 from onboard.vision.pad import PadLayout
@@ -65,25 +66,14 @@ class FaultPlan:
     factor: float = 0.0
 
     def __post_init__(self) -> None:
-        rotor_index(self.rotor)
+        check_rotor(self.rotor)
+        check_fault(self.kind, self.factor if FaultKind(self.kind) == FaultKind.LOE else None)
         if (self.at_t_s is None) == (self.below_alt_m is None):
             raise ValueError("a fault needs exactly one trigger: a time (s) or an altitude (m) on the way down")
         if self.at_t_s is not None and not self.at_t_s >= 0.0:
             raise ValueError(f"fault time must be >= 0 s, got {self.at_t_s}")
         if self.below_alt_m is not None and not self.below_alt_m > 0.0:
             raise ValueError(f"fault altitude must be > 0 m, got {self.below_alt_m}")
-        if FaultKind(self.kind) == FaultKind.LOE and not 0.0 < self.factor < 1.0:
-            raise ValueError(f"a loss of effectiveness needs a thrust factor in (0, 1), got {self.factor}")
-
-
-@dataclass(frozen=True)
-class Waypoint:
-    """A point to fly to (NED, m), at up to ``speed_m_s``, reached within ``acceptance_radius_m``, then held."""
-
-    pos_ned_m: tuple[float, float, float]
-    speed_m_s: float = 5.0
-    acceptance_radius_m: float = 1.0
-    hold_s: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -130,15 +120,14 @@ SCENARIOS: dict[str, Scenario] = {
 
 
 def scenario_from_mission(mission, name: str = "mission", duration_s: float | None = None) -> Scenario:
-    """The scenario that flies a mission (``onboard.landing.mission.Mission``); a precision landing
-    lands on a pad placed at the mission's landing point."""
-    plan = mission.to_local()
-    wps = tuple(Waypoint((w.north_m, w.east_m, w.down_m), w.speed_m_s, w.acceptance_radius_m, w.hold_s)
-                for w in plan.waypoints)
-    time_s = duration_s if duration_s is not None else max(120.0, 2.0 * plan.flight_time_s() + 60.0)
-    return Scenario(name, f"the mission of {name}", takeoff_alt_m=plan.takeoff_alt_m, hold_after_takeoff_s=1.0,
-                    waypoints=wps, land_ne_m=tuple(plan.land_ne_m), duration_s=time_s,
-                    precision_landing=plan.precision_landing)
+    """The scenario that flies a mission (``onboard.mission.Mission``), as the runner flies it
+    (:func:`onboard.core.plan.plan_from_mission`); a precision landing lands on a pad placed at the
+    mission's landing point."""
+    plan = plan_from_mission(mission)
+    time_s = duration_s if duration_s is not None else max(120.0, 2.0 * mission.to_local().flight_time_s() + 60.0)
+    return Scenario(name, f"the mission of {name}", takeoff_alt_m=plan.takeoff_alt_m,
+                    hold_after_takeoff_s=plan.hold_after_takeoff_s, waypoints=plan.waypoints,
+                    land_ne_m=plan.land_ne_m, duration_s=time_s, precision_landing=plan.precision_landing)
 
 
 @dataclass
@@ -158,19 +147,6 @@ class _Tracker:
         L2 = float(ab @ ab)
         s = 0.0 if L2 == 0.0 else min(1.0, max(0.0, float((pos - a) @ ab) / L2))
         self.max_cross_track_m = max(self.max_cross_track_m, float(np.linalg.norm(pos - (a + s * ab))))
-
-
-def plan_legs(scn: Scenario, start: np.ndarray) -> list[tuple[str, np.ndarray, Waypoint | None]]:
-    """The legs of the flight: (kind, target, waypoint) with kind takeoff / hold / waypoint / to_land."""
-    climb = np.array([start[0], start[1], -scn.takeoff_alt_m])
-    legs: list[tuple[str, np.ndarray, Waypoint | None]] = [("takeoff", climb, None), ("hold", climb, None)]
-    for wp in scn.waypoints:
-        legs.append(("waypoint", np.array(wp.pos_ned_m, dtype=float), wp))
-    last = legs[-1][1]
-    land_above = np.array([scn.land_ne_m[0], scn.land_ne_m[1], last[2]])
-    if np.linalg.norm(land_above[:2] - last[:2]) > 0.5:
-        legs.append(("to_land", land_above, None))
-    return legs
 
 
 @dataclass
@@ -240,70 +216,71 @@ def run_scenario(scenario: str | Scenario, seed: int = 0, wind_m_s: float | None
         scn = replace(scn, faults=tuple(faults))
     flight = _Flight(scn, seed, wind_m_s, airframe or params_mod.load("airframe"),
                      controller or params_mod.load("controller"), sim or params_mod.load("sim"),
-                     fdi or params_mod.load("fdi"), fdi_enabled, bus or Bus(), model_airframe)
-    if scn.precision_landing:
-        pad_ne = (scn.land_ne_m[0] + pad_offset_m[0], scn.land_ne_m[1] + pad_offset_m[1])
-        flight.vision = VisionLanding(sr305_camera(), PadLayout(), pad_ne, landing or params_mod.load("landing"),
-                                      flight.link, flight.vehicle, np.random.default_rng(flight.seeds[2]),
-                                      camera_degradation, blinding, flight.bus)
-        flight.land_target = np.array(pad_ne)
+                     fdi or params_mod.load("fdi"), landing or params_mod.load("landing"), fdi_enabled, bus or Bus(),
+                     model_airframe, pad_offset_m, camera_degradation, blinding)
     return flight.run(progress)
 
 
 class _Flight:
-    """One lockstep flight: the vehicle, its link, the FDI bank, the mission and the metrics."""
+    """One lockstep flight: the simulated world (vehicle, wind, camera, the fault plan, the truth metrics)
+    stepped around the flight core, which flies it through the simulated link as it would a real one."""
 
     def __init__(self, scn: Scenario, seed: int, wind_m_s: float | None, airframe: ParamSet,
-                 controller: ParamSet, sim: ParamSet, fdi: ParamSet, fdi_enabled: bool, bus: Bus,
-                 model_airframe: ParamSet | None = None):
+                 controller: ParamSet, sim: ParamSet, fdi: ParamSet, landing: ParamSet, fdi_enabled: bool, bus: Bus,
+                 model_airframe: ParamSet | None, pad_offset_m: tuple[float, float], camera_degradation: str,
+                 blinding: Blinding | None):
         if wind_m_s is not None:
             sim = sim.with_values(wind_speed_m_s=float(wind_m_s))
         self.scn, self.seed, self.sim, self.controller, self.bus = scn, seed, sim, controller, bus
-        seeds = self.seeds = np.random.SeedSequence(seed).spawn(3)
+        seeds = np.random.SeedSequence(seed).spawn(3)
         self.vehicle = SimVehicle(airframe, controller, sim, np.random.default_rng(seeds[0]),
                                   reconfiguration=table_from_airframe(airframe))
         self.link = SimFlightLink(self.vehicle)
         v = self.vehicle
         self.wind = WindModel.from_params(sim, v.block_steps * v.dt_s, np.random.default_rng(seeds[1]))
-        self.bank: FdiBank | None = None
         sub_rate = None
         if fdi_enabled:
             FdiBank.check_rates(fdi, sim["physics_rate_hz"], sim["runner_rate_hz"], controller["control_rate_hz"])
-            self.bank = FdiBank(model_airframe or airframe, fdi)
             sub_rate = fdi["fdi_rate_hz"]
         elif scn.faults:
             sub_rate = controller["control_rate_hz"]  # faults still start on time without FDI
         self.sub_steps = v.block_steps if sub_rate is None else sim["physics_rate_hz"] // sub_rate
-        self.start = v.ws.rb[0:3].copy()
-        self.legs = plan_legs(scn, self.start)
+        camera = sr305_camera()
+        pad = PadLayout()
+        # the flight computer's table: what an identification switches to
+        self.core = FlightCore(self.link, camera, bus, airframe=model_airframe or airframe, controller=controller,
+                               fdi=fdi, landing=landing, pad=pad, fdi_enabled=fdi_enabled,
+                               reconfiguration=v.reconfiguration, has_camera=scn.precision_landing)
         self.tr = _Tracker(min_wp_dist_m=[math.inf] * len(scn.waypoints))
         self.land_target = np.array([scn.land_ne_m[0], scn.land_ne_m[1]])
+        self.camera: LockstepCamera | None = None
+        self.vision: PadVision | None = None
+        if scn.precision_landing:
+            self.land_target = np.array([scn.land_ne_m[0] + pad_offset_m[0], scn.land_ne_m[1] + pad_offset_m[1]])
+            self.camera = LockstepCamera(camera, pad, tuple(self.land_target.tolist()),
+                                         np.random.default_rng(seeds[2]), camera_degradation, blinding)
+            self.vision = PadVision(pad, camera)
+        self.frame_period_s = 1.0 / landing["camera_rate_hz"]
+        self.latency_s = landing["processing_latency_s"]
         self.pending = list(scn.faults)
-        self.injected: list[FaultEvent] = []
         self.after: _AfterFault | None = None
-        self.false_alarms = 0
-        self.landing = False
-        self.target = self.start.copy()
-        self.prev_target = self.start.copy()
-        self.holding = False
-        self.vision: VisionLanding | None = None
-
-    # ------------------------------------------------------------------ helpers
-    def event(self, kind: str, text: str) -> None:
-        if self.bus.wanted("events"):
-            self.bus.publish("events", Event(self.vehicle.t_s, kind, text))
 
     def _path_error(self, pos: np.ndarray) -> np.ndarray:
-        """Vector (NED, m) from the planned path to ``pos``: the held point, or the nearest point of the leg."""
-        if self.holding:
-            return pos - self.target
-        a, b = self.prev_target, self.target
+        """Vector (NED, m) from the planned path to ``pos``: the held point, the nearest point of the leg,
+        or (landing) the vertical line of the landing target."""
+        core = self.core
+        if core.landing_started:
+            a, b = core.prev_target, np.array([self.land_target[0], self.land_target[1], 0.0])
+        elif core.holding:
+            return pos - core.target
+        else:
+            a, b = core.prev_target, core.target
         ab = b - a
         L2 = float(ab @ ab)
         s = 0.0 if L2 == 0.0 else min(1.0, max(0.0, float((pos - a) @ ab) / L2))
         return pos - (a + s * ab)
 
-    # ------------------------------------------------------------------ faults and FDI, every sub-tick
+    # ------------------------------------------------------------------ the fault plan, every sub-tick
     def _faults_due(self) -> None:
         v = self.vehicle
         alt = -float(v.ws.rb[2])  # height of the centre of mass above the take-off point (CONVENTIONS.md)
@@ -313,38 +290,56 @@ class _Flight:
             if not due:
                 continue
             self.pending.remove(plan)
-            ev = self.link.inject_fault(plan.rotor, plan.kind, plan.factor)
-            self.injected.append(ev)
-            if self.bus.wanted("faults"):
-                self.bus.publish("faults", ev)
-            what = "total loss" if ev.kind == FaultKind.LOSS else f"loss of effectiveness, factor {ev.factor:g}"
-            self.event("fault", f"rotor {plan.rotor}: {what} injected")
+            # the operator's command, as the API or the CLI would give it
+            self.core.handle(InjectFault(plan.rotor, FaultKind(plan.kind), plan.factor))
             if self.after is None:
                 yaw = quat_to_euler(v.ws.rb[6:10])[2]
-                self.after = _AfterFault(v.t_s, v.ws.rb[0:3].copy(), yaw, during_landing=self.landing)
+                self.after = _AfterFault(v.t_s, v.ws.rb[0:3].copy(), yaw, during_landing=self.core.landing_started)
 
-    def _fdi(self) -> None:
-        bank = self.bank
-        if fdi_update(bank, self.link, self.link.fdi_sample(), self.event) and not self.injected:
-            self.false_alarms += 1
-        if self.bus.wanted("fdi/status"):
-            self.bus.publish("fdi/status", bank.status())
+    # ------------------------------------------------------------------ the truth metrics, every runner tick
+    def _track(self, t: float, pos: np.ndarray) -> None:
+        v, tr, core = self.vehicle, self.tr, self.core
+        tr.max_tilt_rad = max(tr.max_tilt_rad, v.tilt_rad)
+        px, py, pz = pos.tolist()
+        for i, wp in enumerate(self.scn.waypoints):
+            wx, wy, wz = wp.pos_ned_m
+            d = math.sqrt((px - wx) ** 2 + (py - wy) ** 2 + (pz - wz) ** 2)
+            if d < tr.min_wp_dist_m[i]:
+                tr.min_wp_dist_m[i] = d
+        if not core.landing_started:
+            leg = core.legs[core.leg_i]
+            if leg.kind == "hold" or core.reached_t is not None:
+                settle = SETTLE_S if leg.kind == "hold" else min(SETTLE_S, 0.5 * leg.hold_s)
+                if t - (core.reached_t if core.reached_t is not None else core.leg_t0) > settle:
+                    tr.hold(pos, leg.target)
+            else:
+                tr.leg(pos, core.prev_target, leg.target)
+        elif v.mode in (FlightMode.LAND, FlightMode.VELOCITY):
+            tr.leg(pos, core.prev_target, np.array([self.land_target[0], self.land_target[1], 0.0]))
+
+    def _frame(self, t: float, st) -> None:
+        """A camera frame now: rendered from the truth, detected as the runner's vision thread would."""
+        img = self.camera.capture(t, self.vehicle.ws.rb, self.core.loop.active)
+        if img is None:
+            self.core.observe(t, None)
+            return
+        det = self.vision.detect(img, t, st.q_ned_frd)
+        self.core.observe(t + self.latency_s, det.pad)
 
     # ------------------------------------------------------------------ the flight
     def run(self, progress: Callable[[float, float], None] | None) -> FlightReport:
-        v, scn, bus, tr = self.vehicle, self.scn, self.bus, self.tr
-        wp_pos = [wp.pos_ned_m for wp in scn.waypoints]
-        leg_i = 0
-        leg_start_t = 0.0
-        reached_t: float | None = None
+        v, scn, bus, core, link = self.vehicle, self.scn, self.bus, self.core, self.link
         outcome: FlightOutcome | None = None
         crash_reason: str | None = None
         done_t: float | None = None
         next_progress = 0.0
+        next_frame_t = 0.0
         n_sub = v.block_steps // self.sub_steps
-        self.target = self.legs[0][1]
-        self.link.takeoff(scn.takeoff_alt_m)
-        self.event("mode", f"take-off to {scn.takeoff_alt_m:g} m")
+        if self.camera is not None and bus.wanted("truth/pad"):
+            sc = self.camera.sim_camera
+            bus.publish("truth/pad", PadTruth(0.0, (float(self.land_target[0]), float(self.land_target[1]), 0.0),
+                                              sc.pad_yaw_rad, sc.pad.board_size_m))
+        core.fly(FlightPlan.of(scn), link.vehicle_state())
         wall0 = time.perf_counter()
         try:
             while v.t_s < scn.duration_s - 1e-9:
@@ -353,75 +348,20 @@ class _Flight:
                     if self.pending:
                         self._faults_due()
                     v.advance(self.sub_steps)
-                    if self.bank is not None:
-                        self._fdi()
+                    if core.bank is not None:
+                        core.fdi(link.fdi_sample())
                     if self.after is not None and v.touchdown() is None:
                         rb = v.ws.rb
                         self.after.update(rb[0:3], self._path_error(rb[0:3]), quat_to_euler(rb[6:10])[2],
-                                          float(rb[12]), v.tilt_rad, descending=self.landing)
+                                          float(rb[12]), v.tilt_rad, descending=core.landing_started)
                 v.update_modes(v.block_steps * v.dt_s)
                 t = v.t_s
-                if self.vision is not None and leg_i >= len(self.legs) - 1:
-                    d = self.bank.decision if self.bank is not None else None
-                    self.vision.tick(t, d is not None and d.detected_t_s is not None,
-                                     d is not None and d.handled_rotor is not None)
-                pos = v.ws.rb[0:3]
-                tr.max_tilt_rad = max(tr.max_tilt_rad, v.tilt_rad)
-                px, py, pz = pos.tolist()
-                for i, (wx, wy, wz) in enumerate(wp_pos):
-                    d = math.sqrt((px - wx) ** 2 + (py - wy) ** 2 + (pz - wz) ** 2)
-                    if d < tr.min_wp_dist_m[i]:
-                        tr.min_wp_dist_m[i] = d
-
-                # mission logic, on the flight computer's estimate (as on the vehicle)
-                if not self.landing:
-                    kind, target, wp = self.legs[leg_i]
-                    est = v.fs.pos_est
-                    self.holding = kind == "hold" or reached_t is not None
-                    if self.holding:
-                        settle = SETTLE_S if kind == "hold" else min(SETTLE_S, 0.5 * (wp.hold_s if wp else 1.0))
-                        if t - (reached_t if reached_t is not None else leg_start_t) > settle:
-                            tr.hold(pos, target)
-                    else:
-                        tr.leg(pos, self.prev_target, target)
-                    radius = wp.acceptance_radius_m if wp else 0.3
-                    if kind == "takeoff":
-                        done = v.mode == FlightMode.POSITION
-                    elif kind == "hold":
-                        done = t - leg_start_t >= scn.hold_after_takeoff_s
-                    else:
-                        if reached_t is None and np.linalg.norm(est - target) <= radius:
-                            reached_t = t
-                            self.event("waypoint", f"reached {kind} {leg_i - 1} at {np.round(target, 2).tolist()}")
-                        hold_s = wp.hold_s if wp else 1.0
-                        done = reached_t is not None and t - reached_t >= hold_s
-                    if done:
-                        self.prev_target = target
-                        leg_i += 1
-                        leg_start_t = t
-                        reached_t = None
-                        if leg_i < len(self.legs):
-                            kind, target, wp = self.legs[leg_i]
-                            self.target = target
-                            self.holding = kind == "hold"
-                            if kind != "hold":
-                                self.link.goto(target, speed_m_s=wp.speed_m_s if wp else None)
-                            if bus.wanted("fc/position_setpoint"):
-                                bus.publish("fc/position_setpoint",
-                                            PositionSetpoint(t, tuple(target.tolist()), float(v.sp.yaw_rad[0])))
-                        else:
-                            self.landing = True
-                            self.holding = False
-                            self.target = np.array([self.land_target[0], self.land_target[1], 0.0])
-                            if self.vision is not None:
-                                self.vision.start(t)
-                                self.event("mode", "precision landing (vision)")
-                            else:
-                                self.link.land(self.land_target)
-                                self.event("mode", "land")
-                elif v.mode in (FlightMode.LAND, FlightMode.VELOCITY):
-                    tr.leg(pos, self.prev_target, self.target)
-
+                st = link.vehicle_state()
+                if self.camera is not None and core.loop_armed and t >= next_frame_t - 1e-9:
+                    next_frame_t = t + self.frame_period_s
+                    self._frame(t, st)
+                self._track(t, v.ws.rb[0:3])
+                core.step(st)
                 _publish(bus, v)
                 if bus.wanted("truth/wind"):
                     bus.publish("truth/wind", Wind(t, tuple(v.wind_ned_m_s.tolist())))
@@ -435,12 +375,11 @@ class _Flight:
                     if reason:
                         outcome, crash_reason = FlightOutcome.CRASHED, reason
                 if outcome == FlightOutcome.CRASHED:
-                    self.event("crash", crash_reason or "crash")
+                    core.crashed(crash_reason or "crash")
                     break
                 if v.disarmed_after_landing and td is not None:
                     if done_t is None:
                         done_t = t
-                        self.event("landed", "touchdown, disarmed")
                     elif t - done_t >= 1.0:
                         outcome = FlightOutcome.LANDED
                         break
@@ -453,34 +392,15 @@ class _Flight:
         return self._report(outcome or FlightOutcome.TIMEOUT, crash_reason, wall)
 
     def _report(self, outcome: FlightOutcome, crash_reason: str | None, wall: float) -> FlightReport:
-        v, scn, tr = self.vehicle, self.scn, self.tr
+        v, scn, tr, core = self.vehicle, self.scn, self.tr, self.core
         td = v.touchdown()
         landed = outcome == FlightOutcome.LANDED
-        fault = fdi = None
-        if self.injected:
-            first = self.injected[0]
-            fault = {"rotor": first.rotor, "t_s": first.t_s, "kind": first.kind.value, "factor": first.factor}
-        if self.bank is not None:
-            d = self.bank.decision
-            t_f = self.injected[0].t_s if self.injected else None
-            fdi = {
-                "detected_t_s": d.detected_t_s,
-                "identified_rotor": d.identified_rotor,
-                "detection_latency_s": (d.detected_t_s - t_f) if (t_f is not None and d.detected_t_s is not None)
-                else None,
-                "identification_latency_s": (d.identified_t_s - t_f) if (t_f is not None and d.identified_t_s
-                                                                         is not None) else None,
-                "reconfigured_t_s": d.handled_t_s,
-                "false_alarms": self.false_alarms,
-                "withdrawn_detections": d.withdrawn,
-            }
         a = self.after
         report = FlightReport(
             scenario=scn.name,
             seed=int(self.seed),
             outcome=outcome,
-            landing_error_m=float(np.linalg.norm(np.array(td.pos_ne_m) - self.land_target)) if (td and landed)
-            else None,
+            landing_error_m=landing_error_m(td, self.land_target) if (td and landed) else None,
             touchdown_speed_m_s=float(td.vertical_speed_m_s) if td else None,
             max_tilt_deg=math.degrees(tr.max_tilt_rad),
             max_position_error_m=max(tr.max_hold_error_m, tr.max_cross_track_m),
@@ -491,10 +411,10 @@ class _Flight:
             waypoints_reached=sum(d <= wp.acceptance_radius_m for d, wp in zip(tr.min_wp_dist_m, scn.waypoints)),
             waypoints_total=len(scn.waypoints),
             crash_reason=crash_reason,
-            fault=fault,
-            fdi=fdi,
+            fault=core.fault_summary(),
+            fdi=core.fdi_summary() if core.bank is not None else None,
             altitude_loss_m=a.altitude_loss_m if (a and not a.during_landing) else None,
-            landing=None if self.vision is None else self.vision.report(td.t_s if td else None),
+            landing=None if self.camera is None else core.loop.report(td.t_s if td else None),
             max_position_error_after_fault_m=a.max_error_m if a else None,
             extra={
                 "max_hold_error_m": tr.max_hold_error_m,
@@ -505,7 +425,7 @@ class _Flight:
                 "touchdown_horizontal_speed_m_s": td.horizontal_speed_m_s if td else None,
                 "physics_rate_hz": self.sim["physics_rate_hz"],
                 "control_rate_hz": self.controller["control_rate_hz"],
-                "fdi_enabled": self.bank is not None,
+                "fdi_enabled": core.bank is not None,
                 "after_fault": None if a is None else {
                     "max_horizontal_drift_m": a.max_drift_m,
                     "max_heading_error_deg": math.degrees(a.max_heading_error_rad),
@@ -517,6 +437,11 @@ class _Flight:
         if self.bus.wanted("report"):
             self.bus.publish("report", report)
         return report
+
+
+def landing_error_m(td, target_ne_m) -> float:
+    """Horizontal distance (m) of touchdown ``td`` from the landing target (north, east, m): the pad's truth."""
+    return float(np.linalg.norm(np.array(td.pos_ne_m) - np.asarray(target_ne_m, dtype=float)))
 
 
 def _crash_reason(td, sim: ParamSet) -> str | None:
@@ -531,12 +456,11 @@ def _crash_reason(td, sim: ParamSet) -> str | None:
     return None
 
 
-#: topics the simulated vehicle publishes every runner tick, and how each message is built
+#: topics the simulated world publishes every runner tick (the flight core publishes the flight computer's
+#: state and commands it receives through the link), and how each message is built
 VEHICLE_TOPICS = {
     "truth/vehicle_state": SimVehicle.truth,
-    "fc/vehicle_state": SimVehicle.estimate,
     "sensors/imu": SimVehicle.imu_sample,
-    "fc/motor_commands": SimVehicle.motor_commands,
     "truth/motor_thrusts": SimVehicle.motor_thrusts,
     "fc/allocation_status": SimVehicle.allocation_status,
 }
@@ -548,4 +472,4 @@ def _publish(bus: Bus, vehicle: SimVehicle) -> None:
             bus.publish(topic, build(vehicle))
 
 
-__all__ = ["SCENARIOS", "Scenario", "Waypoint", "run_scenario", "ParamError"]
+__all__ = ["SCENARIOS", "Scenario", "Waypoint", "FaultPlan", "run_scenario", "scenario_from_mission", "ParamError"]

@@ -3,7 +3,7 @@
 :class:`CameraSource` is the interface: :meth:`read` blocks until the next frame
 and returns it with its exposure time on the vehicle clock (s), or None when the
 source has ended (a video file) or was closed. Implementations: the simulated
-camera (:mod:`onboard.sources.sim`), OpenCV devices and video files
+camera (:mod:`onboard.sim.camera_source`), OpenCV devices and video files
 (:mod:`onboard.sources.opencv`) and the frame stream of ``onboard sitl``
 (:mod:`onboard.sources.stream`). :func:`open_source` opens one from the runner's
 ``--camera`` text.

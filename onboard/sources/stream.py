@@ -131,6 +131,7 @@ class FrameStreamServer:
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self.frames_sent = 0
+        self.idle_passes = 0  # times the sender found nobody listening and waited (at most 0.5 s each)
         self.produce_errors = 0
         self.send_errors = 0
         self.bad_requests = 0
@@ -186,6 +187,7 @@ class FrameStreamServer:
             if not targets:
                 self._heard.clear()
                 self._heard.wait(0.5)
+                self.idle_passes += 1
                 next_wall = time.monotonic()
                 continue
             delay = next_wall - time.monotonic()

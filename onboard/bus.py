@@ -1,11 +1,13 @@
-"""The message bus; the real-time runner that wires threads to it is :mod:`onboard.rt`.
+"""The message bus: topic -> latest message, and subscribers.
 
 The bus keeps the latest message of every topic and calls subscribers
 synchronously, in the order they subscribed, on the publisher's thread; one lock
 serialises publishing, so subscribers (the logger, the API's fan-out) never see
-two messages at once. Publishers that would build a message only for listeners
-ask :meth:`Bus.wanted` first, so that a lockstep run with nobody listening pays
-nothing for messages.
+two messages at once. A topic carries one message type (:mod:`onboard.topics`):
+anything else is refused. Publishers that would build a message only for
+listeners ask :meth:`Bus.wanted` first, so that a lockstep run with nobody
+listening pays nothing for messages; a bus made with ``retain=True`` (the
+real-time runner's, whose status reads the latest of each topic) wants everything.
 """
 
 from __future__ import annotations
@@ -14,19 +16,27 @@ import threading
 from collections import defaultdict
 from typing import Any, Callable
 
+from onboard.topics import check
+
 Subscriber = Callable[[str, Any], None]
 
 
 class Bus:
     """Topic -> latest message, plus subscribers per topic and for every topic."""
 
-    def __init__(self) -> None:
+    def __init__(self, retain: bool = False) -> None:
+        self.retain = retain
         self._latest: dict[str, Any] = {}
         self._subs: dict[str, list[Subscriber]] = defaultdict(list)
         self._all: list[Subscriber] = []
         self._lock = threading.RLock()
+        self._checked: set[tuple[str, type]] = set()
 
     def publish(self, topic: str, msg: Any) -> None:
+        key = (topic, type(msg))
+        if key not in self._checked:
+            check(topic, msg)
+            self._checked.add(key)
         with self._lock:
             self._latest[topic] = msg
             for cb in self._subs.get(topic, ()):
@@ -55,8 +65,8 @@ class Bus:
             return list(self._latest)
 
     def wanted(self, topic: str) -> bool:
-        """Whether publishing on ``topic`` reaches anyone (the latest value alone does not count)."""
-        return bool(self._all) or bool(self._subs.get(topic))
+        """Whether publishing on ``topic`` reaches anyone (or is kept: a retaining bus)."""
+        return self.retain or bool(self._all) or bool(self._subs.get(topic))
 
     def latest(self, topic: str, default: Any = None) -> Any:
         return self._latest.get(topic, default)

@@ -1,14 +1,21 @@
 """Typed client of the onboard API (API.md): REST calls and the telemetry WebSocket.
 
-Everything on the operator's side that talks to a vehicle (the `ftground` vehicle
-commands, the dashboard) goes through :class:`VehicleClient`. Failures come back as
-:class:`VehicleError` with one sentence naming what went wrong (the API's own
-``detail`` when it answered, else why it could not be reached).
+The API's own client, beside :mod:`onboard.api`: everything on the operator's side that talks to a
+vehicle (the `ftground` vehicle commands, the dashboard) goes through :class:`VehicleClient`. It talks
+HTTP only, so it imports none of the runner (``onboard.rt``, ``onboard.api``, ``onboard.sim``) and
+nothing of the operator's tools (``ftground``, ``web``).
+
+The telemetry stream yields typed messages (:mod:`onboard.msgs`, decoded by
+:func:`onboard.topics.decode`), and a fault injection or clearing answers the
+:class:`onboard.msgs.FaultEvent`; the other REST answers are the API's JSON objects (dicts).
+Failures come back as :class:`VehicleError` with one sentence naming what went wrong (the API's
+own ``detail`` when it answered, else why it could not be reached).
 """
 
 from __future__ import annotations
 
 import json
+import logging
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -16,9 +23,15 @@ from urllib.parse import urlencode, urlsplit
 
 import httpx
 
+from onboard.msgs import FaultEvent, from_dict
 from onboard.statedir import TOKEN_FILE_NAME, state_dir
+from onboard.topics import TOPICS, TopicError, decode
+
+__all__ = ["DEFAULT_URL", "TOKEN_FILE_NAME", "VehicleClient", "VehicleError", "decode_frame", "read_token"]
 
 DEFAULT_URL = "http://127.0.0.1:8765"
+
+log = logging.getLogger(__name__)
 
 
 class VehicleError(RuntimeError):
@@ -49,6 +62,26 @@ def _detail(resp: httpx.Response) -> str:
     return str(d) if d else (resp.text.strip()[:200] or resp.reason_phrase)
 
 
+def decode_frame(text: str | bytes) -> tuple[str, Any]:
+    """``(topic, message)`` of one telemetry frame (``{"topic": ..., "msg": {...}}``, API.md), the message typed.
+
+    Raises :class:`onboard.topics.TopicError` for a topic this side does not know (a newer vehicle's),
+    ValueError naming what is wrong for any other frame that does not decode."""
+    try:
+        frame = json.loads(text)
+    except ValueError as exc:
+        raise ValueError(f"telemetry frame is not JSON: {exc}") from None
+    topic, data = (frame.get("topic"), frame.get("msg")) if isinstance(frame, dict) else (None, None)
+    if not isinstance(topic, str) or not isinstance(data, dict):
+        raise ValueError('telemetry frame is not {"topic": "...", "msg": {...}}')
+    if topic not in TOPICS:
+        raise TopicError(f"unknown topic {topic!r}")
+    try:
+        return topic, decode(topic, data)
+    except (KeyError, TypeError, IndexError, AttributeError) as exc:  # decode names the rest (ValueError)
+        raise ValueError(f"{topic}: {exc.__class__.__name__}: {exc}") from None
+
+
 class VehicleClient:
     """The onboard API of one vehicle at ``url`` (http://host:port)."""
 
@@ -58,6 +91,9 @@ class VehicleClient:
             raise VehicleError(f"vehicle URL must look like http://HOST:PORT, got {url!r}")
         self.url = url.rstrip("/")
         self.token = token
+        #: telemetry frames skipped since this client was made: ones that did not decode, ones of unknown topics
+        self.bad_frames = 0
+        self.unknown_frames = 0
         self._http = httpx.Client(base_url=self.url, timeout=timeout_s)
 
     def close(self) -> None:
@@ -117,14 +153,23 @@ class VehicleClient:
     def hold(self) -> dict:
         return self._post("/api/hold")
 
-    def inject_fault(self, rotor: int, kind: str = "loss", factor: float | None = None) -> dict:
+    def inject_fault(self, rotor: int, kind: str = "loss", factor: float | None = None) -> FaultEvent:
+        """The fault event of the injection (``onboard.msgs.to_dict`` gives the API's JSON back)."""
         body: dict[str, Any] = {"rotor": rotor, "kind": kind}
         if factor is not None:
             body["factor"] = factor
-        return self._post("/api/fault/inject", body)
+        return self._fault_event(self._post("/api/fault/inject", body))
 
-    def clear_fault(self, rotor: int | None = None) -> dict:
-        return self._post("/api/fault/clear", {"rotor": rotor})
+    def clear_fault(self, rotor: int | None = None) -> FaultEvent:
+        """The fault event of the clearing (``rotor`` None: every rotor)."""
+        return self._fault_event(self._post("/api/fault/clear", {"rotor": rotor}))
+
+    def _fault_event(self, answer: Any) -> FaultEvent:
+        try:
+            return from_dict(FaultEvent, answer)
+        except (ValueError, TypeError, AttributeError) as exc:
+            raise VehicleError(f"the vehicle at {self.url} answered a fault command with no fault event: {exc}"
+                               ) from None
 
     def params(self) -> dict:
         return self._get("/api/params")
@@ -144,11 +189,13 @@ class VehicleClient:
         return f"{scheme}://{parts.netloc}/api/telemetry" + (f"?{urlencode(query)}" if query else "")
 
     def telemetry(self, topics: list[str] | None = None, rate_hz: float | None = None,
-                  open_timeout_s: float = 5.0, idle_timeout_s: float | None = None) -> Iterator[dict]:
-        """Messages of the stream as ``{"topic": ..., "msg": {...}}``, until the vehicle closes it.
+                  open_timeout_s: float = 5.0, idle_timeout_s: float | None = None) -> Iterator[tuple[str, Any]]:
+        """The stream's messages as ``(topic, message)``, typed (:func:`decode_frame`), until the vehicle closes it.
 
-        Raises :class:`VehicleError` when the stream cannot be opened or drops, or when nothing
-        arrives for ``idle_timeout_s`` seconds (None: wait for ever)."""
+        A frame that does not decode is skipped and counted in :attr:`bad_frames` (the first one of
+        each stream logged), one of a topic unknown here in :attr:`unknown_frames`: neither ends the
+        stream. Raises :class:`VehicleError` when the stream cannot be opened or drops, or when
+        nothing arrives for ``idle_timeout_s`` seconds (None: wait for ever)."""
         from websockets.exceptions import ConnectionClosedOK, InvalidStatus, WebSocketException
         from websockets.sync.client import connect
 
@@ -160,6 +207,7 @@ class VehicleClient:
                                exc.response.status_code) from None
         except (OSError, WebSocketException, TimeoutError) as exc:
             raise VehicleError(f"cannot open the telemetry stream at {url}: {exc}") from None
+        logged = False
         with ws:
             while True:
                 try:
@@ -170,4 +218,15 @@ class VehicleClient:
                     raise VehicleError(f"no telemetry from {self.url} for {idle_timeout_s:g} s") from None
                 except (OSError, WebSocketException) as exc:
                     raise VehicleError(f"telemetry stream from {self.url} dropped: {exc}") from None
-                yield json.loads(text)
+                try:
+                    item = decode_frame(text)
+                except TopicError:
+                    self.unknown_frames += 1
+                    continue
+                except ValueError as exc:
+                    self.bad_frames += 1
+                    if not logged:
+                        log.warning("telemetry frame from %s skipped: %s", self.url, exc)
+                        logged = True
+                    continue
+                yield item

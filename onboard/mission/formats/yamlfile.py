@@ -1,0 +1,155 @@
+"""The project's YAML mission files (.yaml, .yml): read and written."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import yaml
+
+from onboard.mission.errors import MissionError
+from onboard.mission.geodesy import Home
+from onboard.mission.model import (
+    GlobalPosition,
+    ItemKind,
+    LocalPosition,
+    Mission,
+    MissionFrame,
+    MissionItem,
+    Position,
+    _number,
+)
+
+_YAML_KEYS = {
+    ItemKind.TAKEOFF: ("alt_m",),
+    ItemKind.WAYPOINT: ("alt_m", "speed_m_s", "acceptance_m", "hold_s"),
+    ItemKind.LAND: ("precision",),
+}
+_YAML_POS = {MissionFrame.LOCAL: ("north_m", "east_m"), MissionFrame.GLOBAL: ("lat", "lon")}
+
+YAML_HEADER = """\
+# ftground mission. alt_m: m above home (the take-off point); speed_m_s: m/s on the leg to the waypoint
+# (left out: the vehicle's default); acceptance_m: reached within this many m (left out: the default);
+# hold_s: s held there; precision: land on the pad with the camera. Local positions north_m/east_m
+# are m from the take-off point (NED, CONVENTIONS.md); global ones lat/lon in degrees (WGS-84).
+# home (optional for a local mission): lat/lon in degrees, alt_m above sea level.
+"""
+
+
+def mission_to_yaml(mission: Mission) -> str:
+    """The readable YAML list (see the module doc and :data:`YAML_HEADER`); round-trips exactly."""
+    def flow(d: dict[str, Any]) -> str:
+        return yaml.safe_dump(d, default_flow_style=True, sort_keys=False, width=1 << 30).strip()
+
+    lines = [YAML_HEADER.rstrip("\n")]
+    if mission.home is not None:
+        h = mission.home
+        lines.append(f"home: {flow({'lat': h.lat_deg, 'lon': h.lon_deg, 'alt_m': h.alt_amsl_m})}")
+    lines.append(f"frame: {mission.frame.value}")
+    lines.append("items:")
+    for it in mission.items:
+        d: dict[str, Any] = {}
+        if isinstance(it.position, LocalPosition):
+            d.update(north_m=it.position.north_m, east_m=it.position.east_m)
+        elif isinstance(it.position, GlobalPosition):
+            d.update(lat=it.position.lat_deg, lon=it.position.lon_deg)
+        if it.alt_m is not None:
+            d["alt_m"] = it.alt_m
+        if it.kind == ItemKind.WAYPOINT:
+            if it.speed_m_s is not None:
+                d["speed_m_s"] = it.speed_m_s
+            if it.acceptance_radius_m is not None:
+                d["acceptance_m"] = it.acceptance_radius_m
+            d["hold_s"] = it.hold_s
+        if it.kind == ItemKind.LAND:
+            d["precision"] = it.precision
+        lines.append(f"  - {it.kind.value}: {flow(d)}")
+    return "\n".join(lines) + "\n"
+
+
+def mission_from_yaml(text: str, src: str = "yaml") -> Mission:
+    """A mission from the readable YAML list. Unknown keys are refused (a typo would otherwise vanish).
+
+    ``frame`` defaults to ``local``; ``precision`` of a landing defaults to true, ``hold_s`` to 0.
+    """
+    def bad(msg: str) -> MissionError:
+        return MissionError(f"{src}: {msg}")
+
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        at = f" (line {mark.line + 1} column {mark.column + 1})" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise bad(f"not a YAML file{at}: {problem}") from None
+    if not isinstance(doc, dict):
+        raise bad(f"not a mission: the top level is {type(doc).__name__}, not a mapping with 'items'")
+    extra = set(doc) - {"home", "frame", "items"}
+    if extra:
+        raise bad(f"unknown key(s) {', '.join(sorted(map(str, extra)))} (known: home, frame, items)")
+    home = None
+    if doc.get("home") is not None:
+        h = doc["home"]
+        if not isinstance(h, dict) or set(h) != {"lat", "lon", "alt_m"}:
+            raise bad(f"home must be {{lat: deg, lon: deg, alt_m: m above sea level}}, not {h!r}")
+        try:
+            home = Home(_number(h["lat"], "home lat"), _number(h["lon"], "home lon"), _number(h["alt_m"], "home alt_m"))
+            GlobalPosition(home.lat_deg, home.lon_deg)
+        except MissionError as exc:
+            raise bad(f"home: {exc}") from None
+    try:
+        frame = MissionFrame(doc.get("frame", "local"))
+    except ValueError:
+        raise bad(f"frame is {doc.get('frame')!r}, not local or global") from None
+    items_doc = doc.get("items")
+    if not isinstance(items_doc, list):
+        raise bad("'items' must be a list (of takeoff, waypoint, land)")
+    pos_keys = _YAML_POS[frame]
+    other_keys = _YAML_POS[MissionFrame.GLOBAL if frame == MissionFrame.LOCAL else MissionFrame.LOCAL]
+    items = []
+    for k, entry in enumerate(items_doc, 1):
+        label = f"item {k}"
+        if not isinstance(entry, dict) or len(entry) != 1:
+            raise bad(f"{label} must be one of '- takeoff: {{...}}', '- waypoint: {{...}}', '- land: {{...}}', "
+                      f"not {entry!r}")
+        (name, fields), = entry.items()
+        try:
+            kind = ItemKind(name)
+        except ValueError:
+            raise bad(f"{label}: unknown kind {name!r} (known: takeoff, waypoint, land)") from None
+        label = f"item {k} ({name})"
+        fields = {} if fields is None else fields
+        if not isinstance(fields, dict):
+            raise bad(f"{label}: the fields must be a mapping, not {fields!r}")
+        known = _YAML_KEYS[kind] if kind == ItemKind.TAKEOFF else pos_keys + _YAML_KEYS[kind]
+        unknown = [key for key in fields if key not in known]
+        if unknown:
+            hint = ""
+            if any(key in other_keys for key in unknown):
+                hint = f"; the mission's frame is {frame.value}: positions are {' and '.join(pos_keys)}"
+            raise bad(f"{label}: unknown key(s) {', '.join(map(str, unknown))} (known: {', '.join(known)}){hint}")
+        try:
+            pos: Position | None = None
+            if kind != ItemKind.TAKEOFF:
+                missing = [key for key in pos_keys if key not in fields]
+                if missing:
+                    raise MissionError(f"needs {' and '.join(pos_keys)} (missing {', '.join(missing)})")
+                a, b = (_number(fields[key], key) for key in pos_keys)
+                pos = LocalPosition(a, b) if frame == MissionFrame.LOCAL else GlobalPosition(a, b)
+            if kind != ItemKind.LAND and "alt_m" not in fields:
+                raise MissionError("needs alt_m (m above home)")
+            if kind == ItemKind.TAKEOFF:
+                item = MissionItem.takeoff(fields["alt_m"], source=f"yaml item {k}")
+            elif kind == ItemKind.WAYPOINT:
+                assert pos is not None
+                item = MissionItem.waypoint(pos, fields["alt_m"], fields.get("speed_m_s"), fields.get("acceptance_m"),
+                                            fields.get("hold_s", 0.0), source=f"yaml item {k}")
+            else:
+                assert pos is not None
+                item = MissionItem.land(pos, fields.get("precision", True), source=f"yaml item {k}")
+        except MissionError as exc:
+            raise bad(f"{label}: {exc}") from None
+        items.append(item)
+    try:
+        return Mission(tuple(items), home, frame)
+    except MissionError as exc:
+        raise bad(str(exc)) from None

@@ -1,0 +1,62 @@
+"""The simulated autopilot's own FDI: the observer bank on the flight computer's samples, and its residuals.
+
+The bank and the reconfiguration run as in the onboard runner (:func:`onboard.fdi.handling.fdi_update`)
+while ``FDI_EN`` is 1; its events become STATUSTEXT (reconfiguration: WARNING, the others: CRITICAL),
+and a detection not yet handled nor withdrawn makes the HEARTBEAT's system status CRITICAL.
+
+FDI residuals: NAMED_VALUE_FLOAT ``FDI_R0`` (nominal hypothesis) .. ``FDI_R6`` ("rotor i
+failed"), rad/s, and ``FDI_THR`` (the detection threshold now), all with the same
+``time_boot_ms``, 50 Hz (SET_MESSAGE_INTERVAL on id 251). NAMED_VALUE_FLOAT is what MAVLink
+plotters chart by name: QGroundControl's MAVLink Inspector, MAVProxy's ``graph
+NAMED_VALUE_FLOAT[FDI_R0].value``, MAVExplorer/mavgraph on a tlog, PlotJuggler.
+"""
+
+from __future__ import annotations
+
+from onboard.fdi.bank import FdiBank
+from onboard.fdi.handling import fdi_update  # the FDI step of the flight core too
+from onboard.sim.autopilot.common import mavlink
+
+
+class AutopilotFdi:
+    """Mixin of :class:`~onboard.sim.autopilot.sitl.MavlinkSitl`: the FDI bank (``bank``, None without FDI)."""
+
+    def _init_fdi(self, airframe, fdi, fdi_enabled: bool) -> None:
+        """The bank of the ``airframe`` and ``fdi`` parameter sets (``fdi_enabled`` False: none)."""
+        self.bank = FdiBank(airframe, fdi) if fdi_enabled else None
+        self._fdi_status = self.bank.status() if self.bank is not None else None
+
+    def _event(self, kind: str, text: str) -> None:
+        sev = mavlink.MAV_SEVERITY_WARNING if kind == "reconfigure" else mavlink.MAV_SEVERITY_CRITICAL
+        self.statustext(sev, text)
+
+    def _fdi_tick(self) -> None:
+        """Feed the bank the flight computer's new samples (or drop them, without FDI)."""
+        if self.bank is not None and self.params["FDI_EN"]:
+            for s in self.link.fdi_samples():
+                fdi_update(self.bank, self.link, s, self._event, self.link.vehicle.reconfiguration)
+            self._fdi_status = self.bank.status()
+        else:
+            self.link.fdi_samples()  # keep the queue short
+
+    def _fdi_unhandled(self) -> bool:
+        """A detection neither handled (reconfigured) nor withdrawn: the HEARTBEAT says CRITICAL."""
+        return self.bank is not None and self.bank.decision.detected_t_s is not None \
+            and self.bank.decision.handled_rotor is None and not self.bank.decision.withdrawn
+
+    def _fdi_report(self, out: dict) -> None:
+        """The bank's decision as ``out["fdi"]`` (none without a bank), for the report."""
+        if self.bank is not None:
+            d = self.bank.decision
+            out["fdi"] = {"detected_t_s": d.detected_t_s, "identified_rotor": d.identified_rotor,
+                          "handled_rotor": d.handled_rotor}
+
+    def _fdi_residuals(self, t_ms: int) -> list:
+        """The NAMED_VALUE_FLOAT residuals and threshold of the newest bank status (none without a bank)."""
+        fs = self._fdi_status
+        if fs is None:
+            return []
+        out = [mavlink.MAVLink_named_value_float_message(t_ms, f"FDI_R{i}".encode(), float(r))
+               for i, r in enumerate(fs.residuals)]
+        out.append(mavlink.MAVLink_named_value_float_message(t_ms, b"FDI_THR", float(fs.thresholds[0])))
+        return out
