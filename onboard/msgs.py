@@ -340,6 +340,8 @@ _field_names: dict[type, tuple[str, ...]] = {}
 def _plain(v: Any) -> Any:
     if isinstance(v, enum.Enum):
         return v.value
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):  # a message inside a message (CameraFrame)
+        return to_dict(v)
     if isinstance(v, (tuple, list)):
         return [_plain(x) for x in v]
     if isinstance(v, dict):

@@ -2,7 +2,6 @@
 
 import json
 import subprocess
-from dataclasses import replace
 import sys
 from pathlib import Path
 
@@ -12,7 +11,8 @@ import pytest
 from onboard import params
 from onboard.landing.controller import LandingController, LandingInput
 from onboard.msgs import FlightOutcome, LandingPhase
-from onboard.sim.scenarios import SCENARIOS, FaultPlan, Waypoint, run_scenario
+from golden_cases import SHORT_FAULT_LANDING, SHORT_LAND, assert_golden
+from onboard.sim.scenarios import FaultPlan, run_scenario
 from onboard.sim.lockstep_camera import Blinding
 
 LANDING = params.load("landing")
@@ -108,15 +108,14 @@ def test_bad_fallback_is_refused():
 
 #: mission-land and fault-landing shortened for the default test run (the benchmark flies the full ones): the
 #: same kind of flight, a take-off, one waypoint and the vision landing, from 4 m (5.5 m before a fault at 4 m)
-SHORT_LAND = replace(SCENARIOS["mission-land"], takeoff_alt_m=5.0, land_ne_m=(4.0, 2.0), duration_s=90.0,
-                     waypoints=(Waypoint((4.0, 2.0, -4.0), speed_m_s=2.0, hold_s=1.0),))
-SHORT_FAULT_LANDING = replace(SCENARIOS["fault-landing"], takeoff_alt_m=6.0, land_ne_m=(4.0, 2.0), duration_s=120.0,
-                              waypoints=(Waypoint((4.0, 2.0, -5.5), speed_m_s=2.0, hold_s=1.0),))
+# the shortened scenarios, shared with the golden cases (one definition)
 
 
 @pytest.mark.parametrize("wind,seed,bound_m", [(0.0, 1, 0.05), (3.0, 2, 0.10)])
 def test_mission_land_lands_on_the_pad(wind, seed, bound_m):
     r = run_scenario(SHORT_LAND, seed=seed, wind_m_s=wind, pad_offset_m=(0.8, -0.6))
+    if (wind, seed) == (0.0, 1):
+        assert_golden("short-land-s1-offset", r)  # and bit for bit the recorded flight (tests/golden_cases.py)
     assert r.outcome == FlightOutcome.LANDED and r.crash_reason is None
     assert r.landing_error_m <= bound_m  # stated bounds: 5 cm calm, 10 cm at 3 m/s (benchmark: median, p95)
     L = r.landing
@@ -142,6 +141,7 @@ def test_fault_landing_at_4_m_aborts_recovers_restarts_and_lands(tmp_path):
     with FlightLogWriter(log) as w:
         bus.subscribe_all(w.write)
         r = run_scenario(SHORT_FAULT_LANDING, seed=3, faults=[FaultPlan(rotor=4, below_alt_m=4.0)], bus=bus)
+    assert_golden("short-fault-landing-r4-s3", r)  # a logged flight is the recorded flight, bit for bit
     assert r.outcome == FlightOutcome.LANDED and r.fdi["identified_rotor"] == 4
     assert r.landing["aborts"] == 1 and r.landing["restarts"] == 1
     phases = [p["phase"] for p in r.landing["phases"]]

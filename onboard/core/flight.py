@@ -184,11 +184,14 @@ class FlightCore:
 
     def fdi(self, s) -> None:
         """One FDI sample (:class:`onboard.links.FdiSample`) through the observer bank; reconfigure on identification."""
-        self.t_s = max(self.t_s, s.t_s)
-        if fdi_update(self.bank, self.link, s, self._event, self.reconfiguration) and not self.injected:
+        if s.t_s > self.t_s:
+            self.t_s = s.t_s
+        bank = self.bank
+        if fdi_update(bank, self.link, s, self._event, self.reconfiguration) and not self.injected:
             self.false_alarms += 1
-        if self.bus.wanted("fdi/status"):
-            self.bus.publish("fdi/status", self.bank.status())
+        bus = self.bus
+        if bus.wanted("fdi/status"):
+            bus.publish("fdi/status", bank.status())
 
     def observe(self, arrival_t_s: float, obs: PadObservation | None) -> None:
         """A processed frame (``obs`` None: no pad in it) reaches the landing loop at ``arrival_t_s`` (vehicle clock).

@@ -2,7 +2,8 @@
 
 Import from here (``from onboard.sim.autopilot import build_sitl, MavlinkSitl``). :class:`MavlinkSitl`
 is composed of one mixin per job; each module owns one job, and imports only the modules above
-it in this list (and nothing of :mod:`onboard.links`' companion side):
+it in this list (and of :mod:`onboard.links`' companion side only the wire's own constant,
+``MAV_CMD_RECONFIGURE``):
 
 - :mod:`~onboard.sim.autopilot.common`: what every job shares: the identity (:data:`SYSTEM_ID`,
   :data:`COMPONENT_ID`), :data:`LOOP_RATE_HZ`, :data:`DEFAULT_HOME`, :data:`GLOBAL_FRAMES`, the
