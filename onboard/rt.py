@@ -30,7 +30,7 @@ import math
 import queue
 import threading
 import time
-from typing import Any, Protocol
+from typing import Any, Callable, Protocol
 
 import cv2
 import numpy as np
@@ -134,14 +134,13 @@ class Runner:
 
     def stop(self, land_timeout_s: float = 60.0) -> None:
         """Land where the vehicle is (hold first), wait for it on a simulated vehicle, stop every thread."""
-        st = self.link.vehicle_state()
         core = self.core
-        if st.armed and not st.on_ground and core.crash is None:
-            core._event("mode", "runner stopping: hold, then land where the vehicle is")
-            core.loop.active = False
-            self.link.hold()
-            self.link.land()
-            core.state = "landing"
+        try:  # on the control thread, like every command (the core has one thread)
+            landing = self._on_control_thread(lambda: core.land_where_it_is(self.link.vehicle_state(),
+                                                                            "runner stopping"))
+        except CommandError:  # the control thread is gone: the flight logic is still the core's
+            landing = core.land_where_it_is(self.link.vehicle_state(), "runner stopping")
+        if landing:
             if self.simulated:
                 t_end = time.monotonic() + land_timeout_s
                 while time.monotonic() < t_end and core.crash is None and core.state != "landed":
@@ -161,8 +160,14 @@ class Runner:
     # ------------------------------------------------------------------ operator commands (any thread)
     def command(self, cmd: Command) -> Any:
         """Carry out an operator command on the control thread; returns its result or raises CommandError."""
+        return self._on_control_thread(cmd)
+
+    def _on_control_thread(self, cmd: Command | Callable[[], Any]) -> Any:
+        """``core.handle(cmd)`` (or ``cmd()``, for the runner's own calls) on the control thread."""
         if self._stop.is_set():
             raise CommandError("the runner is stopping", 409)
+        if not any(th.name == "onboard-control" and th.is_alive() for th in self._threads):
+            raise CommandError("the runner's control loop is not running", 503)
         reply: queue.Queue = queue.Queue(maxsize=1)
         self._commands.put((cmd, reply))
         try:
@@ -179,7 +184,7 @@ class Runner:
             fn()
         except BaseException as exc:  # a dead thread must not go unnoticed: stop everything, keep the cause
             self.error = exc
-            self.core._event("error", f"{threading.current_thread().name}: {exc.__class__.__name__}: {exc}")
+            self.core.event("error", f"{threading.current_thread().name}: {exc.__class__.__name__}: {exc}")
             self._stop.set()
             raise
 
@@ -190,7 +195,7 @@ class Runner:
                 if frame is None:
                     if self._stop.is_set():
                         return
-                    self.core._event("camera", "the camera source ended")
+                    self.core.event("camera", "the camera source ended")
                     return
                 with self._frame_lock:
                     if self._newest is not None:
@@ -250,14 +255,14 @@ class Runner:
             except queue.Empty:
                 break
             try:
-                reply.put((True, core.handle(cmd)))
+                reply.put((True, cmd() if callable(cmd) else core.handle(cmd)))
             except (CommandError, ValueError) as exc:
                 reply.put((False, exc if isinstance(exc, CommandError) else CommandError(str(exc), 400)))
         if core.bank is not None:
             for s in self.link.fdi_samples():
                 core.fdi(s)
         for kind, text in self.link.take_events():  # the flight computer's own reports
-            core._event(kind, text)
+            core.event(kind, text)
         fc_fdi = self.link.fc_fdi_status() if core.bank is None else None
         if fc_fdi is not None:
             self.bus.publish("fdi/status", fc_fdi)

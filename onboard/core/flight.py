@@ -134,7 +134,7 @@ class FlightCore:
             self.loop.active = False
             self.link.land()
             self.state = "landing"
-            self._event("mode", "land (no camera: plain landing)")
+            self.event("mode", "land (no camera: plain landing)")
         else:
             self._start_landing(st.t_s)
         return {"ok": True}
@@ -146,7 +146,7 @@ class FlightCore:
         pos[2] -= self.landing_params["abort_climb_m"]
         self.link.goto(pos)
         self.state = "aborted"
-        self._event("mode", f"abort: climb {self.landing_params['abort_climb_m']:g} m and hold")
+        self.event("mode", f"abort: climb {self.landing_params['abort_climb_m']:g} m and hold")
         return {"ok": True}
 
     def _hold(self, cmd: Hold, st: VehicleState) -> dict:
@@ -154,7 +154,7 @@ class FlightCore:
         self.loop.active = False
         self.link.hold()
         self.state = "holding"
-        self._event("mode", "hold")
+        self.event("mode", "hold")
         return {"ok": True}
 
     def _fault(self, cmd: InjectFault | ClearFault, st: VehicleState) -> dict:
@@ -168,7 +168,7 @@ class FlightCore:
         else:
             ev = self.link.clear_fault(cmd)
         self._publish(ev, "faults")
-        self._event("fault", fault_text(ev))
+        self.event("fault", fault_text(ev))
         return to_dict(ev)
 
     def _set_landing_params(self, cmd: SetLandingParams, st: VehicleState) -> dict:
@@ -187,7 +187,7 @@ class FlightCore:
         if s.t_s > self.t_s:
             self.t_s = s.t_s
         bank = self.bank
-        if fdi_update(bank, self.link, s, self._event, self.reconfiguration) and not self.injected:
+        if fdi_update(bank, self.link, s, self.event, self.reconfiguration) and not self.injected:
             self.false_alarms += 1
         bus = self.bus
         if bus.wanted("fdi/status"):
@@ -220,7 +220,7 @@ class FlightCore:
         self._mission_step(st)
         if self.state == "landing" and not st.armed and (self.loop.done or (not self.loop.active and st.on_ground)):
             self.state = "landed"
-            self._event("landed", "touchdown, disarmed" if self.loop.done else "landed, disarmed")
+            self.event("landed", "touchdown, disarmed" if self.loop.done else "landed, disarmed")
         self._publish(st, "fc/vehicle_state")
         if self.link.capabilities.motor_commands and self.bus.wanted("fc/motor_commands"):
             self.bus.publish("fc/motor_commands", self.link.motor_commands())
@@ -228,12 +228,23 @@ class FlightCore:
         if self.loop.active and not self.loop.done and sp is not None:
             self._publish(VelocitySetpoint(st.t_s, tuple(float(x) for x in sp), 0.0))
 
+    def land_where_it_is(self, st: VehicleState, why: str) -> bool:
+        """Hold, then land where the vehicle is (the runner stopping); False when it is not flying."""
+        if not st.armed or st.on_ground or self.crash is not None:
+            return False
+        self.event("mode", f"{why}: hold, then land where the vehicle is")
+        self.loop.active = False
+        self.link.hold()
+        self.link.land()
+        self.state = "landing"
+        return True
+
     def crashed(self, reason: str) -> None:
         """The vehicle crashed (a simulated world's truth says so)."""
         if self.crash is None:
             self.crash = reason
             self.state = "crashed"
-            self._event("crash", reason)
+            self.event("crash", reason)
 
     # ------------------------------------------------------------------ the mission
     def fly(self, plan: FlightPlan, st: VehicleState) -> None:
@@ -253,11 +264,11 @@ class FlightCore:
                    if leg.kind in ("waypoint", "to_land")]
             self.link.fly_mission(plan.takeoff_alt_m, wps)
             self._fc_items = len(wps)
-            self._event("mode", f"mission handed to the flight computer: take-off to {plan.takeoff_alt_m:g} m, "
+            self.event("mode", f"mission handed to the flight computer: take-off to {plan.takeoff_alt_m:g} m, "
                                 f"{len(wps)} waypoints in its mission mode")
             return
         self.link.takeoff(plan.takeoff_alt_m)
-        self._event("mode", f"mission started: take-off to {plan.takeoff_alt_m:g} m")
+        self.event("mode", f"mission started: take-off to {plan.takeoff_alt_m:g} m")
 
     def _mission_step(self, st: VehicleState) -> None:
         if self.state not in ("takeoff", "waypoint") or not self.legs:
@@ -275,7 +286,7 @@ class FlightCore:
         else:
             if self.reached_t is None and np.linalg.norm(np.array(st.pos_ned_m) - leg.target) <= leg.radius_m:
                 self.reached_t = t
-                self._event("waypoint", f"reached {leg.kind} {self.leg_i - 1} at {np.round(leg.target, 2).tolist()}")
+                self.event("waypoint", f"reached {leg.kind} {self.leg_i - 1} at {np.round(leg.target, 2).tolist()}")
             done = self.reached_t is not None and t - self.reached_t >= leg.hold_s
         if not done:
             return
@@ -303,7 +314,7 @@ class FlightCore:
         if self.state == "takeoff" and -st.pos_ned_m[2] >= 0.8 * self.plan.takeoff_alt_m:
             self.state = "waypoint"
         if self.leg_i != reached and reached > 0:
-            self._event("waypoint", f"the flight computer reached mission item {reached} of {total}")
+            self.event("waypoint", f"the flight computer reached mission item {reached} of {total}")
             self.leg_i = reached
         if total == self._fc_items and reached >= total and self.state == "waypoint":
             self._fc_items = 0
@@ -318,7 +329,7 @@ class FlightCore:
         else:
             self.link.land(np.array(self.plan.land_ne_m, dtype=float))
             self.state = "landing"
-            self._event("mode", "land")
+            self.event("mode", "land")
 
     def _start_landing(self, t: float) -> None:
         if not self.loop_armed or self.loop.started_t is not None:
@@ -329,7 +340,7 @@ class FlightCore:
             self.loop.controller.failure_handled_before_start()
         self.loop.start(t)
         self.state = "landing"
-        self._event("mode", "precision landing (vision)")
+        self.event("mode", "precision landing (vision)")
 
     def _new_loop(self) -> LandingLoop:
         return LandingLoop(self.camera, self._inner_ids, self.landing_params, self.link, self.fc_limits, self.bus)
@@ -379,7 +390,8 @@ class FlightCore:
                 "state": self.state, "leg": self.leg_i, "legs": len(self.legs)}
 
     # ------------------------------------------------------------------ publishing
-    def _event(self, kind: str, text: str) -> None:
+    def event(self, kind: str, text: str) -> None:
+        """Publish an event (``events``) stamped with the newest time the core has heard of."""
         self._publish(Event(self.t_s, kind, text), "events")
 
     def _publish(self, msg, topic: str | None = None) -> None:
