@@ -22,6 +22,7 @@ from fastapi import Depends, FastAPI, HTTPException, Query, Request, WebSocket, 
 from fastapi.responses import PlainTextResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel, ConfigDict, Field
+from starlette.concurrency import run_in_threadpool
 
 from onboard.commands import (Abort, ClearFault, Command, CommandError, Hold, InjectFault, Land, SetLandingParams,
                               StartMission, UploadMission)
@@ -31,6 +32,8 @@ from onboard.params import ParamError
 from onboard.rt import Runner
 from onboard.topics import EVENT_TOPICS
 MAX_RATE_HZ = 100.0
+#: the largest request body (a mission file of the item limit is well under it)
+MAX_BODY_BYTES = 1024 * 1024
 #: landing parameters the API may change (the rest need a restart with another file)
 SETTABLE_LANDING = ("gain_h_1_s", "gain_z_1_s", "max_speed_h_m_s", "align_radius_m", "align_time_s",
                     "max_descent_m_s", "min_descent_m_s", "final_speed_m_s", "abort_climb_m", "fallback")
@@ -60,10 +63,13 @@ def create_app(runner: Runner, token: str) -> FastAPI:
     """The API of ``runner``; mutating routes need ``token``."""
     app = FastAPI(title="onboard API", version="1",
                   description="The onboard runner of the fault-tolerant hexarotor (API.md). Units: CONVENTIONS.md.")
+    app.add_middleware(BodyLimit, max_bytes=MAX_BODY_BYTES)
     bearer = HTTPBearer(auto_error=False)
 
     def authorised(cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> None:
-        if cred is None or cred.scheme.lower() != "bearer" or not hmac.compare_digest(cred.credentials, token):
+        # as bytes: a header is any latin-1 text, and compare_digest refuses non-ASCII str (a 500 before)
+        if cred is None or cred.scheme.lower() != "bearer" or not hmac.compare_digest(
+                cred.credentials.encode("utf-8", "surrogateescape"), token.encode("utf-8")):
             raise HTTPException(401, "a valid bearer token is needed (Authorization: Bearer <token>)",
                                 headers={"WWW-Authenticate": "Bearer"})
 
@@ -90,12 +96,17 @@ def create_app(runner: Runner, token: str) -> FastAPI:
         if format is not None and format not in FORMATS:
             raise _bad(400, f"unknown mission format {format!r} (known: {', '.join(FORMATS)})")
         fmt = format or sniff_format(text)
-        try:
+
+        def parse():
             mission = parse_mission(text, fmt, "uploaded mission")
             validate(mission)
+            return mission
+
+        try:  # off the event loop: a large file must not stall the other calls and the stream
+            mission = await run_in_threadpool(parse)
         except MissionError as exc:
             raise _bad(400, str(exc)) from None
-        result = run(UploadMission(mission))
+        result = await run_in_threadpool(run, UploadMission(mission))
         return {**result, "format": fmt}
 
     @app.get("/api/mission", response_class=PlainTextResponse)
@@ -242,6 +253,58 @@ def _finite(v: Any) -> Any:
     if isinstance(v, (list, tuple)):
         return [_finite(x) for x in v]
     return v
+
+
+class BodyLimit:
+    """ASGI middleware: a request body over ``max_bytes`` is answered 413 (by its Content-Length before it is
+    read, or as soon as the bytes received pass the limit), so no route ever holds more than that."""
+
+    def __init__(self, app, max_bytes: int):
+        self.app, self.max_bytes = app, max_bytes
+
+    async def __call__(self, scope, receive, send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        length = dict(scope.get("headers") or ()).get(b"content-length")
+        if length is not None and (not length.isdigit() or int(length) > self.max_bytes):
+            await self._too_large(send)
+            return
+        seen = 0
+        too_large = False
+
+        async def limited():
+            nonlocal seen, too_large
+            msg = await receive()
+            if msg["type"] == "http.request":
+                seen += len(msg.get("body", b""))
+                if seen > self.max_bytes:
+                    too_large = True
+                    raise _BodyTooLarge()
+            return msg
+
+        started = False
+
+        async def tracking(msg):
+            nonlocal started
+            started = started or msg["type"] == "http.response.start"
+            await send(msg)
+
+        try:
+            await self.app(scope, limited, tracking)
+        except _BodyTooLarge:
+            if not started:
+                await self._too_large(send)
+
+    async def _too_large(self, send) -> None:
+        body = json.dumps({"detail": f"the request body is larger than {self.max_bytes // 1024} KiB"}).encode()
+        await send({"type": "http.response.start", "status": 413,
+                    "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]})
+        await send({"type": "http.response.body", "body": body})
+
+
+class _BodyTooLarge(Exception):
+    pass
 
 
 class ApiServer:

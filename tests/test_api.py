@@ -127,6 +127,23 @@ def test_every_mutating_route_needs_the_token(runner, method, path, body, token)
     assert status["mission"]["loaded"] is False and status["fdi"]["handled_rotor"] is None
 
 
+def test_a_token_that_is_not_ascii_is_refused_not_a_server_error(runner) -> None:
+    resp = httpx.post(runner.url + "/api/hold", headers={"Authorization": b"Bearer \xe9\xff token"}, timeout=5.0)
+    assert resp.status_code == 401 and "bearer token" in resp.json()["detail"], resp.text
+
+
+@pytest.mark.parametrize("chunked", [False, True], ids=["content-length", "chunked"])
+def test_a_body_over_the_limit_is_refused_before_it_is_parsed(runner, chunked) -> None:
+    big = b"items:\n" + b"  - waypoint: {north_m: 1, east_m: 1, alt_m: 5}\n" * 30_000  # about 1.4 MB
+    assert len(big) > 1024 * 1024
+    content = iter([big[i:i + 65536] for i in range(0, len(big), 65536)]) if chunked else big
+    resp = httpx.put(runner.url + "/api/mission?format=yaml", content=content, timeout=30.0,
+                     headers={"Authorization": f"Bearer {runner.token}"})
+    # 413, not the parser's "more than the limit of 100" items: refused unread
+    assert resp.status_code == 413 and "larger than 1024 KiB" in resp.json()["detail"], resp.text
+    assert httpx.get(runner.url + "/api/status", timeout=5.0).status_code == 200
+
+
 def test_openapi_schema_lists_the_routes(runner) -> None:
     schema = httpx.get(runner.url + "/openapi.json").json()
     paths = schema["paths"]
