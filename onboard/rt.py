@@ -46,6 +46,9 @@ from onboard.sources import CameraSource, Frame
 from onboard.vision.camera import CameraModel
 from onboard.vision.pad import PadLayout
 
+#: no telemetry for this long (wall clock, s): the link to the flight computer is lost
+LINK_LOST_S = 1.0
+
 #: the API's camera/frame topic: at most this many frames a second, reduced to this width
 CAMERA_TOPIC_HZ = 5.0
 CAMERA_TOPIC_WIDTH_PX = 480
@@ -101,6 +104,7 @@ class Runner:
         self._last_camera_pub = -math.inf
         self._last_obs_wall: float | None = None
         self._last_t = 0.0
+        self.link_lost = False  # no telemetry for LINK_LOST_S: commands are refused until it comes back
         self.error: BaseException | None = None
 
     # ------------------------------------------------------------------ what the core holds
@@ -136,10 +140,10 @@ class Runner:
         """Land where the vehicle is (hold first), wait for it on a simulated vehicle, stop every thread."""
         core = self.core
         try:  # on the control thread, like every command (the core has one thread)
-            landing = self._on_control_thread(lambda: core.land_where_it_is(self.link.vehicle_state(),
-                                                                            "runner stopping"))
+            landing = self._on_control_thread(lambda: not self.link_lost and core.land_where_it_is(
+                self.link.vehicle_state(), "runner stopping"))
         except CommandError:  # the control thread is gone: the flight logic is still the core's
-            landing = core.land_where_it_is(self.link.vehicle_state(), "runner stopping")
+            landing = not self.link_lost and core.land_where_it_is(self.link.vehicle_state(), "runner stopping")
         if landing:
             if self.simulated:
                 t_end = time.monotonic() + land_timeout_s
@@ -247,13 +251,33 @@ class Runner:
                     next_wall = time.monotonic()
         self._guard(run)
 
+    def _link_check(self) -> None:
+        """A silent flight computer is a state: an event when it goes quiet and when it comes back."""
+        age = self.link.telemetry_age_s()  # inf: nothing heard yet (waiting, not lost)
+        if not self.link_lost and LINK_LOST_S < age < math.inf:
+            self.link_lost = True
+            self.core.event("link", f"link to the flight computer lost: no telemetry for {age:.1f} s")
+        elif self.link_lost and age <= LINK_LOST_S:
+            self.link_lost = False
+            self.core.event("link", "link to the flight computer back: telemetry again")
+
+    def link_status(self) -> dict:
+        age = self.link.telemetry_age_s()
+        state = "lost" if self.link_lost else ("waiting" if math.isinf(age) else "up")
+        return {"state": state, "age_s": None if math.isinf(age) else round(age, 3)}
+
     def _control_tick(self) -> None:
         core = self.core
+        self._link_check()
         while True:
             try:
                 cmd, reply = self._commands.get_nowait()
             except queue.Empty:
                 break
+            if self.link_lost and not callable(cmd):
+                reply.put((False, CommandError(f"the link to the flight computer is lost (no telemetry for "
+                                               f"{self.link.telemetry_age_s():.1f} s): nothing can be sent", 503)))
+                continue
             try:
                 reply.put((True, cmd() if callable(cmd) else core.handle(cmd)))
             except (CommandError, ValueError) as exc:
@@ -311,7 +335,7 @@ class Runner:
         core = self.core
         return {
             "t_s": st.t_s, "simulated": self.simulated, "faults_allowed": core.allow_faults,
-            "link": self.link.name,
+            "link": self.link.name, "link_state": self.link_status(),
             "vehicle": to_dict(st), "mode": st.mode.value, "armed": st.armed,
             "mission": core.mission_summary(),
             "landing": None if landing is None else to_dict(landing),

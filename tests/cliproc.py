@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -51,3 +52,15 @@ def wait_for(pred, timeout_s: float, what: str, step_s: float = 0.2):
             return value
         time.sleep(step_s)
     raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+def interrupt(proc: subprocess.Popen, timeout_s: float = 30.0) -> int:
+    """Ctrl-C ``proc`` if it still runs, wait ``timeout_s`` s for it (then kill it); its exit status."""
+    if proc.poll() is None:
+        os.kill(proc.pid, signal.SIGINT)
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    return proc.returncode

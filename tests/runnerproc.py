@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -15,7 +14,7 @@ from pathlib import Path
 
 import httpx
 
-from cliproc import free_port, ftground, wait_for
+from cliproc import free_port, ftground, interrupt, wait_for
 from onboard.client import VehicleClient
 
 ONBOARD = str(Path(sys.executable).parent / "onboard")
@@ -80,13 +79,7 @@ class FlightComputerProcess:
 
     def stop(self) -> int:
         """SIGINT (killed after 30 s); its exit status, once everything it printed is in ``lines``."""
-        if self.proc.poll() is None:
-            os.kill(self.proc.pid, signal.SIGINT)
-            try:
-                self.proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        interrupt(self.proc)
         self._reader.join(timeout=5.0)
         return self.proc.returncode
 
@@ -154,13 +147,7 @@ def fly_mission(link: str, camera: str, tmp_path: Path, fault_alt_m: float | Non
             ground = wait_for(lambda: (s := c.status())["vehicle"]["on_ground"] and s, 5.0, "the landed state")
         assert fault_alt_m is None or injected, seen
     finally:
-        if proc.poll() is None:
-            os.kill(proc.pid, signal.SIGINT)
-            try:
-                proc.wait(30)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        interrupt(proc)
         out.seek(0)
         text = out.read()
         out.close()

@@ -289,6 +289,9 @@ def test_status_lines_decode_the_landing_and_fdi_parts():
     bad = vcli.status_lines(dict(st, fdi={"t_s": 1.0}))
     assert any(line.startswith("failure: unreadable fdi/status") for line in bad), bad
     assert "failure: no FDI status" in vcli.status_lines(dict(st, fdi=None))
+    assert not any("LINK LOST" in line for line in lines)
+    lost = vcli.status_lines(dict(st, link_state={"state": "lost", "age_s": 4.25}))
+    assert "LINK LOST: no telemetry from the flight computer for 4.2 s" in lost[1], lost
 
 
 # --------------------------------------------------------------------------- the client's stream (typed)

@@ -11,7 +11,6 @@ import asyncio
 import math
 import os
 import shutil
-import signal
 import socket
 import struct
 import subprocess
@@ -27,6 +26,7 @@ from pymavlink import mavutil, mavwp  # noqa: E402
 
 from onboard.mission import global_to_local, local_to_global, mission_from_wpl  # noqa: E402
 from onboard.sim.autopilot import PARAMS  # noqa: E402
+from cliproc import interrupt  # noqa: E402
 from runnerproc import FlightComputerProcess  # noqa: E402
 
 M = mavutil.mavlink
@@ -418,13 +418,7 @@ def test_mavproxy_sees_the_vehicle_and_its_mode(sitl):
         assert printed("DO_SET_MODE: ACCEPTED", 5.0), "\n".join(lines)
         assert printed("Mode LAND", 5.0), "\n".join(lines)
     finally:
-        if proc.poll() is None:
-            os.kill(proc.pid, signal.SIGINT)
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        interrupt(proc, 10.0)
 
 
 def tempfile_dir() -> str:

@@ -174,7 +174,8 @@ def test_landing_target_reaches_the_flight_computer():
             if m is not None:
                 got.append(m)
         assert len(got) == 2, got
-        a, b = got
+        # MAVSDK sends each through its own task: they may arrive in either order (seen under load)
+        a, b = sorted(got, key=lambda m: m.position_valid)
         assert a.frame == M.MAV_FRAME_BODY_FRD and a.position_valid == 0
         assert a.type == M.LANDING_TARGET_TYPE_VISION_FIDUCIAL
         assert (a.angle_x, a.angle_y, a.distance) == pytest.approx((0.05, -0.02, 4.0))

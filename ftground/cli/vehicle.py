@@ -84,6 +84,10 @@ def status_lines(st: Mapping[str, Any]) -> list[str]:
     """The status object of API.md as lines for a person (positions m NED from the take-off point)."""
     lines = [f"t = {_fmt(st.get('t_s'), '.1f')} s, {'simulated' if st.get('simulated') else 'real'} vehicle, "
              f"link {st.get('link', '-')}, fault injection {'allowed' if st.get('faults_allowed') else 'not allowed'}"]
+    ls = st.get("link_state") or {}
+    if ls.get("state") == "lost":
+        lines.append(f"LINK LOST: no telemetry from the flight computer for {_fmt(ls.get('age_s'), '.1f')} s; "
+                     "commands are refused until it comes back")
     v = st.get("vehicle") or {}
     where = "on the ground" if v.get("on_ground") else "in the air"
     mode = st.get("mode", v.get("mode", "-"))

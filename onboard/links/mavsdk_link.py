@@ -339,6 +339,11 @@ class MavsdkLink:
                 fdi["seen"] = True
 
     # ------------------------------------------------------------------ what the runner reads
+    def telemetry_age_s(self) -> float:
+        """Seconds since the last position/velocity message (inf before the first): a silent autopilot shows here."""
+        with self._lock:
+            return math.inf if self.samples == 0 else self.now() - self._t_s
+
     def wait_telemetry(self, timeout_s: float) -> bool:
         """Block until a new position sample has arrived; False on timeout."""
         got = self._fresh.wait(timeout_s)

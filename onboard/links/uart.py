@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import collections
 import logging
+import math
 import threading
 import time
 from typing import Any, Callable, Self
@@ -288,6 +289,11 @@ class UartCompanionLink(_LinkEnd):
         if att is None or self._att_rx_s is None:
             return 0.0
         return att.t_s + (time.monotonic() - self._att_rx_s)
+
+    def telemetry_age_s(self) -> float:
+        """Seconds since the newest ATTITUDE frame arrived (inf before the first): a silent FC shows here."""
+        rx = self._att_rx_s
+        return math.inf if rx is None else time.monotonic() - rx
 
     def wait_telemetry(self, timeout_s: float) -> bool:
         """Block until a new POSITION_NED (the runner's 50 Hz tick) has come; False on timeout."""

@@ -50,6 +50,9 @@ class SimFlightLink:
     def wait_telemetry(self, timeout_s: float) -> bool:
         return True  # lockstep: the state is always new when asked
 
+    def telemetry_age_s(self) -> float:
+        return 0.0  # lockstep: in the same process, never silent
+
     def mission_progress(self) -> tuple[int, int]:
         return (0, 0)
 

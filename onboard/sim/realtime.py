@@ -12,6 +12,7 @@ pose with :meth:`PacedWorld.truth_snapshot`.
 from __future__ import annotations
 
 import collections
+import math
 import threading
 import time
 
@@ -167,6 +168,12 @@ class RealtimeSimLink(SimFlightLink):
 
     def fdi_samples(self) -> list[FdiSample]:
         return self.world.take_samples()
+
+    def telemetry_age_s(self) -> float:
+        """Wall-clock seconds since the world last stepped (a stopped or stalled world shows here)."""
+        if self.world.ticks == 0:
+            return math.inf  # not stepped yet (the first step may compile the simulator)
+        return time.monotonic() - self.world.tick_wall_s
 
     for _name in ("vehicle_state", "imu", "motor_commands", "fdi_sample", "takeoff", "goto", "hold",
                   "set_velocity", "land", "disarm", "reconfigure", "inject_fault", "clear_fault"):

@@ -11,7 +11,8 @@ ALTCTL hold the position (no sticks); MANUAL, STABILIZED and ACRO are refused (n
 Offboard: SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED (velocity or position) or
 MAV_FRAME_BODY_NED (velocity, rotated by the heading), yaw rate honoured, a yaw angle not. The
 OFFBOARD mode needs a setpoint younger than ``COM_OF_LOSS_T``; older than that in OFFBOARD, the
-vehicle holds (AUTO.LOITER) as PX4 does.
+vehicle holds (AUTO.LOITER) as PX4 does, for ``COM_FAIL_ACT_T``, and then takes the offboard-loss
+action ``COM_OBL_RC_ACT``: 4 land (the default here), 3 return to home, 5 keep holding.
 
 Each tick, :meth:`ModeMachine._flight_logic` reports a crash, a take-off and a landing, disarms a
 vehicle left armed on the ground (``COM_DISARM_PRFLT``) and holds when the offboard setpoints stop.
@@ -52,6 +53,7 @@ class ModeMachine:
         self._sp_wall = -math.inf
         self.setpoints_received = 0
         self._crash_reported = False
+        self._obl_action_at: float | None = None  # when the offboard-loss hold ends in its action (monotonic)
 
     # ------------------------------------------------------------------ the state the outside sees
     @property
@@ -187,6 +189,26 @@ class ModeMachine:
             self.link.goto(vec)
 
     # ------------------------------------------------------------------ each tick: failsafes, land detection
+    def _offboard_loss_action(self, now: float) -> None:
+        """After the hold of an offboard loss: land (COM_OBL_RC_ACT 4) or return (3); 5 keeps holding.
+        Anything else that changed the mode in the meantime (an operator, the offboard program back) ends it."""
+        due = self._obl_action_at
+        if due is None:
+            return
+        if (self.main_mode, self.sub_mode) != (AUTO, LOITER) or not (self.armed and self.airborne):
+            self._obl_action_at = None
+            return
+        if now < due:
+            return
+        self._obl_action_at = None
+        action = int(self.params["COM_OBL_RC_ACT"])
+        if action == 4:
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, "Failsafe: offboard still lost, landing")
+            self._land_mode()
+        elif action == 3:
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, "Failsafe: offboard still lost, returning")
+            self._rtl_mode()
+
     def _flight_logic(self) -> None:
         st, _, _ = self._estimate()
         now = time.monotonic()
@@ -207,4 +229,7 @@ class ModeMachine:
             self.statustext(mavlink.MAV_SEVERITY_WARNING, "Failsafe: offboard setpoints lost, holding")
             if self.armed and self.airborne:
                 self.link.hold()
+                # PX4 holds for COM_FAIL_ACT_T, then takes the offboard-loss action (COM_OBL_RC_ACT)
+                self._obl_action_at = now + self.params["COM_FAIL_ACT_T"]
             self._set_mode(AUTO, LOITER)
+        self._offboard_loss_action(now)

@@ -19,6 +19,8 @@ PARAMS = {
     "NAV_ACC_RAD": (REAL32, 1.0, 0.05, 50.0, "waypoint acceptance radius without item param2, m"),
     "RTL_RETURN_ALT": (REAL32, 10.0, 1.0, 150.0, "return altitude above home, m"),
     "COM_OF_LOSS_T": (REAL32, 0.5, 0.05, 60.0, "offboard setpoint age that makes the vehicle hold, s"),
+    "COM_FAIL_ACT_T": (REAL32, 5.0, 0.0, 60.0, "hold this long after a failsafe before its action, s"),
+    "COM_OBL_RC_ACT": (INT32, 4, 3, 5, "action after an offboard loss and its hold: 3 return, 4 land, 5 hold"),
     "COM_DISARM_PRFLT": (REAL32, 10.0, 0.0, 60.0, "armed on the ground this long without take-off: disarm, s"),
     "MAV_SYS_ID": (INT32, 1, 1, 255, "MAVLink system id (fixed here)"),
     "MAV_TYPE": (INT32, mavlink.MAV_TYPE_HEXAROTOR, 0, 255, "MAVLink vehicle type"),
