@@ -271,15 +271,13 @@ class BodyLimit:
             await self._too_large(send)
             return
         seen = 0
-        too_large = False
 
         async def limited():
-            nonlocal seen, too_large
+            nonlocal seen
             msg = await receive()
             if msg["type"] == "http.request":
                 seen += len(msg.get("body", b""))
                 if seen > self.max_bytes:
-                    too_large = True
                     raise _BodyTooLarge()
             return msg
 

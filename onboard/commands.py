@@ -95,7 +95,7 @@ class InjectFault:
     def of(cls, rotor: Any, kind: Any = "loss", factor: Any = None) -> "InjectFault":
         """From loosely typed input (a request body, command-line flags): the factor may be None for a loss."""
         k, f = check_fault(kind, factor)
-        return cls(check_rotor(rotor), k, f)
+        return cls(rotor, k, f)
 
 
 @dataclass(frozen=True)

@@ -381,6 +381,10 @@ def _convert(tp: Any, v: Any) -> Any:
         return tuple(_convert(a, x) for a, x in zip(args, v))
     if isinstance(tp, type) and issubclass(tp, enum.Enum):
         return tp(v)
+    if dataclasses.is_dataclass(tp):  # a message inside a message (CameraFrame's markers)
+        if not isinstance(v, dict):
+            raise ValueError(f"{tp.__name__}: expected an object, got {type(v).__name__}")
+        return from_dict(tp, v)
     if tp is float:
         return float(v)
     return v

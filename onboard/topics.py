@@ -78,11 +78,4 @@ def decode(topic: str, data: dict) -> Any:
     t = TOPICS.get(topic)
     if t is None:
         raise TopicError(f"unknown topic {topic!r}")
-    if t.type is CameraFrame:  # nested markers
-        d = dict(data)
-        from onboard.msgs import FrameMarker
-
-        d["markers"] = tuple(FrameMarker(int(m["id"]), tuple(tuple(float(x) for x in c) for c in m["corners_px"]))
-                             for m in d.get("markers", ()))
-        return CameraFrame(float(d["t_s"]), int(d["width"]), int(d["height"]), str(d["jpeg_b64"]), d["markers"])
     return from_dict(t.type, data)

@@ -18,9 +18,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
-from golden_cases import CASES, fly  # noqa: E402
-
-GOLDEN = ROOT / "tests" / "golden" / "flight_reports.json"
+from golden_cases import CASES, GOLDEN, fly, golden  # noqa: E402
 
 
 def main() -> None:
@@ -31,7 +29,7 @@ def main() -> None:
     a = ap.parse_args()
     names = a.only or list(CASES)
     t0 = time.perf_counter()
-    old = json.loads(GOLDEN.read_text()) if GOLDEN.exists() else {}
+    old = golden() if GOLDEN.exists() else {}
     new = dict(old)
     changed = []
     for n in names:

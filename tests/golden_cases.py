@@ -8,8 +8,10 @@ scenarios (about half a minute of CPU each); the default run flies the shortened
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import replace
+from pathlib import Path
 
 from onboard.msgs import FaultKind, to_dict
 from onboard.sim.scenarios import SCENARIOS, FaultPlan, Waypoint, run_scenario
@@ -73,11 +75,12 @@ def fly(name: str) -> dict:
     return as_golden(run_scenario(**CASES[name][1]))
 
 
-def golden() -> dict:
-    from pathlib import Path
-    import json
+#: the recorded reports
+GOLDEN = Path(__file__).parent / "golden" / "flight_reports.json"
 
-    return json.loads((Path(__file__).parent / "golden" / "flight_reports.json").read_text())
+
+def golden() -> dict:
+    return json.loads(GOLDEN.read_text())
 
 
 def diff(name: str, got: dict) -> dict:

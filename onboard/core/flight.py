@@ -99,9 +99,9 @@ class FlightCore:
         self.on_plan: Callable[[FlightPlan], None] | None = None
 
     # ------------------------------------------------------------------ what arrived
-    def handle(self, cmd: Command, st: VehicleState | None = None) -> dict:
+    def handle(self, cmd: Command) -> dict:
         """Carry out an operator command now; its result, or CommandError saying why not."""
-        st = st if st is not None else self.link.vehicle_state()
+        st = self.link.vehicle_state()
         self.t_s = max(self.t_s, st.t_s)
         do = self._HANDLERS.get(type(cmd))
         if do is None:

@@ -82,7 +82,3 @@ def plan_from_mission(mission) -> FlightPlan:
                 for w in local.waypoints)
     return FlightPlan(local.takeoff_alt_m, 1.0, wps, tuple(local.land_ne_m), local.precision_landing)
 
-
-def plan_flight_time_s(mission) -> float:
-    """The mission's own estimate of its flight time (s)."""
-    return mission.to_local().flight_time_s()

@@ -25,6 +25,7 @@ import cv2
 import numpy as np
 
 from onboard.flight.rotations import quat_to_dcm
+from onboard.msgs import PadTruth
 from onboard.vision.camera import CameraModel
 from onboard.vision.pad import PadLayout
 
@@ -58,6 +59,8 @@ class Degradation:
 
 
 CLEAN = Degradation(defocus_px=0.0, exposure_s=0.0, noise_dn=0.0, jpeg_quality=100)
+#: what the simulated SR305 gives by default, in lockstep and in real time
+MILD = Degradation(defocus_px=0.7, exposure_s=0.004, noise_dn=3.0, jpeg_quality=85, gamma=1.1, gain=0.9)
 
 
 def _ground_texture(seed: int) -> np.ndarray:
@@ -96,6 +99,11 @@ class SimCamera:
         c, s = math.cos(self.pad_yaw_rad), math.sin(self.pad_yaw_rad)
         self._x_dir = np.array([-s, c])  # pad +x (right of the sheet) in (north, east)
         self._y_dir = np.array([c, s])  # pad +y (top of the sheet)
+
+    def pad_truth(self, t_s: float) -> PadTruth:
+        """Where this camera's pad lies (the ``truth/pad`` message at ``t_s``)."""
+        n, e = (float(x) for x in self.pad_pos_ne_m)
+        return PadTruth(t_s, (n, e, 0.0), self.pad_yaw_rad, self.pad.board_size_m)
 
     # ------------------------------------------------------------------ geometry
     def camera_pose(self, pos_ned_m, q_ned_frd) -> tuple[np.ndarray, np.ndarray]:

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from onboard.sim.camera import Degradation, SimCamera
+from onboard.sim.camera import MILD, Degradation, SimCamera
 from onboard.sources import Frame
 
 
@@ -65,7 +65,6 @@ def sim_camera_stream(world, camera, pad_ne_m, rate_hz: float, bind: tuple[str, 
     UART flight computer); frames are degraded as the runner's simulated camera's ("mild") and seeded from
     ``seed`` as it is. Raises OSError when ``bind`` cannot be had.
     """
-    from onboard.sim.lockstep_camera import MILD
     from onboard.sources.stream import EncodedFrame, FrameStreamServer
     from onboard.vision.pad import PadLayout
 

@@ -12,12 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from onboard.sim.camera import CLEAN, Degradation, SimCamera
+from onboard.sim.camera import CLEAN, MILD, Degradation, SimCamera
 from onboard.vision.camera import CameraModel
 from onboard.vision.pad import PadLayout
 
 DEGRADATIONS = ("clean", "mild", "random")
-MILD = Degradation(defocus_px=0.7, exposure_s=0.004, noise_dn=3.0, jpeg_quality=85, gamma=1.1, gain=0.9)
 
 
 @dataclass(frozen=True)

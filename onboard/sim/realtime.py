@@ -22,7 +22,7 @@ from onboard import params as params_mod
 from onboard.flight.reconfig import table_from_airframe
 from onboard.links import FdiSample, LinkCapabilities
 from onboard.sim.link import SimFlightLink
-from onboard.msgs import PadTruth, Wind
+from onboard.msgs import Wind
 from onboard.params import ParamSet
 from onboard.sim.vehicle import SimVehicle
 from onboard.sim.wind import WindModel
@@ -215,9 +215,7 @@ class PacedTruth:
                 "landing_error_m": landing_error_m(td, self.pad_ne_m)}
 
     def publish_pad(self, bus) -> None:
-        ne = self.pad_ne_m
-        bus.publish("truth/pad", PadTruth(self.world.vehicle.t_s, (ne[0], ne[1], 0.0), self.sim_camera.pad_yaw_rad,
-                                          self.sim_camera.pad.board_size_m))
+        bus.publish("truth/pad", self.sim_camera.pad_truth(self.world.vehicle.t_s))
 
     def on_plan(self, plan, bus) -> None:
         if not self.pad_fixed:  # the operator lays the pad where the mission lands
@@ -239,7 +237,7 @@ def build_sim_runner(bus, *, seed: int = 0, camera=None, camera_source: str = "s
     from onboard.rt import Runner
     from onboard.sim.camera import SimCamera
     from onboard.sim.camera_source import SimCameraSource
-    from onboard.sim.lockstep_camera import MILD
+    from onboard.sim.camera import MILD
     from onboard.sources import open_source
     from onboard.vision.camera_files import default_camera_path, load_camera
     from onboard.vision.pad import PadLayout

@@ -37,7 +37,7 @@ from onboard.core.vision import PadVision
 from onboard.fdi.bank import FdiBank
 from onboard.flight.reconfig import table_from_airframe
 from onboard.flight.rotations import quat_to_euler
-from onboard.msgs import FaultKind, FlightMode, FlightOutcome, FlightReport, PadTruth, Wind
+from onboard.msgs import FaultKind, FlightMode, FlightOutcome, FlightReport, Wind
 from onboard.params import ParamError, ParamSet
 from onboard.sim.link import SimFlightLink
 from onboard.sim.vehicle import SimVehicle
@@ -130,6 +130,14 @@ def scenario_from_mission(mission, name: str = "mission", duration_s: float | No
                     land_ne_m=plan.land_ne_m, duration_s=time_s, precision_landing=plan.precision_landing)
 
 
+def _from_segment(pos: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Vector (m) to ``pos`` from the nearest point of the segment ``a``-``b``."""
+    ab = b - a
+    L2 = float(ab @ ab)
+    s = 0.0 if L2 == 0.0 else min(1.0, max(0.0, float((pos - a) @ ab) / L2))
+    return pos - (a + s * ab)
+
+
 @dataclass
 class _Tracker:
     """Accumulates the report's metrics from the truth at every runner tick."""
@@ -143,10 +151,7 @@ class _Tracker:
         self.max_hold_error_m = max(self.max_hold_error_m, float(np.linalg.norm(pos - target)))
 
     def leg(self, pos: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
-        ab = b - a
-        L2 = float(ab @ ab)
-        s = 0.0 if L2 == 0.0 else min(1.0, max(0.0, float((pos - a) @ ab) / L2))
-        self.max_cross_track_m = max(self.max_cross_track_m, float(np.linalg.norm(pos - (a + s * ab))))
+        self.max_cross_track_m = max(self.max_cross_track_m, float(np.linalg.norm(_from_segment(pos, a, b))))
 
 
 @dataclass
@@ -275,10 +280,7 @@ class _Flight:
             return pos - core.target
         else:
             a, b = core.prev_target, core.target
-        ab = b - a
-        L2 = float(ab @ ab)
-        s = 0.0 if L2 == 0.0 else min(1.0, max(0.0, float((pos - a) @ ab) / L2))
-        return pos - (a + s * ab)
+        return _from_segment(pos, a, b)
 
     # ------------------------------------------------------------------ the fault plan, every sub-tick
     def _faults_due(self) -> None:
@@ -336,9 +338,7 @@ class _Flight:
         next_frame_t = 0.0
         n_sub = v.block_steps // self.sub_steps
         if self.camera is not None and bus.wanted("truth/pad"):
-            sc = self.camera.sim_camera
-            bus.publish("truth/pad", PadTruth(0.0, (float(self.land_target[0]), float(self.land_target[1]), 0.0),
-                                              sc.pad_yaw_rad, sc.pad.board_size_m))
+            bus.publish("truth/pad", self.camera.sim_camera.pad_truth(0.0))
         core.fly(FlightPlan.of(scn), link.vehicle_state())
         wall0 = time.perf_counter()
         try:
