@@ -290,8 +290,9 @@ class GenerateResult:
 
 
 def generate(layout: PadLayout, out_dir: str | Path, tile: str = "none", overlap_mm: float = 10.0,
-             png_px_per_mm: float = 2.0) -> GenerateResult:
-    """Write ``pad.pdf``, ``pad.svg``, ``pad.png`` and ``pad.yaml`` of ``layout`` into ``out_dir``.
+             png_px_per_mm: float = 2.0, force: bool = False) -> GenerateResult:
+    """Write ``pad.pdf``, ``pad.svg``, ``pad.png`` and ``pad.yaml`` of ``layout`` into ``out_dir``; files already
+    there are kept and nothing is written unless ``force``.
 
     ``tile`` is ``none`` (one PDF page the size of the sheet) or ``a4``/``a3`` (the PDF
     holds the sheet cut into pages at true scale, ``overlap_mm`` shared by neighbours);
@@ -319,8 +320,8 @@ def generate(layout: PadLayout, out_dir: str | Path, tile: str = "none", overlap
     ok, png = cv2.imencode(".png", sheet_png(sheet, png_px_per_mm))
     if not ok:
         raise PadError("could not encode the PNG preview")
-    files = write_print_files(out_dir, FILE_NAMES, pdf, svg, png.tobytes())
-    layout.save(files["yaml"])
+    files = write_print_files(out_dir, FILE_NAMES, {"pdf": pdf, "svg": svg, "png": png.tobytes(),
+                                                    "yaml": layout.to_text().encode("utf-8")}, force=force)
     sizes = {k: p.stat().st_size for k, p in files.items()}
     if tiles is not None:
         warnings = [w for w in warnings if "larger than a PDF page" not in w]

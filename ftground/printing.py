@@ -32,6 +32,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from onboard.files import InputFileError, write_atomic
 from onboard.vision.pad import PadError
 
 #: points per millimetre (1 pt = 1/72 inch)
@@ -476,13 +477,20 @@ def draw_groups(img: np.ndarray, groups: tuple[Group, ...] | list[Group], px_per
 
 # --------------------------------------------------------------------------- files
 
-def write_print_files(out_dir: Path, names: dict[str, str], pdf: bytes, svg: bytes, png: bytes) -> dict[str, Path]:
-    """Create ``out_dir`` if missing and write ``pdf``, ``svg`` and ``png`` into it under ``names["pdf"]``,
-    ``names["svg"]`` and ``names["png"]``; returns the path of every entry of ``names`` (the caller writes the
-    others, such as the layout file)."""
+def write_print_files(out_dir: Path, names: dict[str, str], contents: dict[str, bytes],
+                      force: bool = False) -> dict[str, Path]:
+    """Write ``contents[k]`` to ``out_dir / names[k]`` for every key (pdf, svg, png, yaml), creating ``out_dir``.
+
+    Nothing is written when one of the files already exists, unless ``force``: the refusal names them
+    (the layout file beside a print may be what a vehicle flies with). Each file is written atomically
+    (:func:`onboard.files.write_atomic`), so a full disk leaves the old file, never half a new one.
+    Returns the path of every file."""
+    files = {k: out_dir / names[k] for k in contents}
+    there = [p.name for p in files.values() if p.exists()]
+    if there and not force:
+        raise InputFileError(f"{out_dir}: {', '.join(there)} already there; nothing written (use --force to "
+                             "replace them)")
     out_dir.mkdir(parents=True, exist_ok=True)
-    files = {k: out_dir / v for k, v in names.items()}
-    files["pdf"].write_bytes(pdf)
-    files["svg"].write_bytes(svg)
-    files["png"].write_bytes(png)
+    for key, path in files.items():
+        write_atomic(path, contents[key])
     return files

@@ -292,6 +292,37 @@ def test_cli_run_on_images(synth, truth, tmp_path: Path) -> None:
     assert "verdict: " in proc.stdout and "RMS reprojection error" in proc.stdout and "good <= 0.5 px" in proc.stdout
 
 
+def test_a_poorer_calibration_does_not_replace_a_better_one(synth, tmp_path: Path) -> None:
+    """Five views make a POOR calibration (fewer than the usable bar of 8): over a GOOD camera file it goes to
+    FILE.new.yaml and the good file stays byte for byte, unless --force, which keeps the old one as FILE.bak."""
+    good = ftground("calibrate", "run", "--images", str(synth["images"] / "*.png"), "--board",
+                    str(synth["board_yaml"]), "--out", "cam.yaml", cwd=tmp_path)
+    assert good.returncode == 0, good.stderr
+    before = (tmp_path / "cam.yaml").read_bytes()
+    few = [str(synth["images"] / f"view{i:02d}.png") for i in range(5)]
+    poor = ftground("calibrate", "run", *few, "--board", str(synth["board_yaml"]), "--out", "cam.yaml", "--json",
+                    cwd=tmp_path)
+    assert poor.returncode == 1 and last_json(poor)["verdict"] == "poor", poor.stderr
+    assert (tmp_path / "cam.yaml").read_bytes() == before
+    assert "cam.yaml holds a better calibration (good, RMS" in poor.stderr and "cam.new.yaml" in poor.stderr
+    assert last_json(poor)["files"]["camera"] == "cam.new.yaml"
+    assert load_camera_with_extra(tmp_path / "cam.new.yaml")[1]["calibration_verdict"] == "poor"
+    forced = ftground("calibrate", "run", *few, "--board", str(synth["board_yaml"]), "--out", "cam.yaml", "--force",
+                      cwd=tmp_path)
+    assert forced.returncode == 1 and "kept as cam.yaml.bak" in forced.stderr, forced.stderr
+    assert (tmp_path / "cam.yaml.bak").read_bytes() == before
+    assert load_camera_with_extra(tmp_path / "cam.yaml")[1]["calibration_verdict"] == "poor"
+
+
+def test_a_report_that_cannot_be_written_leaves_no_new_camera_file(synth, tmp_path: Path) -> None:
+    (tmp_path / "rep").mkdir()
+    (tmp_path / "rep" / "per_view_errors.png").mkdir()  # the report cannot put its first picture there
+    proc = ftground("calibrate", "run", "--images", str(synth["images"] / "*.png"), "--board",
+                    str(synth["board_yaml"]), "--out", "cam.yaml", "--report", "rep", cwd=tmp_path)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert not (tmp_path / "cam.yaml").exists()
+
+
 def test_cli_run_on_a_video(truth, tmp_path: Path) -> None:
     """A synthetic MJPG video: 8 poses, each held for 4 frames with fresh noise, 2 moving frames between."""
     cam = truth.scaled(640, 360)

@@ -471,3 +471,39 @@ def test_help_and_text_output(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr
     assert "pages" in proc.stdout and "pad.yaml" in proc.stdout and "100 %" in proc.stdout
     assert sorted(p.name for p in (tmp_path / "p").iterdir()) == ["pad.pdf", "pad.png", "pad.svg", "pad.yaml"]
+
+
+def test_an_existing_pad_is_kept_unless_forced(tmp_path: Path) -> None:
+    first = ftground("pad", "generate", "--out", "p", cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    yaml_before = (tmp_path / "p" / "pad.yaml").read_bytes()
+    again = ftground("pad", "generate", "--out", "p", "--outer-id", "45", cwd=tmp_path)
+    assert again.returncode == 2 and "Traceback" not in again.stderr
+    assert again.stderr.strip() == ("error: p: pad.pdf, pad.svg, pad.png, pad.yaml already there; nothing written "
+                                    "(use --force to replace them)")
+    assert (tmp_path / "p" / "pad.yaml").read_bytes() == yaml_before
+    forced = ftground("pad", "generate", "--out", "p", "--outer-id", "45", "--force", cwd=tmp_path)
+    assert forced.returncode == 0, forced.stderr
+    assert PadLayout.load(tmp_path / "p" / "pad.yaml").markers[0].marker_id == 45
+    assert sorted(p.name for p in (tmp_path / "p").iterdir()) == ["pad.pdf", "pad.png", "pad.svg", "pad.yaml"]
+
+
+def test_a_write_that_fails_leaves_the_old_file_whole(tmp_path: Path) -> None:
+    """A file-size limit (RLIMIT_FSIZE) makes the writes fail as a full disk does (EFBIG instead of ENOSPC, and
+    it works as root): the old files stay byte for byte, no temporary file is left, the error names the file."""
+    import resource
+
+    out = tmp_path / "p"
+    assert ftground("pad", "generate", "--out", str(out), cwd=tmp_path).returncode == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    limit = min(len(b) for b in before.values()) // 2
+
+    def small_disk() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    proc = subprocess.run([str(Path(sys.executable).parent / "ftground"), "pad", "generate", "--out", str(out),
+                           "--force", "--outer-id", "45"], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=60, preexec_fn=small_disk)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert "cannot write" in proc.stderr and str(out / "pad.pdf") in proc.stderr, proc.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before

@@ -66,13 +66,16 @@ def test_every_parameter_has_unit_range_and_description(kind: str) -> None:
     for key, spec in params.definitions(kind).items():
         entry = raw[key]
         # stated in the file itself, not filled in by the loader
-        bounds = ("choices",) if spec.kind == "str" else ("min", "max")
+        bounds = {"str": ("choices",), "bool": ()}.get(spec.kind, ("min", "max"))
         for field in ("value", "unit", *bounds, "description"):
             assert field in entry, f"{kind}: '{key}' lacks {field}"
         assert isinstance(spec.unit, str) and spec.unit.strip(), f"{kind}: '{key}' has no unit"
         assert spec.description.strip(), f"{kind}: '{key}' has an empty description"
         if spec.kind == "str":
             assert spec.choices and spec.range_text() == f"one of {', '.join(spec.choices)}"
+            continue
+        if spec.kind == "bool":
+            assert spec.range_text() == "true or false" and spec.min is None and spec.max is None
             continue
         assert spec.min is not None and spec.max is not None, f"{kind}: '{key}' has no range"
         assert spec.min <= spec.max, f"{kind}: '{key}' has min > max"
@@ -96,6 +99,9 @@ def test_shipped_values_have_their_kind_and_lie_in_range(kind: str) -> None:
                 assert type(v) is float and math.isfinite(v), key
             if spec.kind == "str":
                 assert v in spec.choices, key
+                continue
+            if spec.kind == "bool":
+                assert type(v) is bool, key
                 continue
             assert spec.min <= v <= spec.max, key
 
@@ -311,12 +317,11 @@ def test_file_without_params_section(tmp_path: Path, text: str) -> None:
 
 def test_missing_file(tmp_path: Path) -> None:
     path = tmp_path / "nope" / "airframe.yaml"
-    assert _error("airframe", path) == f"{path}: file not found"
+    assert _error("airframe", path) == f"{path}: parameter file not found"
 
 
 def test_directory_instead_of_file(tmp_path: Path) -> None:
-    msg = _error("airframe", tmp_path)
-    assert msg.startswith(f"{tmp_path}: cannot read"), msg
+    assert _error("airframe", tmp_path) == f"{tmp_path}: is a directory, not a parameter file"
 
 
 def test_file_of_another_kind(tmp_path: Path) -> None:
@@ -423,6 +428,42 @@ def _missing_file(tmp_path: Path) -> tuple[Path, list[str]]:
     return tmp_path / "no_such_airframe.yaml", ["file not found"]
 
 
+def _spin_zero(tmp_path: Path) -> tuple[Path, list[str]]:
+    data = _data(AIRFRAME)
+    data["params"]["rotor_spin"]["value"] = [1, -1, 0, -1, 1, -1]
+    return _write(tmp_path, data), ["'rotor_spin'", "+1 or -1"]
+
+
+def _spins_alike(tmp_path: Path) -> tuple[Path, list[str]]:
+    data = _data(AIRFRAME)
+    data["params"]["rotor_spin"]["value"] = [1] * 6
+    return _write(tmp_path, data), ["cannot steer", "yaw"]
+
+
+def _same_azimuth(tmp_path: Path) -> tuple[Path, list[str]]:
+    data = _data(AIRFRAME)
+    data["params"]["rotor_azimuth_deg"]["value"] = [30.0, 30.0, -90.0, -150.0, 150.0, 90.0]
+    return _write(tmp_path, data), ["rotors 1 and 2", "same place"]
+
+
+def _below_hover(tmp_path: Path) -> tuple[Path, list[str]]:
+    data = _data(AIRFRAME)
+    data["params"]["max_thrust_n"]["value"] = 0.1
+    return _write(tmp_path, data), ["cannot lift", "27.46 N", "0.60 N"]
+
+
+def _duplicate_key(tmp_path: Path) -> tuple[Path, list[str]]:
+    path = tmp_path / "airframe.yaml"
+    path.write_text(AIRFRAME.read_text().replace("  arm_length_m:", "  mass_kg: {value: 30.0, unit: kg}\n  arm_length_m:", 1))
+    return path, ["'mass_kg' is given twice"]
+
+
+def _fifo(tmp_path: Path) -> tuple[Path, list[str]]:
+    path = tmp_path / "airframe.yaml"
+    os.mkfifo(path)  # nobody writes: a loader that opened it for reading would wait for ever
+    return path, ["FIFO", "refused before reading"]
+
+
 COMMANDS = {
     "ftground sim run": lambda f: [str(BIN / "ftground"), "sim", "run", "hover", "--airframe", str(f)],
     "onboard params check": lambda f: [str(BIN / "onboard"), "params", "check", str(f), "--kind", "airframe"],
@@ -436,8 +477,10 @@ def _run(argv: list[str], cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
 
 
-@pytest.mark.parametrize("bad", [_bad_mass, _bad_inertia, _bad_unit, _missing_file],
-                         ids=["out of range", "list length", "unit", "missing file"])
+@pytest.mark.parametrize("bad", [_bad_mass, _bad_inertia, _bad_unit, _missing_file, _spin_zero, _spins_alike,
+                                 _same_azimuth, _below_hover, _duplicate_key, _fifo],
+                         ids=["out of range", "list length", "unit", "missing file", "spin 0", "spins alike",
+                              "same azimuth", "below hover", "duplicate key", "fifo"])
 @pytest.mark.parametrize("command", sorted(COMMANDS))
 def test_cli_bad_airframe_is_one_line(tmp_path: Path, command: str, bad) -> None:
     path, fragments = bad(tmp_path)
@@ -471,3 +514,49 @@ def test_cli_params_check_wrong_kind(tmp_path: Path) -> None:
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert lines == ["error: unknown kind of parameter file 'rotor' (known: airframe, controller, sim, fdi, landing)"]
+
+
+# --------------------------------------------------------------------------- rules between parameters
+
+def test_a_value_above_the_one_it_may_not_exceed_is_refused_in_a_file(tmp_path: Path) -> None:
+    data = _data(params.DEFINITIONS["landing"])
+    data["params"]["min_descent_m_s"]["value"] = 0.9  # in its own range, above max_descent_m_s (0.8)
+    msg = _error("landing", _write(tmp_path, data, "landing.yaml"))
+    assert "'min_descent_m_s' = 0.9 m/s is above 'max_descent_m_s' = 0.8 m/s" in msg
+
+
+def test_a_change_that_breaks_an_order_is_refused_and_the_old_values_stay() -> None:
+    landing = params.load("landing")
+    with pytest.raises(ParamError, match="'min_descent_m_s' = 0.9 m/s is above 'max_descent_m_s'"):
+        landing.with_values(min_descent_m_s=0.9)
+    with pytest.raises(ParamError, match="'min_descent_m_s' = 0.5 m/s is above 'max_descent_m_s' = 0.4"):
+        landing.with_values(max_descent_m_s=0.4, min_descent_m_s=0.5)
+    both = landing.with_values(max_descent_m_s=1.2, min_descent_m_s=0.9)  # together, in order: fine
+    assert (both["min_descent_m_s"], both["max_descent_m_s"]) == (0.9, 1.2)
+    assert landing["min_descent_m_s"] == 0.15
+
+
+def test_a_file_may_not_restate_a_relation_differently(tmp_path: Path) -> None:
+    data = _data(params.DEFINITIONS["landing"])
+    data["params"]["min_descent_m_s"]["at_most"] = "final_speed_m_s"
+    assert "relations between parameters are fixed by the definition" in _error(
+        "landing", _write(tmp_path, data, "landing.yaml"))
+
+
+# --------------------------------------------------------------------------- what is not a parameter file
+
+@pytest.mark.parametrize("make, fragment", [
+    (lambda d: Path("/dev/zero"), "is a device"),
+    (lambda d: d, "is a directory"),
+    (lambda d: (d / "big.yaml", (d / "big.yaml").write_bytes(b"#" * (2 << 20)))[0], "more than the limit"),
+    (lambda d: (d / "latin1.yaml", (d / "latin1.yaml").write_bytes(b"params: {}\n# caf\xe9\n"))[0], "not a UTF-8"),
+    (lambda d: (d / "deep.yaml", (d / "deep.yaml").write_text("params: " + "[" * 20000))[0], "nested too deeply"),
+], ids=["device", "directory", "oversize", "not utf-8", "deep nesting"])
+def test_what_is_not_a_parameter_file_is_refused_in_one_line(tmp_path: Path, make, fragment: str) -> None:
+    assert fragment in _error("airframe", make(tmp_path))
+
+
+def test_a_byte_order_mark_and_crlf_are_read_as_windows_tools_write_them(tmp_path: Path) -> None:
+    path = tmp_path / "airframe.yaml"
+    path.write_bytes(b"\xef\xbb\xbf" + AIRFRAME.read_bytes().replace(b"\n", b"\r\n"))
+    assert dict(params.load("airframe", path).values) == dict(params.load("airframe").values)

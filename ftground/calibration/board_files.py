@@ -146,8 +146,9 @@ class BoardFiles:
                 "board_spec": spec.spec_text(), "description": spec.describe(), "warnings": self.warnings}
 
 
-def write_board_files(spec: BoardSpec, out_dir: str | Path) -> BoardFiles:
-    """Write ``board.pdf``, ``board.svg`` (vector, true scale), ``board.png`` (preview) and ``board.yaml``."""
+def write_board_files(spec: BoardSpec, out_dir: str | Path, force: bool = False) -> BoardFiles:
+    """Write ``board.pdf``, ``board.svg`` (vector, true scale), ``board.png`` (preview) and ``board.yaml``;
+    existing files are kept (nothing written) unless ``force``."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise CalibrationError(f"{out_dir}: is a file, not a folder (--out needs a folder)")
@@ -159,7 +160,7 @@ def write_board_files(spec: BoardSpec, out_dir: str | Path) -> BoardFiles:
     ok, png = cv2.imencode(".png", tex)
     if not ok:
         raise CalibrationError("could not encode the PNG preview")
-    files = write_print_files(out_dir, BOARD_FILE_NAMES, pdf, svg, png.tobytes())
-    spec.save(files["yaml"])
+    files = write_print_files(out_dir, BOARD_FILE_NAMES, {"pdf": pdf, "svg": svg, "png": png.tobytes(),
+                                                          "yaml": spec.to_text().encode("utf-8")}, force=force)
     return BoardFiles(out_dir, files, {k: p.stat().st_size for k, p in files.items()}, sheet.paper,
                       (sheet.width_mm, sheet.height_mm), list(sheet.warnings))

@@ -32,6 +32,10 @@ import numpy as np
 import yaml
 
 from ftground.calibration.errors import CalibrationError
+from onboard.files import InputFileError, load_yaml, read_input_text, write_atomic
+
+#: a board file is under a KiB; anything this large is not one
+MAX_BOARD_FILE_BYTES = 256 * 1024
 from ftground.printing import mm_text
 
 BOARD_FILE = "board.yaml"
@@ -171,12 +175,15 @@ class BoardSpec:
                       "z into the board; metres")
         return d
 
+    def to_text(self) -> str:
+        """The board file's text (what :meth:`save` writes)."""
+        return (f"# Calibration board ({self.describe()}), written by `ftground calibrate board`;\n"
+                "# read by `ftground calibrate run --board board.yaml`. Sizes in metres.\n"
+                + yaml.safe_dump(self.to_dict(), sort_keys=False))
+
     def save(self, path: str | Path) -> Path:
-        path = Path(path)
-        path.write_text(f"# Calibration board ({self.describe()}), written by `ftground calibrate board`;\n"
-                        "# read by `ftground calibrate run --board board.yaml`. Sizes in metres.\n"
-                        + yaml.safe_dump(self.to_dict(), sort_keys=False))
-        return path
+        """Write the board file atomically."""
+        return write_atomic(path, self.to_text())
 
     @classmethod
     def from_dict(cls, data: Any, where: str = "board") -> BoardSpec:
@@ -208,20 +215,13 @@ class BoardSpec:
     @classmethod
     def load(cls, path: str | Path) -> BoardSpec:
         path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
+        if not path.exists() and not path.is_symlink():
             raise CalibrationError(f"{path}: no such board file (make one with `ftground calibrate board`, or "
-                                   "give chessboard:COLSxROWS:SQUARE_MM)") from None
-        except IsADirectoryError:
-            raise CalibrationError(f"{path}: is a folder, not a board file") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise CalibrationError(f"{path}: cannot read the board file ({getattr(exc, 'strerror', None) or exc})"
-                                   ) from None
+                                   "give chessboard:COLSxROWS:SQUARE_MM)")
         try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError:
-            raise CalibrationError(f"{path}: not valid YAML, not a board file") from None
+            data = load_yaml(read_input_text(path, MAX_BOARD_FILE_BYTES, "board file"), path, "board file")
+        except InputFileError as exc:
+            raise CalibrationError(str(exc)) from None
         return cls.from_dict(data, str(path))
 
 

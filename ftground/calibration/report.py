@@ -11,6 +11,8 @@ import numpy as np
 from ftground.calibration.errors import CalibrationError
 from ftground.calibration.pipeline import RunOutcome
 from ftground.calibration.verdict import BARS, REGION_COVERED, judge
+from ftground.figures import save_figure
+from onboard.files import write_atomic
 
 
 def write_report(outcome: RunOutcome, out_dir: str | Path) -> dict[str, Path]:
@@ -48,8 +50,7 @@ def write_report(outcome: RunOutcome, out_dir: str | Path) -> dict[str, Path]:
     ax.legend(fontsize=8)
     fig.tight_layout()
     files["per_view_errors"] = out / "per_view_errors.png"
-    fig.savefig(files["per_view_errors"])
-    plt.close(fig)
+    save_figure(fig, files["per_view_errors"])
 
     # --- coverage heat map with the detected corners
     fig, ax = plt.subplots(figsize=(8.0, 8.0 * h / w + 0.8), dpi=110)
@@ -73,8 +74,7 @@ def write_report(outcome: RunOutcome, out_dir: str | Path) -> dict[str, Path]:
     fig.colorbar(im, ax=ax, fraction=0.03, label="views covering")
     fig.tight_layout()
     files["coverage"] = out / "coverage.png"
-    fig.savefig(files["coverage"])
-    plt.close(fig)
+    save_figure(fig, files["coverage"])
 
     # --- undistorted sample
     if outcome.sample is not None:
@@ -90,6 +90,8 @@ def write_report(outcome: RunOutcome, out_dir: str | Path) -> dict[str, Path]:
         for x0, text in ((10, "as taken"), (both.shape[1] // 2 + 10, "undistorted (same camera matrix)")):
             cv2.putText(both, text, (x0, round(30 * fs)), cv2.FONT_HERSHEY_SIMPLEX, fs, (0, 0, 255), 2, cv2.LINE_AA)
         files["undistorted"] = out / "undistorted.png"
-        if not cv2.imwrite(str(files["undistorted"]), both):
-            raise CalibrationError(f"{files['undistorted']}: cannot write")
+        ok, png = cv2.imencode(".png", both)
+        if not ok:
+            raise CalibrationError(f"{files['undistorted']}: cannot encode the picture")
+        write_atomic(files["undistorted"], png.tobytes())
     return files

@@ -197,3 +197,35 @@ def judge(result: CalibrationResult, bars: Bars = BARS) -> Verdict:
     seen: set[str] = set()
     retake = [s for s in retake if not (s in seen or seen.add(s))]
     return Verdict(level, checks, advice, retake)
+
+
+@dataclass(frozen=True)
+class StoredQuality:
+    """What a camera file says of its own calibration (the nodes :func:`camera_file_extra` writes)."""
+
+    level: str | None  # good | usable | poor; None: the file states no verdict (a file from another tool)
+    rms_px: float | None
+
+    @classmethod
+    def of_extra(cls, extra: dict) -> "StoredQuality":
+        level = extra.get("calibration_verdict")
+        rms = extra.get("rms_reprojection_error_px")
+        return cls(level if level in LEVELS else None,
+                   float(rms) if isinstance(rms, (int, float)) and math.isfinite(float(rms)) else None)
+
+    def text(self) -> str:
+        if self.level is None:
+            return "no verdict stated"
+        return self.level + ("" if self.rms_px is None else f", RMS {self.rms_px:.3f} px")
+
+
+def better_than(old: StoredQuality, new: StoredQuality) -> bool:
+    """Whether the calibration already on file is better than a new one: a better verdict, or the same verdict
+    with a smaller RMS reprojection error. A file that states no verdict is not known to be better."""
+    if old.level is None:
+        return False
+    if new.level is None:
+        return True
+    if old.level != new.level:
+        return LEVELS.index(old.level) < LEVELS.index(new.level)
+    return old.rms_px is not None and new.rms_px is not None and old.rms_px < new.rms_px

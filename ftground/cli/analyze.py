@@ -82,8 +82,10 @@ def allocation(
 ) -> None:
     """Choose, per rotor failure, the servo rotor to tilt and its tilt (see ALLOCATION_HELP)."""
     with user_errors():
-        airframe = params.load("airframe", airframe_file)
         from onboard.flight import reconfig  # scipy: imported when needed, not at every ftground start
+        from onboard.flight.airframe import load_airframe
+
+        airframe = load_airframe(airframe_file, need_table=False)  # this command computes the table
 
         table = reconfig.compute_table_for_airframe(airframe, servos)
     stored = _stored_report(airframe, table)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import sys
 from pathlib import Path
 from typing import List, Optional
@@ -22,7 +23,8 @@ _BOARD_HELP = ("The board: board.yaml from `ftground calibrate board`, chessboar
 @app.command("board")
 def board(
     out: Path = typer.Option(..., "--out", help="Folder to write board.pdf, board.svg, board.png and board.yaml "
-                             "into (created if missing; files there are replaced)."),
+                             "into (created if missing; files already there are kept unless --force)."),
+    force: bool = typer.Option(False, "--force", help="Replace board files already in the --out folder."),
     squares: str = typer.Option("7x5", "--squares", help="ChArUco squares across x down, e.g. 7x5."),
     square_mm: float = typer.Option(30.0, "--square-mm", help="Side of a square in mm."),
     marker_mm: float = typer.Option(22.0, "--marker-mm", help="Side of an ArUco marker in mm (black border "
@@ -49,14 +51,15 @@ def board(
         parse_board,
         write_board_files,
     )
+    from onboard.files import InputFileError
 
     try:
         if board_spec is not None:
             spec = parse_board(board_spec, legacy=True if legacy else None)
         else:
             spec = charuco_spec(squares, square_mm, marker_mm, dictionary, legacy)
-        result = write_board_files(spec, out)
-    except CalibrationError as exc:
+        result = write_board_files(spec, out, force=force)
+    except (CalibrationError, InputFileError) as exc:
         fail(str(exc))
     except OSError as exc:
         fail(f"{exc.filename or out}: {exc.strerror or exc}")
@@ -88,7 +91,10 @@ def run(
                                          "stops early and calibrates)."),
     board: str = typer.Option(..., "--board", help=_BOARD_HELP),
     out: Path = typer.Option(..., "--out", help="Camera file to write (OpenCV FileStorage YAML, read by "
-                             "`ftground vision detect --camera` and the vehicle), with the quality figures."),
+                             "`ftground vision detect --camera` and the vehicle), with the quality figures. An "
+                             "existing file is kept as FILE.bak when replaced; one that holds a better calibration "
+                             "is not replaced (the new one goes to FILE.new.yaml) unless --force."),
+    force: bool = typer.Option(False, "--force", help="Replace --out even when it holds a better calibration."),
     ros_yaml: Optional[Path] = typer.Option(None, "--ros-yaml", help="Also write a ROS camera_info YAML here."),
     report: Optional[Path] = typer.Option(None, "--report", help="Folder for PNG pictures: per-view errors, "
                                           "coverage heat map with the corners, an undistorted sample."),
@@ -111,8 +117,10 @@ def run(
     duration_s: float = typer.Option(60.0, "--duration-s", help="Live camera: seconds to record."),
     name: str = typer.Option("camera", "--name", help="camera_name written into the camera file."),
     mount: Optional[Path] = typer.Option(None, "--mount", help="Camera file whose mounting on the vehicle (R_b_c, "
-                                         "t_b_c_m) the result keeps; default: the shipped camera file's (looking "
-                                         "down, 5 cm below the centre of mass)."),
+                                         "t_b_c_m, m) the result keeps, as FILE or FILE#CAMERA (#CAMERA: one camera "
+                                         "of a stereo file); its intrinsics and image size are not used; "
+                                         "default: the shipped camera file's (looking down, 5 cm below the "
+                                         "centre of mass)."),
 ) -> None:
     """Calibrate the camera from views of the board; write the camera file and judge it.
 
@@ -120,17 +128,18 @@ def run(
 
     The verdict: good, usable or poor, figure by figure against the bars printed with it (RMS reprojection error, relative standard deviation of fx fy cx cy, number of views, image area covered, how near the board came to each image corner, a distortion that does not fold), with advice for what to retake.
 
-    Exit status: 0 good or usable, 1 poor (the camera file is still written, marked poor), 2 bad input (no images, no board found, unreadable files, wrong board file, too few views).
+    Exit status: 0 good or usable, 1 poor (the camera file is still written, marked poor; over a better one it goes to FILE.new.yaml), 2 bad input (no images, no board found, unreadable files, wrong board file, too few views).
     """
     import math
 
     import cv2
 
     from ftground import calibration as cal
+    from onboard.files import InputFileError
     from onboard.vision.camera_files import (
         CameraFileError,
         default_camera_path,
-        load_camera,
+        load_mounting,
         save_opencv,
         save_ros,
     )
@@ -163,7 +172,7 @@ def run(
     except cal.CalibrationError as exc:
         fail(str(exc))
     try:
-        mount_cam = load_camera(mount if mount is not None else default_camera_path())
+        mount_R_b_c, mount_t_b_c_m = load_mounting(mount if mount is not None else default_camera_path())
     except CameraFileError as exc:
         fail(str(exc))
 
@@ -191,7 +200,7 @@ def run(
         outcome = cal.run_calibration(
             frames, spec, video=is_video, max_views=max_views if max_views is not None else
             (40 if is_video else None), max_blur_px=max_blur_px, still_px=still_px, dist_coeffs=dist_coeffs,
-            name=name, R_b_c=mount_cam.R_b_c, t_b_c_m=mount_cam.t_b_c_m, progress=progress,
+            name=name, R_b_c=mount_R_b_c, t_b_c_m=mount_t_b_c_m, progress=progress,
             stop_on_interrupt=device is not None)
     except cal.CalibrationError as exc:
         finish()
@@ -201,16 +210,25 @@ def run(
     verdict = result.verdict
     extra = cal.camera_file_extra(result)
     written = {}
-    try:
-        written["camera"] = str(save_opencv(result.camera, out, extra=extra, comment=_comment(result)))
-        if ros_yaml is not None:
-            written["ros_yaml"] = str(save_ros(result.camera, ros_yaml, extra=extra))
+    new_q = cal.StoredQuality(verdict.level, float(result.rms_px))
+    target, kept = _destination(out, new_q, force)
+    try:  # the camera file last: a report or ROS file that cannot be written leaves no new camera file behind
         if report is not None:
             written.update({k: str(v) for k, v in cal.write_report(outcome, report).items()})
-    except (CameraFileError, cal.CalibrationError) as exc:
+        if ros_yaml is not None:
+            written["ros_yaml"] = str(save_ros(result.camera, ros_yaml, extra=extra))
+        if kept is not None and target == out:
+            shutil.copy2(out, kept)  # the calibration it replaces, beside it
+        written["camera"] = str(save_opencv(result.camera, target, extra=extra, comment=_comment(result)))
+    except (CameraFileError, cal.CalibrationError, InputFileError) as exc:
         fail(str(exc))
     except OSError as exc:
         fail(f"{exc.filename or report}: {exc.strerror or exc}")
+    if target != out:
+        typer.echo(f"warning: {out} holds a better calibration ({kept}) than this one ({new_q.text()}); it is "
+                   f"kept, and this one was written to {target} (--force replaces it)", err=True)
+    elif kept is not None:
+        typer.echo(f"note: the calibration {out} held before is kept as {kept}", err=True)
 
     if json_out:
         d = cal.result_to_dict(outcome)
@@ -220,6 +238,25 @@ def run(
         _print_result(outcome, written, is_video)
     if verdict.level == "poor":
         raise typer.Exit(1)
+
+
+def _destination(out: Path, new_q, force: bool) -> tuple[Path, object]:
+    """Where the new camera file goes, and what of the old one is kept: ``(out, None)`` when there is none;
+    ``(out, out.bak)`` when it is replaced (the old file copied beside it first); ``(out.new.yaml, old quality)``
+    when the file there holds a better calibration and ``force`` is not given: a calibration never replaces a
+    better one without the operator saying so."""
+    from ftground import calibration as cal
+    from onboard.vision.camera_files import CameraFileError, read_camera_file
+
+    if not out.exists():
+        return out, None
+    try:
+        old_q = cal.StoredQuality.of_extra(read_camera_file(out).extra)
+    except CameraFileError:
+        old_q = cal.StoredQuality(None, None)  # not a camera file we can read: replaced, and kept as .bak
+    if cal.better_than(old_q, new_q) and not force:
+        return out.with_name(out.stem + ".new" + (out.suffix or ".yaml")), old_q.text()
+    return out, out.with_name(out.name + ".bak")
 
 
 def _comment(result) -> str:

@@ -15,7 +15,8 @@ app = typer.Typer(help="The landing pad: nested ArUco markers on a white board, 
 @app.command("generate")
 def generate(
     out: Path = typer.Option(..., "--out", help="Folder to write pad.pdf, pad.svg, pad.png and pad.yaml into "
-                             "(created if missing; files there are replaced)."),
+                             "(created if missing; files already there are kept unless --force)."),
+    force: bool = typer.Option(False, "--force", help="Replace pad files already in the --out folder."),
     outer_id: int = typer.Option(16, "--outer-id", help="Id of the outer marker in the dictionary. With a centred "
                                  "inner marker its four central cells must be white (DICT_4X4_50: 16 or 45)."),
     outer_mm: float = typer.Option(640.0, "--outer-mm", help="Side of the outer marker in mm, black border included."),
@@ -49,7 +50,8 @@ def generate(
     with user_errors():
         try:
             layout = layout_from_options(outer_id, outer_mm, inner_id, inner_mm, dictionary, board_mm)
-            result = write_pad(layout, out, tile=tile, overlap_mm=overlap_mm, png_px_per_mm=png_px_per_mm)
+            result = write_pad(layout, out, tile=tile, overlap_mm=overlap_mm, png_px_per_mm=png_px_per_mm,
+                               force=force)
         except PadError as exc:
             fail(str(exc))
     for w in result.warnings:

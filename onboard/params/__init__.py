@@ -19,12 +19,11 @@ message; the CLI prints that one line instead of a traceback.
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-import yaml
+from onboard.files import InputFileError, load_yaml, read_input_text
 
 PARAMS_DIR = Path(__file__).resolve().parent
 
@@ -54,10 +53,13 @@ class ParamSpec:
     max: float | None
     description: str
     choices: tuple[str, ...] | None = None  # for "str" parameters: the allowed words
+    at_most: str | None = None  # another parameter of the same file this one may not exceed
 
     def range_text(self) -> str:
         if self.choices is not None:
             return f"one of {', '.join(self.choices)}"
+        if self.kind == "bool":
+            return "true or false"
         if self.min is None and self.max is None:
             return "any value"
         unit = "" if self.unit == "1" else f" {self.unit}"  # "1": a plain number
@@ -90,6 +92,7 @@ class ParamSet:
             if key not in self.specs:
                 raise ParamError(f"{self.path}: unknown parameter '{key}' for {_article(self.kind)} {self.kind} file")
             values[key] = _check_value(self.path, self.specs[key], value)
+        _check_relations(self.path, values, self.specs)
         return ParamSet(self.kind, self.path, values, self.specs, self.sections)
 
 
@@ -97,30 +100,15 @@ def _article(word: str) -> str:
     return "an" if word[:1] in "aeiou" else "a"
 
 
-class _Loader(yaml.SafeLoader):
-    """Safe YAML loader that also reads ``4e-2`` (no dot) as a number, as YAML 1.2 does."""
-
-
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"""^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"""),
-    list("-+0123456789"),
-)
+#: a parameter file is a few KiB; anything this large is not one
+MAX_PARAM_FILE_BYTES = 1024 * 1024
 
 
 def _read_yaml(path: Path) -> dict:
     try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ParamError(f"{path}: file not found") from None
-    except OSError as exc:
-        raise ParamError(f"{path}: cannot read ({exc.strerror})") from None
-    try:
-        data = yaml.load(text, Loader=_Loader)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ParamError(f"{path}: not valid YAML{where}") from None
+        data = load_yaml(read_input_text(path, MAX_PARAM_FILE_BYTES, "parameter file"), path, "parameter file")
+    except InputFileError as exc:
+        raise ParamError(str(exc)) from None
     if not isinstance(data, dict) or not isinstance(data.get("params"), dict):
         raise ParamError(f"{path}: expected a mapping with a 'params' section")
     return data
@@ -164,10 +152,22 @@ def _specs_from_definition(path: Path, data: dict) -> dict[str, ParamSpec]:
                              "a list of the allowed words")
         if kind != "str" and choices is not None:
             raise ParamError(f"{path}: only word parameters take 'choices', '{key}' is a {kind}")
+        at_most = entry.get("at_most")
+        if at_most is not None and (kind not in ("float", "int") or at_most not in data["params"]):
+            raise ParamError(f"{path}: '{key}' at_most must name another number parameter of the file, "
+                             f"got {at_most!r}")
         specs[key] = ParamSpec(key, kind, length, str(entry["unit"]), entry.get("min"),
                                entry.get("max"), str(entry["description"]),
-                               tuple(choices) if choices else None)
+                               tuple(choices) if choices else None, at_most)
     return specs
+
+
+def _check_relations(path: Path, values: Mapping[str, Any], specs: Mapping[str, ParamSpec]) -> None:
+    """The rules between parameters of one file (``at_most`` in the definition), after every value is in range."""
+    for key, spec in specs.items():
+        if spec.at_most is not None and values[key] > values[spec.at_most]:
+            raise ParamError(f"{path}: '{key}' = {values[key]!r} {spec.unit} is above '{spec.at_most}' = "
+                             f"{values[spec.at_most]!r} {specs[spec.at_most].unit}; it must be at most that")
 
 
 def _check_value(path: Path, spec: ParamSpec, value: Any) -> Any:
@@ -226,6 +226,10 @@ def _validate(path: Path, kind: str, data: dict, specs: Mapping[str, ParamSpec])
                 raise ParamError(f"{path}: '{key}' states {bound} {entry[bound]!r} but its definition "
                                  f"allows {spec.range_text()}; ranges are fixed by the definition")
         values[key] = _check_value(path, spec, entry["value"])
+        if "at_most" in entry and entry["at_most"] != spec.at_most:
+            raise ParamError(f"{path}: '{key}' states at_most {entry['at_most']!r}; the relations between "
+                             "parameters are fixed by the definition")
+    _check_relations(path, values, specs)
     sections = {k: v for k, v in data.items() if k != "params"}
     return ParamSet(kind, path, values, specs, sections)
 

@@ -54,7 +54,7 @@ params:
     description: "Climb rate during an automatic take-off."}
   land_speed_m_s: {value: 0.8, unit: m/s, min: 0.1, max: 3.0,
     description: "Descent rate of a plain (non-vision) landing above land_slow_alt_m."}
-  land_slow_speed_m_s: {value: 0.35, unit: m/s, min: 0.05, max: 2.0,
+  land_slow_speed_m_s: {value: 0.35, unit: m/s, min: 0.05, max: 2.0, at_most: land_speed_m_s,
     description: "Descent rate of a plain landing below land_slow_alt_m."}
   land_slow_alt_m: {value: 2.0, unit: m, min: 0.5, max: 20.0,
     description: "Height (of the estimate) below which a plain landing descends slowly."}

@@ -21,6 +21,11 @@ import cv2
 import numpy as np
 import yaml
 
+from onboard.files import InputFileError, load_yaml, read_input_text, write_atomic
+
+#: a pad layout file is under a KiB; anything this large is not one
+MAX_PAD_FILE_BYTES = 256 * 1024
+
 DICTIONARIES = {name: getattr(cv2.aruco, name) for name in dir(cv2.aruco)
                 if name.startswith("DICT_") and not name.startswith("DICT_APRILTAG")}
 # the AprilTag families are valid ArUco dictionaries too
@@ -193,9 +198,14 @@ class PadLayout:
             "frame": "pad: origin at the centre, x right, y toward the top of the sheet, z up; metres",
         }
 
+    def to_text(self) -> str:
+        """The layout file's text (what :meth:`save` writes)."""
+        return ("# Landing pad layout, written by `ftground pad generate`; read by the detector.\n"
+                + yaml.safe_dump(self.to_dict(), sort_keys=False))
+
     def save(self, path: str | Path) -> None:
-        Path(path).write_text("# Landing pad layout, written by `ftground pad generate`; read by the detector.\n"
-                              + yaml.safe_dump(self.to_dict(), sort_keys=False))
+        """Write the layout file atomically (:func:`onboard.files.write_atomic`)."""
+        write_atomic(path, self.to_text())
 
     @classmethod
     def from_dict(cls, data: dict, where: str = "pad layout") -> "PadLayout":
@@ -220,11 +230,9 @@ class PadLayout:
     def load(cls, path: str | Path) -> "PadLayout":
         path = Path(path)
         try:
-            data = yaml.safe_load(path.read_text())
-        except FileNotFoundError:
-            raise PadError(f"{path}: file not found") from None
-        except yaml.YAMLError:
-            raise PadError(f"{path}: not valid YAML") from None
+            data = load_yaml(read_input_text(path, MAX_PAD_FILE_BYTES, "pad layout file"), path, "pad layout file")
+        except InputFileError as exc:
+            raise PadError(str(exc)) from None
         if not isinstance(data, dict):
             raise PadError(f"{path}: expected a mapping with dictionary, board_size_m and markers")
         return cls.from_dict(data, str(path))
