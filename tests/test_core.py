@@ -116,6 +116,19 @@ def test_landing_parameters_are_checked_by_their_specs():
     assert core.landing_params["gain_h_1_s"] == 1.5
 
 
+def test_a_landing_in_progress_flies_on_with_changed_parameters():
+    _, _, core, _ = _world()
+    core.loop.active = True  # as when the last leg hands over to the landing loop
+    rel = np.array([1.0, 0.0, -5.0])  # 1 m north of the pad, 5 m up
+    before = core.loop.controller._horizontal(rel)
+    core.handle(SetLandingParams({"gain_h_1_s": 0.5}))
+    after = core.loop.controller._horizontal(rel)
+    assert before[0] == pytest.approx(-1.5) and after[0] == pytest.approx(-0.5)  # max_speed 1.5 bounded the first
+    with pytest.raises(ValueError, match="is above 'max_descent_m_s'"):
+        core.handle(SetLandingParams({"min_descent_m_s": 0.9}))
+    assert core.loop.controller.p["min_descent_m_s"] == 0.15
+
+
 def _mission_flight(seed: int):
     v, link, core, events = _world(seed=seed)
     wind = WindModel.from_params(PS["sim"].with_values(wind_speed_m_s=2.0), v.block_steps * v.dt_s,

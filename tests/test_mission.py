@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from onboard import mission as mm
@@ -191,7 +191,7 @@ def test_qgc_plan_loads_items_and_speeds(tmp_path: Path) -> None:
     mm.validate(m)
     plan = m.to_local()
     assert plan.takeoff_alt_m == 15.0
-    (n1, e1, d1, s1, a1, h1), (n2, e2, d2, s2, a2, h2) = plan.waypoints
+    (n1, e1, d1, s1, a1, h1), (n2, e2, d2, s2, a2, h2) = (w[:6] for w in plan.waypoints)
     assert (n1, e1, d1, s1, a1, h1) == pytest.approx((19.97, 0.0, -15.0, 5.0, 1.0, 0.0), abs=0.01)
     assert (n2, e2, d2, s2, a2, h2) == pytest.approx((19.97, 19.98, -20.0, 3.0, 1.5, 2.0), abs=0.01)
     assert plan.land_ne_m == pytest.approx((0.0, 0.0), abs=1e-9) and plan.precision_landing
@@ -235,6 +235,7 @@ _finite = dict(allow_nan=False, allow_infinity=False)
 def missions(draw: st.DrawFn, frame: str = "global") -> Mission:
     home = Home(draw(st.floats(-70, 70, **_finite)), draw(st.floats(-179, 179, **_finite)),
                 draw(st.floats(-100, 4000, **_finite)))
+    assume((home.lat_deg, home.lon_deg) != (0.0, 0.0))  # a WPL home line at 0, 0 is ArduPilot's "home not set"
 
     def position() -> GlobalPosition | LocalPosition:
         if frame == "global":
@@ -322,10 +323,10 @@ items:
 def test_to_local_feeds_the_simulator() -> None:
     plan = square(home=None).to_local(default_speed_m_s=4.0, default_acceptance_m=0.5)
     assert plan.takeoff_alt_m == 10.0
-    assert plan.waypoints == (
-        (20.0, 0.0, -10.0, 5.0, 1.0, 1.0),
-        (20.0, 20.0, -12.0, 3.0, 0.5, 0.0),
-        (0.0, 20.0, -12.0, 4.0, 0.5, 0.0),
+    assert plan.waypoints == (  # no heading: the vehicle keeps its own
+        (20.0, 0.0, -10.0, 5.0, 1.0, 1.0, None, False),
+        (20.0, 20.0, -12.0, 3.0, 0.5, 0.0, None, False),
+        (0.0, 20.0, -12.0, 4.0, 0.5, 0.0, None, False),
     )
     assert plan.land_ne_m == (0.0, 0.0) and plan.precision_landing
     assert plan.path_length_m() == pytest.approx(10 + 20 + math.hypot(20, 2) + 20 + 20 + 12)
@@ -359,15 +360,24 @@ def wp(n: float = 10.0, e: float = 0.0, alt: float = 10.0, **kw) -> MissionItem:
     pytest.param(with_items(TAKEOFF, *[wp()] * 99, LAND),
                  "the mission has 101 items, more than the limit of 100", id="too-many"),
     pytest.param(with_items(TAKEOFF, wp(), LAND, wp(), wp()),
-                 "item 3 (land): the landing must be the last item, but 2 more items follow it", id="land-not-last"),
-    pytest.param(with_items(TAKEOFF, wp()),
-                 "item 2 (waypoint): the mission must end with a landing (at the pad)", id="no-land"),
-    pytest.param(with_items(wp(), LAND), "item 1 (waypoint): the mission must start with a take-off",
-                 id="no-takeoff"),
-    pytest.param(with_items(TAKEOFF, TAKEOFF, LAND), "item 2 (takeoff): a take-off can only be item 1",
-                 id="second-takeoff"),
-    pytest.param(with_items(TAKEOFF, wp(speed_m_s=20.0), LAND),
-                 "item 2 (waypoint): speed 20 m/s is above the limit (allowed 0.5..12 m/s)", id="speed"),
+                 "item 3 (land): the landing must be the last item, but 2 more items follow it (landing and "
+                 "taking off again mid-mission is not supported: split it into two missions)", id="land-not-last"),
+    pytest.param(with_items(TAKEOFF, MissionItem.return_to_launch(), MissionItem.payload(211, [0.0] * 7)),
+                 "item 2 (return): the return to launch must be the last item, but 1 more item follows it",
+                 id="rtl-not-last"),
+    pytest.param(with_items(TAKEOFF, TAKEOFF, LAND),
+                 "item 2 (takeoff): a take-off can only be the first item that flies (item 1)", id="second-takeoff"),
+    pytest.param(with_items(MissionItem.payload(203, [0.0] * 7)),
+                 "the mission has nothing to fly: no take-off, waypoint or loiter (only payload)", id="nothing"),
+    pytest.param(with_items(TAKEOFF, wp(speed_m_s=0.1), LAND),
+                 "item 2 (waypoint): speed 0.1 m/s is below the limit (allowed 0.5..inf m/s)", id="speed"),
+    pytest.param(with_items(TAKEOFF, MissionItem.jump(9, 1), LAND),
+                 "item 2 (jump): jumps to item 9, which does not exist (items 1..3)", id="jump-target"),
+    pytest.param(with_items(TAKEOFF, wp(), *[MissionItem.jump(2, 100)] * 10, LAND),
+                 "unrolled, its jumps repeated, the mission flies more than 1000 items (the limit): fewer repeats, "
+                 "or split it", id="unrolled-too-long"),
+    pytest.param(with_items(TAKEOFF, MissionItem.delay(900.0), LAND),
+                 "item 2 (delay): hold 900 s is above the limit (allowed 0..600 s)", id="delay"),
     pytest.param(with_items(TAKEOFF, wp(acceptance_radius_m=0.01), LAND),
                  "item 2 (waypoint): acceptance radius 0.01 m is below the limit (allowed 0.1..50 m)",
                  id="acceptance"),
@@ -412,14 +422,29 @@ def _set_item(k: int, **fields):
     pytest.param(plan_with(lambda o: o["mission"].pop("plannedHomePosition")),
                  "f.plan: no 'mission.plannedHomePosition' ([lat, lon, alt above sea level])", id="no-home"),
     pytest.param(plan_with(_set_item(2, command=999)),
-                 "f.plan: plan item 2: unknown command 999 (supported: 16 WAYPOINT, 21 LAND, 22 TAKEOFF, "
-                 "178 DO_CHANGE_SPEED)", id="command-999"),
-    pytest.param(plan_with(_set_item(2, command=20)),
-                 "f.plan: plan item 2: command 20 (RETURN_TO_LAUNCH) is not supported (supported: 16 WAYPOINT, "
-                 "21 LAND, 22 TAKEOFF, 178 DO_CHANGE_SPEED)", id="rtl"),
+                 "f.plan: plan item 2: unknown command 999: neither flown here nor a known payload command, so it "
+                 "is refused rather than dropped; remove it", id="command-999"),
+    pytest.param(plan_with(_set_item(2, command=84)),
+                 "f.plan: plan item 2: 84 VTOL_TAKEOFF is not flown: a VTOL item, and this vehicle is a "
+                 "multicopter; use TAKEOFF (22) instead", id="vtol"),
+    pytest.param(plan_with(_set_item(2, command=18)),
+                 "f.plan: plan item 2: 18 LOITER_TURNS is not flown: circling a point is not flown by this "
+                 "multicopter; use LOITER_TIME (hold there) instead", id="loiter-turns"),
+    pytest.param(plan_with(_set_item(3, params=[0, -1, 0, 0, 0, 0, 0], command=177)),
+                 "f.plan: plan item 3: DO_JUMP repeats for ever (param2 -1): a mission is unrolled before it flies, "
+                 "so give a repeat count (at most 100)", id="jump-forever"),
+    pytest.param(plan_with(_set_item(3, params=[1, 101, 0, 0, 0, 0, 0], command=177)),
+                 "f.plan: plan item 3: DO_JUMP repeat count (param2) 101 is not a whole number 0..100",
+                 id="jump-101"),
+    pytest.param(plan_with(_set_item(3, params=[77, 1, 0, 0, 0, 0, 0], command=177)),
+                 "f.plan: plan item 3: DO_JUMP to item 77, which is not an item of the file", id="jump-nowhere"),
+    pytest.param(plan_with(_set_item(2, frame=4)),
+                 "f.plan: plan item 2: WAYPOINT in frame 4 is not supported (frames: 3/6 relative to home, 0/5 "
+                 "above sea level, 10/11 above terrain, 1 local NED)", id="frame-4"),
     pytest.param(plan_with(_set_item(4, type="ComplexItem", complexItemType="survey")),
-                 "f.plan: plan item 4 is a ComplexItem (survey): only simple items (take-off, waypoint, speed "
-                 "change, land) are supported; in QGroundControl, replace it with waypoints", id="complex"),
+                 "f.plan: plan item 4 is a ComplexItem (survey) that QGroundControl has not expanded: survey and "
+                 "structure-scan patterns are not flown here; in QGroundControl, replace it with waypoints",
+                 id="complex"),
     pytest.param(plan_with(_set_item(2, params=[0, 0, 0, None, None, None, 15])),
                  "f.plan: plan item 2: WAYPOINT latitude, longitude (params 5, 6) are null (NaN), null (NaN): "
                  "a position is required", id="nan-position"),
@@ -429,12 +454,6 @@ def _set_item(k: int, **fields):
                  "f.plan: plan item 2: param5 is '47.1', not a number or null", id="params-str"),
     pytest.param(plan_with(_set_item(2, command="16")),
                  "f.plan: plan item 2: 'command' is '16', not an integer", id="command-str"),
-    pytest.param(plan_with(_set_item(2, frame=10)),
-                 "f.plan: plan item 2: WAYPOINT in frame 10 (altitude above terrain) is not supported; use "
-                 "altitudes relative to home (frame 3)", id="terrain-frame"),
-    pytest.param(plan_with(lambda o: o["geoFence"]["polygons"].append({"polygon": []})),
-                 "f.plan: geoFence has 1 polygons: missions here carry no geofence or rally points; remove them "
-                 "(they would be dropped)", id="geofence"),
 ])
 def test_malformed_plans(tmp_path: Path, text: str, message: str) -> None:
     path = tmp_path / "f.plan"
@@ -457,13 +476,15 @@ def test_malformed_plans(tmp_path: Path, text: str, message: str) -> None:
     pytest.param("f.waypoints", "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.3\t8.5\t488\t1\n1\t0\t3\t16\t0\t0\n",
                  "f.waypoints: line 3 has 6 fields, not 12 (index, current, frame, command, param1..4, lat, lon, "
                  "alt, autocontinue)", id="wpl-short"),
-    pytest.param("f.waypoints", "QGC WPL 110\n0\t1\t3\t16\t0\t0\t0\t0\t47.3\t8.5\t0\t1\n",
-                 "f.waypoints: line 2: home (index 0) must be in frame 0 (altitude above sea level), not 3",
-                 id="wpl-home-frame"),
+    pytest.param("f.waypoints", "QGC WPL 110\n0\t1\t3\t16\t0\t0\t0\t0\t47.3\t8.5\t0\t1\n"
+                 "1\t0\t0\t16\t0\t0\t0\t0\t47.3\t8.5\t500\t1\n",
+                 "f.waypoints: waypoints index 1: altitude 500 m above sea level (frame 0), but the file gives no "
+                 "home altitude above sea level to place it: use altitudes relative to home (frame 3)",
+                 id="wpl-home-frame-3-amsl-item"),
     pytest.param("f.waypoints", "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.3\t8.5\t488\t1\n"
                  "1\t0\t3\t999\t0\t0\t0\t0\t47.3\t8.5\t10\t1\n",
-                 "f.waypoints: waypoints index 1: unknown command 999 (supported: 16 WAYPOINT, 21 LAND, 22 TAKEOFF, "
-                 "178 DO_CHANGE_SPEED)", id="wpl-999"),
+                 "f.waypoints: waypoints index 1: unknown command 999: neither flown here nor a known payload "
+                 "command, so it is refused rather than dropped; remove it", id="wpl-999"),
     pytest.param("f.waypoints", "hello\n", "f.waypoints: not a waypoint file: the first line is not 'QGC WPL 110'",
                  id="wpl-header"),
 ])
@@ -472,7 +493,7 @@ def test_malformed_other_files(tmp_path: Path, name: str, text: str, message: st
     path.write_text(text)
     got = error_of(mm.load_mission, path)
     if message is None:
-        assert got.startswith(f"{path}: not a YAML file (line 2 column 1)"), got
+        assert got.startswith(f"{path}: not valid YAML at line 2, column 1"), got
     else:
         assert got == f"{tmp_path}/{message}"
 
@@ -551,3 +572,10 @@ def test_cli_validate_and_convert(tmp_path: Path) -> None:
     conv = ftground("mission", "convert", "square.plan", "back.yaml", "--frame", "local", cwd=tmp_path)
     assert conv.returncode == 0, conv.stderr
     assert mm.load_mission(tmp_path / "back.yaml") == square()
+    before = (tmp_path / "back.yaml").read_bytes()  # an existing output is kept unless --force
+    again = ftground("mission", "convert", "square.plan", "back.yaml", "--frame", "global", cwd=tmp_path)
+    assert again.returncode == 2 and one_error_line(again) == ("error: back.yaml: exists; not overwritten (use "
+                                                               "--force to replace it)")
+    assert (tmp_path / "back.yaml").read_bytes() == before
+    forced = ftground("mission", "convert", "square.plan", "back.yaml", "--frame", "global", "--force", cwd=tmp_path)
+    assert forced.returncode == 0 and mm.load_mission(tmp_path / "back.yaml") == square().in_frame("global")

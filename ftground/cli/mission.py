@@ -13,10 +13,13 @@ from rich.table import Table
 from ftground.cli.common import fail, print_json, user_errors
 from ftground.cli.vehicle import Token, VehicleUrl, vehicle_client
 from onboard.client import DEFAULT_URL
+from onboard.files import write_atomic
 from onboard import mission as mm
+from onboard import params as params_mod
 
 app = typer.Typer(
-    help="Missions: a take-off, waypoints and the precision landing at the pad, in QGroundControl .plan, "
+    help="Missions: a take-off, waypoints, loiters, headings, loops, payload items and the end (the precision "
+    "landing at the pad, a return to launch, or landing.mission_end), in QGroundControl .plan, "
     "QGC WPL 110 (.waypoints, .txt) or YAML (.yaml, .yml) files. Altitudes are m above home (the take-off point), "
     "distances m, speeds m/s, times s, latitude/longitude degrees; local positions are m north/east of the "
     "take-off point (CONVENTIONS.md).",
@@ -49,21 +52,41 @@ def _load(path: Path) -> tuple[mm.Mission, str]:
 
 
 def _item_row(mission: mm.Mission, it: mm.MissionItem) -> dict[str, Any]:
-    north, east = mission.local_ne_m(it)
-    north, east = round(north, mm.LOCAL_DECIMALS) + 0.0, round(east, mm.LOCAL_DECIMALS) + 0.0
-    row: dict[str, Any] = {"kind": it.kind.value, "alt_m": it.alt_m, "north_m": north, "east_m": east,
-                           "distance_m": math.hypot(north, east)}
-    if isinstance(it.position, mm.GlobalPosition):
-        row.update(lat_deg=it.position.lat_deg, lon_deg=it.position.lon_deg)
-    if it.kind == mm.ItemKind.WAYPOINT:
+    row: dict[str, Any] = {"kind": it.kind.value, "alt_m": it.alt_m, "source": it.source}
+    if it.position is not None:
+        north, east = mission.local_ne_m(it)
+        north, east = round(north, mm.LOCAL_DECIMALS) + 0.0, round(east, mm.LOCAL_DECIMALS) + 0.0
+        row.update(north_m=north, east_m=east, distance_m=math.hypot(north, east))
+        if isinstance(it.position, mm.GlobalPosition):
+            row.update(lat_deg=it.position.lat_deg, lon_deg=it.position.lon_deg)
+    if it.kind in (mm.ItemKind.WAYPOINT, mm.ItemKind.LOITER):
         row.update(speed_m_s=it.speed_m_s, acceptance_m=it.acceptance_radius_m, hold_s=it.hold_s)
+    if it.kind == mm.ItemKind.DELAY:
+        row["hold_s"] = it.hold_s
+    if it.yaw_deg is not None:
+        row.update(yaw_deg=it.yaw_deg, yaw_relative=it.yaw_relative)
+    if it.kind == mm.ItemKind.JUMP:
+        row.update(jump_to=it.jump_to, repeat=it.repeat)
     if it.kind == mm.ItemKind.LAND:
         row["precision"] = it.precision
+    if it.kind == mm.ItemKind.PAYLOAD:
+        row.update(command=it.command, frame=it.frame)
     return row
 
 
 def _opt(x: float | None, fmt: str = "{:g}", none: str = "default") -> str:
     return none if x is None else fmt.format(x)
+
+
+def _json_safe(x: Any) -> Any:
+    """inf/NaN (a loiter until the operator, an unset param) as null: JSON has neither."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    return x
 
 
 @app.command("validate")
@@ -79,15 +102,21 @@ def validate_cmd(
                                   ".plan are not items: they become waypoint speeds)."),
     speed_m_s: float = typer.Option(mm.DEFAULT_SPEED_M_S, "--speed-m-s",
                                     help="Speed (m/s) assumed for waypoints without one, for the time estimate."),
-    json_out: bool = typer.Option(False, "--json", help="Print one JSON object (valid, error, items, ranges, "
-                                  "flight time) as the last line."),
+    mission_end: Optional[str] = typer.Option(None, "--mission-end", help="What a mission without a landing or "
+                                              "return does at its end: hold, return or land; default: the "
+                                              "landing.mission_end parameter (onboard/params/landing.yaml)."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object (valid, error, items, flown, "
+                                  "passed_through, skipped, notes, end, ranges, flight time) as the last line."),
 ) -> None:
-    """Check a mission file against the limits and print its items, ranges and an estimated flight time.
+    """Check a mission file against the limits and print what will be flown, what is passed through to the
+    flight computer, what is skipped and why, how the mission ends, its ranges and an estimated flight time.
 
-    Checks: the file's format; a take-off as item 1 and a landing as the last item; altitudes between
-    --min-alt-m and --max-alt-m; every position within --max-distance-m of home; at most --max-items items;
-    speeds 0.5..12 m/s, acceptance radii 0.1..50 m, holds 0..600 s where given. Item numbers are 1-based,
-    as QGroundControl shows them.
+    Checks: the file's format; something to fly; a take-off only first, a landing or a return to launch only
+    last; altitudes between --min-alt-m and --max-alt-m; every position within --max-distance-m of home; at
+    most --max-items items; speeds at least 0.5 m/s (above 12 m/s: flown at 12 m/s, said in the notes),
+    acceptance radii 0.1..50 m, holds 0..600 s where given; DO_JUMP loops unrolled (at most 100 repeats each,
+    1000 items flown). Item numbers are 1-based, as QGroundControl shows them. Altitudes above terrain are
+    flown as above home (there is no terrain model); the notes say so.
 
     The flight time is rough: climb at 1.2 m/s, legs at the waypoints' speeds, holds, descent at 0.5 m/s;
     no acceleration, wind or alignment over the pad.
@@ -96,7 +125,10 @@ def validate_cmd(
     """
     limits = mm.MissionLimits(min_alt_m=min_alt_m, max_alt_m=max_alt_m, max_distance_m=max_distance_m,
                               max_items=max_items)
+    if mission_end is not None and mission_end not in mm.END_ACTIONS:
+        fail(f"--mission-end {mission_end!r} is not one of {', '.join(mm.END_ACTIONS)}")
     with user_errors():
+        end_action = mission_end or params_mod.load("landing")["mission_end"]
         try:
             mission, fmt = _load(file)
         except mm.MissionError as exc:
@@ -112,17 +144,25 @@ def validate_cmd(
     summary: dict[str, Any] = {"file": str(file), "format": fmt, "valid": error is None, "error": error,
                                "frame": mission.frame.value,
                                "home": None if mission.home is None else list(mission.home), "items": rows}
-    alts = [r["alt_m"] for r in rows if r["alt_m"] is not None]
+    alts = [r["alt_m"] for r, it in zip(rows, mission.items)
+            if r["alt_m"] is not None and it.kind in (mm.ItemKind.TAKEOFF, mm.ItemKind.WAYPOINT, mm.ItemKind.LOITER)]
     summary["min_alt_m"] = min(alts) if alts else None
     summary["max_alt_m"] = max(alts) if alts else None
-    summary["max_distance_m"] = max((r["distance_m"] for r in rows), default=None)
+    summary["max_distance_m"] = max((r["distance_m"] for r in rows if "distance_m" in r), default=None)
     summary["path_length_m"] = summary["flight_time_s"] = None
+    try:
+        fences, rally = mm.review_geofence(mission)
+    except mm.MissionError:  # a fence that cannot be placed: the error says why
+        fences, rally = [], []
+    summary.update(flown=[], passed_through=[], skipped=list(mission.skipped), notes=list(mission.notes), end=None,
+                   geofence=fences, rally=rally)
     if error is None:
-        plan = mission.to_local(default_speed_m_s=speed_m_s)
+        summary.update(mm.review(mission, limits, end_action))
+        plan = mission.to_local(default_speed_m_s=speed_m_s, end_action=end_action)
         summary["path_length_m"] = plan.path_length_m()
         summary["flight_time_s"] = plan.flight_time_s(default_speed_m_s=speed_m_s)
     if json_out:
-        print_json(summary)
+        print_json(_json_safe(summary))
     else:
         _print_summary(mission, fmt, summary)
     if error is not None:
@@ -131,6 +171,8 @@ def validate_cmd(
 
 def _print_summary(mission: mm.Mission, fmt: str, s: dict[str, Any]) -> None:
     console = Console(highlight=False)
+    if not console.is_terminal:
+        console = Console(highlight=False, width=120)
     where = "local (m from the take-off point)" if mission.frame == mm.MissionFrame.LOCAL else "latitude/longitude"
     console.print(f"{s['file']}: {FORMAT_NAMES[fmt]}, {len(mission.items)} items, positions {where}")
     if mission.home is not None:
@@ -138,25 +180,56 @@ def _print_summary(mission: mm.Mission, fmt: str, s: dict[str, Any]) -> None:
         console.print(f"home: {h.lat_deg:.7f} deg, {h.lon_deg:.7f} deg, {h.alt_amsl_m:g} m above sea level")
     table = Table("#", "kind", "north m", "east m", "alt m", "speed m/s", "accept m", "hold s", "from home m")
     for i, r in enumerate(s["items"], 1):
-        pos = r["kind"] != "takeoff"
-        wp = r["kind"] == "waypoint"
-        kind = r["kind"] if r["kind"] != "land" else ("land (pad)" if r["precision"] else "land (plain)")
+        pos = "north_m" in r
+        kind = r["kind"]
+        if kind == "land":
+            kind = "land (pad)" if r["precision"] else "land (plain)"
+        elif kind == "payload":
+            kind = mm.mavlink.command_name(r["command"])
+        hold = r.get("hold_s", "")
         table.add_row(str(i), kind,
                       f"{r['north_m']:.2f}" if pos else "", f"{r['east_m']:.2f}" if pos else "",
                       _opt(r["alt_m"], "{:.2f}", ""),
-                      _opt(r.get("speed_m_s"), "{:g}") if wp else "",
-                      _opt(r.get("acceptance_m"), "{:g}") if wp else "",
-                      f"{r['hold_s']:g}" if wp else "",
+                      _opt(r.get("speed_m_s"), "{:g}") if "speed_m_s" in r else "",
+                      _opt(r.get("acceptance_m"), "{:g}") if "acceptance_m" in r else "",
+                      "until commanded" if "hold_s" in r and hold is None else _opt(hold or None, "{:g}", ""),
                       f"{r['distance_m']:.1f}" if pos else "")
     console.print(table)
     console.print("default: the vehicle's own speed / acceptance radius; land (pad): precision landing on the pad")
+    if s["flown"]:
+        console.print(f"flown ({s['flown_items']} items once the jumps are unrolled):")
+        for f in s["flown"]:
+            console.print(f"  {f['item']:>3}  {f['what']}")
+    if s["passed_through"]:
+        console.print("passed through (payload items: kept in the mission and its files, uploaded in their place "
+                      "to the flight computer, which carries them out):")
+        for f in s["passed_through"]:
+            console.print(f"  {f['item']:>3}  {f['name']}")
+    if s["geofence"]:
+        console.print("geofence (the vehicle must stay inside an inclusion fence and out of every exclusion fence):")
+        for f in s["geofence"]:
+            console.print(f"  - {f['fence']}: {f['what']}")
+    if s["rally"]:
+        console.print("rally points (a return goes to the nearest of home and these):")
+        for r in s["rally"]:
+            console.print(f"  {r['rally']:>3}  {r['what']}")
+    for title, key in (("skipped", "skipped"), ("notes", "notes")):
+        if s[key]:
+            console.print(f"{title}:")
+            for line in s[key]:
+                console.print(f"  - {line}")
+    if s["end"] is not None:
+        console.print(f"end: {s['end']['what']} ({s['end']['by']})")
     if s["min_alt_m"] is not None:
         console.print(f"altitude {s['min_alt_m']:g}..{s['max_alt_m']:g} m above home, "
-                      f"up to {s['max_distance_m']:.1f} m from home")
+                      f"up to {(s['max_distance_m'] or 0.0):.1f} m from home")
     if s["flight_time_s"] is not None:
         t = s["flight_time_s"]
-        console.print(f"path {s['path_length_m']:.0f} m, about {int(t // 60)} min {t % 60:02.0f} s of flight "
-                      "(rough: constant speeds, no wind)")
+        if math.isfinite(t):
+            console.print(f"path {s['path_length_m']:.0f} m, about {int(t // 60)} min {t % 60:02.0f} s of flight "
+                          "(rough: constant speeds, no wind)")
+        else:
+            console.print(f"path {s['path_length_m']:.0f} m; the flight time has no end (a loiter until commanded)")
         console.print("valid")
 
 
@@ -164,7 +237,8 @@ def _print_summary(mission: mm.Mission, fmt: str, s: dict[str, Any]) -> None:
 def convert_cmd(
     src: Path = typer.Argument(..., metavar="IN", help="Mission file to read (.plan, .waypoints/.txt, .yaml/.yml)."),
     dst: Path = typer.Argument(..., metavar="OUT", help="File to write; its extension picks the format: .plan, "
-                               ".waypoints/.txt (QGC WPL 110) or .yaml/.yml. Replaced if it exists."),
+                               ".waypoints/.txt (QGC WPL 110) or .yaml/.yml. An existing file is kept unless --force."),
+    force: bool = typer.Option(False, "--force", help="Replace OUT if it exists."),
     home: Optional[str] = typer.Option(None, "--home", metavar="LAT,LON,ALT",
                                        help="Home of a local mission: latitude and longitude in degrees, altitude "
                                        "in m above sea level, e.g. 47.397742,8.545594,488. Needed to write a local "
@@ -208,7 +282,7 @@ def convert_cmd(
                  f"m above sea level) to write {what}")
         if frame is not None:
             mission = mission.in_frame(frame)
-        mm.save_mission(mission, dst)
+        mm.save_mission(mission, dst, overwrite=force)
     if json_out:
         print_json({"in": str(src), "out": str(dst), "in_format": in_fmt, "out_format": out_fmt,
                     "items": len(mission.items), "frame": mission.frame.value if out_fmt == "yaml" else "global"})
@@ -261,9 +335,11 @@ def upload_cmd(
 def download_cmd(
     fmt: Optional[str] = typer.Option(None, "--format", help="plan, wpl or yaml; default: from --out's "
                                       "extension, else yaml. .plan and WPL need the mission to have a home."),
-    out: Optional[Path] = typer.Option(None, "--out", help="File to write (replaced if it exists); default: "
-                                       "print the mission on stdout."),
+    out: Optional[Path] = typer.Option(None, "--out", help="File to write (an existing one is kept unless "
+                                       "--force); default: print the mission on stdout."),
+    force: bool = typer.Option(False, "--force", help="Replace --out if it exists."),
     vehicle: VehicleUrl = DEFAULT_URL,
+    token: Token = None,
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object (format, out, items; the text "
                                   "itself when there is no --out) as the last line."),
 ) -> None:
@@ -272,19 +348,19 @@ def download_cmd(
     Altitudes are m above home; positions as the vehicle holds them (local m north/east, or latitude and
     longitude in degrees).
 
-    Needs no token. Exit status: 0 written, 1 no mission loaded, refused or not reachable, 2 bad input.
+    Reads with the stored token. Exit status: 0 written, 1 no mission loaded, refused or not reachable, 2 bad input.
     """
     _check_format(fmt)
     by_name = mm.format_for_path(out) if out is not None else None
     if fmt is not None and by_name is not None and fmt != by_name:
         fail(f"--format {fmt} does not match --out {out} (a {FORMAT_NAMES[by_name]} file name)")
     fmt = fmt or by_name or "yaml"
-    with vehicle_client(vehicle) as client:
+    with vehicle_client(vehicle, token) as client:
         text = client.download_mission(fmt)
     with user_errors():
         mission = mm.parse_mission(text, fmt, f"the vehicle's mission ({FORMAT_NAMES[fmt]})")
         if out is not None:
-            out.write_text(text, encoding="utf-8")
+            write_atomic(out, text, overwrite=force)
     if json_out:
         extra = {} if out is not None else {"text": text}
         print_json({"format": fmt, "out": None if out is None else str(out), "items": len(mission.items), **extra})

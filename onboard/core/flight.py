@@ -19,13 +19,16 @@ Every topic it publishes is in :mod:`onboard.topics`.
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
 from typing import Any, Callable
 
 import numpy as np
 
 from onboard.commands import (Abort, ClearFault, Command, CommandError, Hold, InjectFault, Land,
                               SetLandingParams, StartMission, UploadMission)
-from onboard.core.plan import FlightPlan, Leg, plan_from_mission, plan_legs
+from onboard.core.fence import FenceGuard
+from onboard.core.plan import FlightPlan, Leg, heading_error_rad, plan_from_mission, plan_legs, return_legs
 from onboard.fdi.bank import FdiBank
 from onboard.fdi.handling import fdi_update
 from onboard.flight.geometry import FailureState
@@ -33,7 +36,7 @@ from onboard.flight.reconfig import table_from_airframe
 from onboard.flight.rotations import quat_to_euler
 from onboard.landing.loop import LandingLoop
 from onboard.links import refuse_fault_kind
-from onboard.mission import describe
+from onboard.mission import LocalPosition, MissionError, describe, global_to_local
 from onboard.msgs import (Event, FaultEvent, FdiStatus, FlightMode, MissionWaypoints, PadObservation,
                           PositionSetpoint, VehicleState, VelocitySetpoint, fault_text, to_dict)
 from onboard.params import ParamSet
@@ -44,6 +47,9 @@ from onboard.vision.pad import PadLayout
 #: what the mission is doing (the API's ``mission.state``)
 MISSION_STATES = ("idle", "takeoff", "waypoint", "landing", "landed", "holding", "aborted", "crashed")
 _FLYING = ("takeoff", "waypoint", "landing")
+#: a waypoint with a heading is done once the heading is within this of it, or this long after it was reached
+HEADING_TOLERANCE_RAD = math.radians(10.0)
+HEADING_TIMEOUT_S = 15.0
 
 
 class FlightCore:
@@ -54,7 +60,8 @@ class FlightCore:
     airframe's). ``has_camera``: a landing may be flown by vision (otherwise a plain one).
     ``allow_faults`` permits fault injection on a real vehicle (always permitted when the link
     says it is simulated). ``fc_mission``: the flight computer flies the waypoints in its own
-    mission mode (a link whose capabilities say so) and the core takes over for the landing.
+    mission mode (a link whose capabilities say so), with the mission's payload items in their place
+    between them, and the core takes over for the landing.
     """
 
     def __init__(self, link, camera: CameraModel, bus, *, airframe: ParamSet, controller: ParamSet, fdi: ParamSet,
@@ -97,6 +104,7 @@ class FlightCore:
         self._fc_items = 0
         #: called with each uploaded mission's plan (the simulated world lays its pad at the land point)
         self.on_plan: Callable[[FlightPlan], None] | None = None
+        self.fence_guard = FenceGuard(self, controller["max_acc_xy_m_s2"])
 
     # ------------------------------------------------------------------ what arrived
     def handle(self, cmd: Command) -> dict:
@@ -111,21 +119,28 @@ class FlightCore:
     def _upload(self, cmd: UploadMission, st: VehicleState) -> dict:
         if self.state in _FLYING and st.armed:
             raise CommandError("a mission is being flown: abort or land before uploading another", 409)
-        plan = plan_from_mission(cmd.mission)
+        try:
+            plan = plan_from_mission(cmd.mission, **self._plan_options())
+        except MissionError as exc:
+            raise CommandError(f"the mission cannot be flown: {exc}", 422) from None
+        self.fence_guard.upload(cmd.mission)  # to a flight computer that takes it (onboard.core.fence)
         self.mission = cmd.mission
         if self.on_plan is not None:
             self.on_plan(plan)
         self._publish(MissionWaypoints(self.t_s, tuple(w.pos_ned_m for w in plan.waypoints), tuple(plan.land_ne_m)))
         return {"items": len(cmd.mission.items), "waypoints": len(plan.waypoints),
                 "precision_landing": plan.precision_landing,
-                "summary": [describe(item, i + 1) for i, item in enumerate(cmd.mission.items)]}
+                "summary": [describe(item, i + 1) for i, item in enumerate(cmd.mission.items)],
+                "payload_items": len(plan.payload),
+                "geofence": [name for name, _ in cmd.mission.geofence.fences()],
+                "rally_points": len(cmd.mission.rally)}
 
     def _start(self, cmd: StartMission, st: VehicleState) -> dict:
         if self.mission is None:
             raise CommandError("no mission loaded: upload one first", 404)
         if self.state in _FLYING or (st.armed and not st.on_ground):
             raise CommandError(f"the vehicle is flying (mission {self.state}): land before starting a mission", 409)
-        self.fly(plan_from_mission(self.mission), st)
+        self.fly(plan_from_mission(self.mission, **self._plan_options()), st)
         return {"ok": True}
 
     def _land(self, cmd: Land, st: VehicleState) -> dict:
@@ -175,6 +190,8 @@ class FlightCore:
         self.landing_params = self.landing_params.with_values(**cmd.values)
         if not self.loop.active:
             self.loop = self._new_loop()
+        else:  # a landing in progress flies on with the new values from its next step
+            self.loop.p = self.loop.controller.p = self.landing_params
         return {f"landing.{k}": self.landing_params[k] for k in cmd.values}
 
     _HANDLERS: dict[type, Callable[["FlightCore", Any, VehicleState], dict]] = {
@@ -218,6 +235,7 @@ class FlightCore:
             detected, handled = self.fdi_flags()
             self.loop.control(st.t_s, vel, float(np.linalg.norm(st.omega_frd_rad_s)), detected, handled)
         self._mission_step(st)
+        self.fence_guard.check(st)  # the mission's geofence (onboard.core.fence)
         if self.state == "landing" and not st.armed and (self.loop.done or (not self.loop.active and st.on_ground)):
             self.state = "landed"
             self.event("landed", "touchdown, disarmed" if self.loop.done else "landed, disarmed")
@@ -256,16 +274,17 @@ class FlightCore:
         self.target = self.legs[0].target
         self.holding = False
         self.landing_started = False
+        self.leg_yaw_rad = None
         self.loop = self._new_loop()
         self.loop_armed = False
         self.state = "takeoff"
         if self.fc_mission:
             wps = [(leg.target, leg.speed_m_s, leg.radius_m, leg.hold_s) for leg in self.legs
-                   if leg.kind in ("waypoint", "to_land")]
-            self.link.fly_mission(plan.takeoff_alt_m, wps)
-            self._fc_items = len(wps)
+                   if leg.kind not in ("takeoff", "hold")]
+            self._fc_items = self.link.fly_mission(plan.takeoff_alt_m, wps, payload=plan.payload)
+            extra = f" and {len(plan.payload)} payload items" if plan.payload else ""
             self.event("mode", f"mission handed to the flight computer: take-off to {plan.takeoff_alt_m:g} m, "
-                                f"{len(wps)} waypoints in its mission mode")
+                                f"{len(wps)} waypoints{extra} in its mission mode")
             return
         self.link.takeoff(plan.takeoff_alt_m)
         self.event("mode", f"mission started: take-off to {plan.takeoff_alt_m:g} m")
@@ -288,6 +307,9 @@ class FlightCore:
                 self.reached_t = t
                 self.event("waypoint", f"reached {leg.kind} {self.leg_i - 1} at {np.round(leg.target, 2).tolist()}")
             done = self.reached_t is not None and t - self.reached_t >= leg.hold_s
+            if done and self.leg_yaw_rad is not None and t - self.reached_t < HEADING_TIMEOUT_S:
+                yaw = float(quat_to_euler(np.array(st.q_ned_frd))[2])
+                done = heading_error_rad(yaw, self.leg_yaw_rad) <= HEADING_TOLERANCE_RAD
         if not done:
             return
         self.prev_target = leg.target
@@ -298,8 +320,12 @@ class FlightCore:
             self.target = nxt.target
             self.holding = nxt.kind == "hold"
             self.state = "waypoint"
+            self.leg_yaw_rad = self._leg_heading(nxt, st)
             if nxt.kind != "hold":
-                self.link.goto(nxt.target, speed_m_s=nxt.speed_m_s)
+                if self.leg_yaw_rad is None:
+                    self.link.goto(nxt.target, speed_m_s=nxt.speed_m_s)
+                else:
+                    self.link.goto(nxt.target, speed_m_s=nxt.speed_m_s, yaw_rad=self.leg_yaw_rad)
             if self.bus.wanted("fc/position_setpoint"):
                 yaw = float(quat_to_euler(np.array(st.q_ned_frd))[2])
                 self.bus.publish("fc/position_setpoint", PositionSetpoint(t, tuple(nxt.target.tolist()), yaw))
@@ -321,7 +347,15 @@ class FlightCore:
             self._mission_end(st.t_s)
 
     def _mission_end(self, t: float) -> None:
-        """The last leg is done: a precision landing with a camera, else a plain one at the land point."""
+        """The last leg is done: hold (a plan that ends holding), else a precision landing with a camera, else a
+        plain one at the land point."""
+        if self.plan.end == "hold":
+            self.leg_i, self.reached_t = len(self.legs) - 1, t  # holding the last leg's point
+            self.link.hold()
+            self.holding = True
+            self.state = "holding"
+            self.event("mode", "mission done, no landing in it: hold at the last point (landing.mission_end = hold)")
+            return
         self.landing_started = True
         self.holding = False
         if self.plan.precision_landing and self.has_camera:
@@ -330,6 +364,72 @@ class FlightCore:
             self.link.land(np.array(self.plan.land_ne_m, dtype=float))
             self.state = "landing"
             self.event("mode", "land")
+
+    def _plan_options(self) -> dict:
+        """How a mission's plan ends and returns: the ``landing`` parameters (``mission_end``, ``rtl_alt_m``,
+        ``rtl_descend_alt_m``)."""
+        p = self.landing_params
+        return {"end_action": p["mission_end"], "return_alt_m": p["rtl_alt_m"],
+                "return_descend_alt_m": p["rtl_descend_alt_m"]}
+
+    def _leg_heading(self, leg: Leg, st: VehicleState) -> float | None:
+        """The heading (rad) to fly ``leg`` with: its waypoint's, resolved now if relative; None: keep the heading
+        (also where the link carries no heading)."""
+        wp = leg.waypoint
+        if wp is None or wp.yaw_deg is None:
+            return None
+        if not self.link.capabilities.heading:
+            self.event("mode", f"heading {wp.yaw_deg:g} deg not flown: the {self.link.name} link carries no heading")
+            return None
+        yaw = math.radians(wp.yaw_deg)
+        if wp.yaw_relative:
+            yaw += float(quat_to_euler(np.array(st.q_ned_frd))[2])
+        return (yaw + math.pi) % (2.0 * math.pi) - math.pi
+
+    def return_to_launch(self, reason: str) -> None:
+        """Fly home and land (a fence breach, an operator; a mission's RETURN_TO_LAUNCH is its plan's end): climb
+        to at least ``landing.rtl_alt_m``, fly above home (the nearest rally point where the mission has rally
+        points), descend to ``landing.rtl_descend_alt_m`` and land: on the pad by vision at home with a camera,
+        else a plain landing. Nothing happens on the ground; ``reason`` goes into the event."""
+        st = self.link.vehicle_state()
+        self.t_s = max(self.t_s, st.t_s)
+        if not st.armed or st.on_ground or self.crash is not None:
+            return
+        here = np.array(st.pos_ned_m, dtype=float)
+        target, where = (0.0, 0.0), "home"
+        rally = self.mission.rally if self.mission is not None else ()
+        if rally:
+            pts = [self._rally_ne(r) for r in rally]
+            target = min(pts, key=lambda ne: math.hypot(ne[0] - here[0], ne[1] - here[1]))
+            where = f"rally point {pts.index(target) + 1}"
+        p = self.landing_params
+        base = self.plan or FlightPlan(takeoff_alt_m=max(-float(here[2]), 1.0))
+        self.plan = replace(base, waypoints=(), land_ne_m=tuple(target), end="return",
+                            precision_landing=where == "home", return_alt_m=p["rtl_alt_m"],
+                            return_descend_alt_m=p["rtl_descend_alt_m"])
+        self._fc_items = 0
+        self.loop.active = False
+        self.loop = self._new_loop()
+        self.loop_armed = False
+        self.legs = return_legs(self.plan, here) or [Leg("return", here, None)]
+        self.leg_i, self.leg_t0, self.reached_t, self.leg_yaw_rad = 0, st.t_s, None, None
+        self.prev_target = here
+        self.target = self.legs[0].target
+        self.landing_started = False
+        self.holding = False
+        self.state = "waypoint"
+        if self.plan.precision_landing and self.has_camera and len(self.legs) == 1:
+            self.loop_armed = True
+        self.event("mode", f"return to launch ({reason}): at {max(-float(here[2]), p['rtl_alt_m']):.1f} m to "
+                           f"{where}, then land")
+        self.link.goto(self.target)
+
+    def _rally_ne(self, rally) -> tuple[float, float]:
+        """(north, east) m of a rally point from home."""
+        pos = rally.position
+        if isinstance(pos, LocalPosition):
+            return (pos.north_m, pos.east_m)
+        return global_to_local(pos.lat_deg, pos.lon_deg, self.mission.home)
 
     def _start_landing(self, t: float) -> None:
         if not self.loop_armed or self.loop.started_t is not None:

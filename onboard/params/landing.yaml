@@ -22,17 +22,17 @@ params:
     description: "Descent speed per metre of height (slower near the pad)."}
   max_descent_m_s: {value: 0.8, unit: m/s, min: 0.05, max: 3.0,
     description: "Largest descent speed."}
-  min_descent_m_s: {value: 0.15, unit: m/s, min: 0.01, max: 1.0,
+  min_descent_m_s: {value: 0.15, unit: m/s, min: 0.01, max: 1.0, at_most: max_descent_m_s,
     description: "Smallest descent speed while descending."}
   stop_error_factor: {value: 3.0, unit: "1", min: 1.0, max: 20.0,
     description: "The descent stops while the horizontal error exceeds this many alignment radii."}
   handover_height_m: {value: 2.5, unit: m, min: 0.3, max: 10.0,
     description: "Height below which the inner marker takes over (the phase is called hand-over until it is seen)."}
-  final_height_m: {value: 0.6, unit: m, min: 0.2, max: 3.0,
+  final_height_m: {value: 0.6, unit: m, min: 0.2, max: 3.0, at_most: handover_height_m,
     description: "Height below which the final, slow descent at final_speed_m_s begins."}
   final_speed_m_s: {value: 0.25, unit: m/s, min: 0.05, max: 1.0,
     description: "Descent speed of the final phase and of a landing that cannot be restarted."}
-  touchdown_height_m: {value: 0.35, unit: m, min: 0.05, max: 1.0,
+  touchdown_height_m: {value: 0.35, unit: m, min: 0.05, max: 1.0, at_most: final_height_m,
     description: "Height below which a stalled descent counts as touchdown (the centre of mass is about gear_height_m above the pad on the ground)."}
   touchdown_time_s: {value: 0.4, unit: s, min: 0.05, max: 5.0,
     description: "How long the descent must be stalled near the pad before touchdown is declared and the motors are disarmed."}
@@ -56,3 +56,13 @@ params:
     description: "Below this height a failure cannot be waited out: the vehicle continues straight down at final_speed_m_s."}
   max_landing_s: {value: 120.0, unit: s, min: 5.0, max: 3600.0,
     description: "A landing still not done after this long falls back (see fallback)."}
+  mission_end: {value: "hold", unit: "1", choices: [hold, return, land],
+    description: "What a mission that does not end with a landing or a return to launch does after its last item: hold there (until the operator commands), return (fly home and land there, as RETURN_TO_LAUNCH) or land (a plain landing below the last point)."}
+  rtl_alt_m: {value: 10.0, unit: m, min: 2.0, max: 120.0,
+    description: "Return to launch: the vehicle first climbs to at least this height above home, then flies home (as PX4's RTL_RETURN_ALT)."}
+  rtl_descend_alt_m: {value: 6.0, unit: m, min: 1.0, max: 120.0, at_most: rtl_alt_m,
+    description: "Return to launch: over home the vehicle descends to this height above home, then lands: on the pad by vision when it has a camera, else a plain landing (as PX4's RTL_DESCEND_ALT)."}
+  fence_action: {value: "hold", unit: "1", choices: [hold, return, land],
+    description: "What the runner does when the vehicle breaches the mission's geofence (outside its inclusion fences or inside an exclusion fence, onboard/core/fence.py): hold where it is (until the operator commands; PX4's GF_ACTION default), return (to home or the nearest rally point, and land) or land (a plain landing where it is). A landing in progress is not interrupted."}
+  fence_predict: {value: true, unit: "1",
+    description: "Act on the point where the vehicle would stop (its horizontal speed braked at the controller's max_acc_xy_m_s2), so that it stops before the fence line; false: act when the vehicle itself crosses it (it then stops past the line by its braking distance)."}

@@ -17,7 +17,7 @@ class SimFlightLink:
     """Commands go straight to the simulated flight computer; faults to the simulated rotors."""
 
     name = "sim"
-    capabilities = LinkCapabilities(simulated=True, fdi_samples=True, motor_commands=True)
+    capabilities = LinkCapabilities(simulated=True, fdi_samples=True, motor_commands=True, heading=True)
 
     def __init__(self, vehicle: SimVehicle):
         self.vehicle = vehicle
@@ -53,11 +53,18 @@ class SimFlightLink:
     def telemetry_age_s(self) -> float:
         return 0.0  # lockstep: in the same process, never silent
 
+    def transport_error(self) -> str | None:
+        return None  # in the same process: nothing to reopen
+
     def mission_progress(self) -> tuple[int, int]:
         return (0, 0)
 
-    def fly_mission(self, takeoff_alt_m: float, waypoints) -> None:
+    def fly_mission(self, takeoff_alt_m: float, waypoints, payload=()) -> int:
         raise NotImplementedError("the simulated flight computer has no mission mode (capabilities.fc_mission)")
+
+    def upload_geofence(self, geofence, rally) -> None:
+        raise NotImplementedError("the simulated flight computer takes no geofence (capabilities.fc_geofence): "
+                                  "the runner enforces it")
 
     def close(self) -> None:
         pass
@@ -65,8 +72,8 @@ class SimFlightLink:
     def takeoff(self, altitude_m: float) -> None:
         self.vehicle.takeoff(altitude_m)
 
-    def goto(self, pos_ned_m, speed_m_s: float | None = None) -> None:
-        self.vehicle.goto(pos_ned_m, speed_m_s=speed_m_s)
+    def goto(self, pos_ned_m, speed_m_s: float | None = None, yaw_rad: float | None = None) -> None:
+        self.vehicle.goto(pos_ned_m, speed_m_s=speed_m_s, yaw_rad=yaw_rad)
 
     def hold(self) -> None:
         self.vehicle.hold()

@@ -152,7 +152,8 @@ class RealtimeSimLink(SimFlightLink):
     """The flight link to a :class:`PacedWorld`: every call is made under the world's lock."""
 
     name = "sim"
-    capabilities = LinkCapabilities(simulated=True, fdi_samples=True, motor_commands=True, telemetry_clock=True)
+    capabilities = LinkCapabilities(simulated=True, fdi_samples=True, motor_commands=True, telemetry_clock=True,
+                                    heading=True)
 
     def __init__(self, world: PacedWorld):
         super().__init__(world.vehicle)

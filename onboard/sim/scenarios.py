@@ -24,13 +24,13 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from onboard import params as params_mod
 from onboard.bus import Bus
-from onboard.commands import InjectFault, check_fault, check_rotor
+from onboard.commands import InjectFault, UploadMission, check_fault, check_rotor
 from onboard.core.flight import FlightCore
 from onboard.core.plan import FlightPlan, Waypoint, plan_from_mission
 from onboard.core.vision import PadVision
@@ -87,6 +87,13 @@ class Scenario:
     duration_s: float = 120.0
     faults: tuple[FaultPlan, ...] = ()
     precision_landing: bool = False  # land on the pad with vision (the pad lies at land_ne_m)
+    end: str = "land"  # land at land_ne_m, return home and land, or hold (onboard.core.plan.FlightPlan)
+    return_alt_m: float = 10.0
+    return_descend_alt_m: float = 6.0
+    #: the mission a scenario of :func:`scenario_from_mission` flies (``onboard.mission.Mission``): uploaded to
+    #: the flight core before the flight, as the runner does, so that its geofence is enforced and its rally
+    #: points are where a return goes; None for the built-in scenarios
+    mission: Any = field(default=None, compare=False)
 
 
 SCENARIOS: dict[str, Scenario] = {
@@ -119,15 +126,24 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 
-def scenario_from_mission(mission, name: str = "mission", duration_s: float | None = None) -> Scenario:
+def scenario_from_mission(mission, name: str = "mission", duration_s: float | None = None,
+                          landing: ParamSet | None = None) -> Scenario:
     """The scenario that flies a mission (``onboard.mission.Mission``), as the runner flies it
-    (:func:`onboard.core.plan.plan_from_mission`); a precision landing lands on a pad placed at the
-    mission's landing point."""
-    plan = plan_from_mission(mission)
-    time_s = duration_s if duration_s is not None else max(120.0, 2.0 * mission.to_local().flight_time_s() + 60.0)
+    (:func:`onboard.core.plan.plan_from_mission`, with the end action and return altitudes of the
+    ``landing`` parameters); a precision landing lands on a pad placed at the mission's landing point
+    (home for a return to launch). Without ``duration_s``: twice the estimated flight time and a minute,
+    at least 120 s (600 s for a mission that holds until the operator). The mission goes with the scenario:
+    the flight core enforces its geofence (the ``landing.fence_*`` parameters) and returns to its rally points."""
+    p = landing or params_mod.load("landing")
+    plan = plan_from_mission(mission, p["mission_end"], p["rtl_alt_m"], p["rtl_descend_alt_m"])
+    estimate = mission.to_local(end_action=p["mission_end"]).flight_time_s()
+    time_s = duration_s if duration_s is not None else (
+        max(120.0, 2.0 * estimate + 60.0) if math.isfinite(estimate) else 600.0)
     return Scenario(name, f"the mission of {name}", takeoff_alt_m=plan.takeoff_alt_m,
                     hold_after_takeoff_s=plan.hold_after_takeoff_s, waypoints=plan.waypoints,
-                    land_ne_m=plan.land_ne_m, duration_s=time_s, precision_landing=plan.precision_landing)
+                    land_ne_m=plan.land_ne_m, duration_s=time_s, precision_landing=plan.precision_landing,
+                    end=plan.end, return_alt_m=plan.return_alt_m, return_descend_alt_m=plan.return_descend_alt_m,
+                    mission=mission)
 
 
 def _from_segment(pos: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -339,6 +355,8 @@ class _Flight:
         n_sub = v.block_steps // self.sub_steps
         if self.camera is not None and bus.wanted("truth/pad"):
             bus.publish("truth/pad", self.camera.sim_camera.pad_truth(0.0))
+        if scn.mission is not None:  # the runner's upload: the flight core takes the mission's fence and rally
+            core.handle(UploadMission(scn.mission))
         core.fly(FlightPlan.of(scn), link.vehicle_state())
         wall0 = time.perf_counter()
         try:

@@ -2,13 +2,14 @@
 
 - QGroundControl ``.plan`` (JSON, ``fileType`` "Plan", ``version`` 1,
   ``mission.version`` 2): read and written. See :func:`mission_to_plan` for the fields.
-- ``QGC WPL 110`` (``.waypoints``, ``.txt``): read and written. Line 0 is home, in
-  an absolute (AMSL) frame; see :func:`mission_from_wpl`.
+- ``QGC WPL 110`` (``.waypoints``, ``.txt``): read (with ArduPilot's conventions) and
+  written. Line 0 is home when it is a WAYPOINT, in any frame; see :func:`mission_from_wpl`.
 - YAML (``.yaml``, ``.yml``): the readable list of :func:`mission_to_yaml`.
 
 Item numbers in messages are 1-based as QGroundControl shows them; where the file's
 numbering differs (a ``DO_CHANGE_SPEED`` item of a .plan occupies a number, a WPL
 file's home is line 0) the message gives the file's number too.
+The MAVLink commands both read and write are in :mod:`onboard.mission.formats.mavitems`.
 
 Only :func:`read_mission_text` (and :func:`load_mission`, which uses it) and :func:`save_mission` touch files.
 """
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from onboard.files import InputFileError, read_input_text, write_atomic
 from onboard.mission.errors import MissionError
 from onboard.mission.formats.plan import plan_from_text, plan_to_text
 from onboard.mission.formats.wpl import mission_from_wpl, mission_to_wpl
@@ -69,9 +71,9 @@ def read_mission_text(path: str | Path) -> tuple[str, str]:
     the extension decides, and the content where the extension is not one of .plan, .waypoints, .txt, .yaml, .yml."""
     path = Path(path)
     try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise MissionError(f"{path}: not a text file (not UTF-8)") from None
+        text = read_input_text(path, what="mission file").lstrip("\ufeff")
+    except InputFileError as exc:
+        raise MissionError(str(exc)) from None
     fmt = format_for_path(path)
     sniffed = sniff_format(text)
     if sniffed == "wpl" or fmt is None:
@@ -85,12 +87,16 @@ def load_mission(path: str | Path) -> Mission:
     return parse_mission(text, fmt, str(path))
 
 
-def save_mission(mission: Mission, path: str | Path) -> str:
-    """Write ``mission`` in the format of ``path``'s extension; returns the format. .plan and WPL need a home."""
+def save_mission(mission: Mission, path: str | Path, overwrite: bool = True) -> str:
+    """Write ``mission`` atomically in the format of ``path``'s extension; returns the format. .plan and WPL need
+    a home. ``overwrite=False`` keeps an existing file (a :class:`MissionError` saying to use --force)."""
     fmt = format_for_path(path)
     if fmt is None:
         raise MissionError(f"{path}: unknown mission file extension {Path(path).suffix!r} "
                            "(use .plan, .waypoints, .txt, .yaml or .yml)")
     text = format_mission(mission, fmt)
-    Path(path).write_text(text, encoding="utf-8")
+    try:
+        write_atomic(path, text, overwrite=overwrite)
+    except InputFileError as exc:
+        raise MissionError(str(exc)) from None
     return fmt

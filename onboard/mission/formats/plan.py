@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from typing import Any
 
 from onboard.mission.errors import MissionError
+from onboard.mission.fence import (Geofence, convert_rally, geofence_from_plan, geofence_to_plan, rally_from_plan,
+                                   rally_to_plan)
 from onboard.mission.formats.mavitems import _from_raw, _RawItem, _to_raw
 from onboard.mission.geodesy import Home
-from onboard.mission.mavlink import MAV_CMD_DO_CHANGE_SPEED
-from onboard.mission.model import DEFAULT_SPEED_M_S, GlobalPosition, Mission
+from onboard.mission.mavlink import MAV_FRAME_MISSION
+from onboard.mission.model import DEFAULT_SPEED_M_S, GlobalPosition, Mission, MissionFrame
 
 #: written into .plan files: MAV_AUTOPILOT_PX4, MAV_TYPE_HEXAROTOR, QGC's "relative to launch" altitude mode
 PLAN_FIRMWARE_TYPE = 12
@@ -26,29 +29,35 @@ def mission_to_plan(mission: Mission) -> dict[str, Any]:
     ``mission``: ``cruiseSpeed`` 15, ``hoverSpeed`` (5 m/s, for QGC's time estimate),
     ``firmwareType`` 12 (PX4), ``vehicleType`` 13 (hexarotor), ``globalPlanAltitudeMode``
     1 (relative), ``plannedHomePosition`` [lat, lon, alt AMSL], ``version`` 2, and
-    ``items``: ``SimpleItem`` with ``command``, ``frame`` 3 (2 for DO_CHANGE_SPEED),
+    ``items``: ``SimpleItem`` with ``command``, ``frame`` 3 (2 for items without a position),
     ``params`` (7, NaN as null), ``autoContinue`` true, ``doJumpId`` 1, 2, ..., and for
-    navigation items ``Altitude``, ``AltitudeMode`` 1, ``AMSLAltAboveTerrain`` null.
-    Take-off: params [0, 0, 0, NaN, home lat, home lon, alt]; waypoint: [hold s,
-    acceptance m (0 = vehicle default), 0, NaN yaw, lat, lon, alt]; a waypoint whose
+    items with a position ``Altitude``, ``AltitudeMode`` 1, ``AMSLAltAboveTerrain`` null.
+    Take-off: params [pitch, 0, 0, NaN, lat, lon (home's unless it has its own), alt];
+    waypoint: [hold s, acceptance m (0 = vehicle default), 0, yaw (NaN: keep), lat, lon,
+    alt]; LOITER_TIME [s, 0, 0, NaN, lat, lon, alt], LOITER_UNLIM; NAV_DELAY [s, -1, -1, -1];
+    CONDITION_YAW [deg, 0, direction, relative]; DO_SET_ROI_LOCATION [0, 0, 0, 0, lat, lon,
+    alt], DO_SET_ROI_NONE; DO_JUMP [doJumpId of the target, repeats]; RETURN_TO_LAUNCH;
+    payload items as they were read; a waypoint or loiter whose
     speed differs from the one before is preceded by DO_CHANGE_SPEED [1 (ground
     speed), m/s (-2 = back to the vehicle's default), -1, 0, 0, 0, 0]; land: [0, 2
-    (required precision landing) or 0, 0, NaN, lat, lon, 0]. ``geoFence`` (empty
-    ``circles``, ``polygons``, ``version`` 2) and ``rallyPoints`` (empty ``points``,
-    ``version`` 2) are always written: MAVSDK's importer rejects a plan without them.
+    (required precision landing) or 0, 0, NaN, lat, lon, 0]. ``geoFence`` (the mission's
+    ``polygons`` and ``circles``, ``version`` 2) and ``rallyPoints`` (``points``, ``version`` 2),
+    as :func:`onboard.mission.fence.geofence_to_plan` / ``rally_to_plan`` write them, are always
+    written, empty when the mission has none: MAVSDK's importer rejects a plan without them.
     """
     home, raw = _to_raw(mission)
+    fenced = mission.in_frame(MissionFrame.GLOBAL)
     items = []
     for k, (frame, cmd, params) in enumerate(raw, 1):
         item: dict[str, Any] = {"autoContinue": True, "command": cmd, "doJumpId": k, "frame": frame,
                                 "params": [None if math.isnan(x) else x for x in params], "type": "SimpleItem"}
-        if cmd != MAV_CMD_DO_CHANGE_SPEED:
+        if frame != MAV_FRAME_MISSION:  # an item with a position
             item.update({"AMSLAltAboveTerrain": None, "Altitude": params[6],
                          "AltitudeMode": PLAN_ALTITUDE_MODE_RELATIVE})
         items.append(item)
     return {
         "fileType": "Plan",
-        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "geoFence": geofence_to_plan(fenced.geofence),
         "groundStation": "ftground",
         "mission": {
             "cruiseSpeed": PLAN_CRUISE_SPEED_M_S,
@@ -60,7 +69,7 @@ def mission_to_plan(mission: Mission) -> dict[str, Any]:
             "vehicleType": PLAN_VEHICLE_TYPE,
             "version": 2,
         },
-        "rallyPoints": {"points": [], "version": 2},
+        "rallyPoints": rally_to_plan(fenced.rally),
         "version": 1,
     }
 
@@ -74,10 +83,11 @@ def mission_from_plan(obj: Any, src: str = "plan") -> Mission:
     ``command``, ``frame``, ``params`` (7 numbers or null) and ``autoContinue``.
     ``doJumpId``, ``Altitude``/``AltitudeMode`` (QGC derives them from ``params``),
     ``cruiseSpeed``/``hoverSpeed`` (QGC's time estimate), a waypoint's yaw (param4)
-    and pass radius (param3), and the take-off's latitude/longitude are ignored. A
+    and pass radius (param3) are ignored; the commands are read as
+    :mod:`onboard.mission.formats.mavitems` says (a DO_JUMP names its target by ``doJumpId``). A
     LAND's param2 1 (opportunistic precision landing) reads as a precision landing, like 2.
-    A missing ``geoFence`` or ``rallyPoints`` is accepted; a non-empty one is refused
-    rather than dropped.
+    ``geoFence`` and ``rallyPoints`` become the mission's geofence and rally points
+    (:func:`onboard.mission.fence.geofence_from_plan`, ``rally_from_plan``); either may be missing.
     """
     def bad(msg: str) -> MissionError:
         return MissionError(f"{src}: {msg}")
@@ -97,16 +107,10 @@ def mission_from_plan(obj: Any, src: str = "plan") -> Mission:
         raise bad(f"'mission' is a {_json_type(mission)}, not an object")
     if mission.get("version") != 2:
         raise bad(f"mission version {mission.get('version')!r} is not supported (only 2)")
-    for key, inner in (("geoFence", ("polygons", "circles")), ("rallyPoints", ("points",))):
-        section = obj.get(key)
-        if section is None:
-            continue
-        if not isinstance(section, dict):
-            raise bad(f"'{key}' is a {_json_type(section)}, not an object")
-        for sub in inner:
-            if section.get(sub):
-                raise bad(f"{key} has {len(section[sub])} {sub}: missions here carry no geofence or rally "
-                          "points; remove them (they would be dropped)")
+    try:
+        fence, rally = geofence_from_plan(obj.get("geoFence")), rally_from_plan(obj.get("rallyPoints"))
+    except MissionError as exc:
+        raise bad(str(exc)) from None
     hp = mission.get("plannedHomePosition")
     if hp is None:
         raise bad("no 'mission.plannedHomePosition' ([lat, lon, alt above sea level])")
@@ -131,8 +135,8 @@ def mission_from_plan(obj: Any, src: str = "plan") -> Mission:
         kind = it.get("type")
         if kind == "ComplexItem":
             what = it.get("complexItemType", "complex item")
-            raise bad(f"{label} is a ComplexItem ({what}): only simple items (take-off, waypoint, speed change, "
-                      "land) are supported; in QGroundControl, replace it with waypoints")
+            raise bad(f"{label} is a ComplexItem ({what}) that QGroundControl has not expanded: survey and "
+                      "structure-scan patterns are not flown here; in QGroundControl, replace it with waypoints")
         if kind != "SimpleItem":
             raise bad(f"{label} has type {kind!r}, not 'SimpleItem'")
         for key in ("command", "frame", "params"):
@@ -155,8 +159,20 @@ def mission_from_plan(obj: Any, src: str = "plan") -> Mission:
         auto = it.get("autoContinue", True)
         if not isinstance(auto, bool):
             raise bad(f"{label}: 'autoContinue' is {auto!r}, not true or false")
-        raw.append(_RawItem(label, frame, cmd, tuple(values), auto))
-    return _from_raw(raw, home, src)
+        jump_id = it.get("doJumpId", k)
+        if isinstance(jump_id, bool) or not isinstance(jump_id, int):
+            raise bad(f"{label}: 'doJumpId' is {jump_id!r}, not an integer")
+        raw.append(_RawItem(label, frame, cmd, tuple(values), auto, jump_id=jump_id))
+    m = _from_raw(raw, home, src)
+    try:
+        fence, rally = fence.in_frame(m.frame.value, home), convert_rally(rally, m.frame.value, home)
+        if not m.geofence.is_empty or m.rally:  # fence or rally items among the mission's: with the sections'
+            fence = Geofence(m.geofence.polygons + fence.polygons, m.geofence.circles + fence.circles,
+                             m.geofence.return_point or fence.return_point)
+            rally = m.rally + rally
+        return replace(m, geofence=fence, rally=rally)
+    except MissionError as exc:
+        raise bad(str(exc)) from None
 
 
 def _json_type(x: Any) -> str:
@@ -173,4 +189,6 @@ def plan_from_text(text: str, src: str = "plan") -> Mission:
         obj = json.loads(text)
     except json.JSONDecodeError as exc:
         raise MissionError(f"{src}: not a JSON file (line {exc.lineno} column {exc.colno}: {exc.msg})") from None
+    except RecursionError:
+        raise MissionError(f"{src}: nested too deeply to be a .plan file") from None
     return mission_from_plan(obj, src)

@@ -5,9 +5,11 @@ from __future__ import annotations
 import math
 
 from onboard.mission.errors import MissionError
+from onboard.mission.fence import fence_to_mavlink, rally_to_mavlink
 from onboard.mission.formats.mavitems import _from_raw, _RawItem, _to_raw
 from onboard.mission.geodesy import Home
-from onboard.mission.mavlink import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT
+from onboard.mission.mavlink import (_GLOBAL_FRAMES, MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT,
+                                     command_name)
 from onboard.mission.model import GlobalPosition, Mission
 
 WPL_HEADER = "QGC WPL 110"
@@ -18,10 +20,16 @@ def mission_from_wpl(text: str, src: str = "waypoints") -> Mission:
 
     After the header line, one item a line, 12 fields separated by tabs (any white
     space is accepted): index, current, frame, command, param1..param4, x/latitude,
-    y/longitude, z/altitude, autocontinue. Line 0 is home, a WAYPOINT (16) in frame 0,
-    its altitude above sea level; it is not an item of the mission. The other items'
-    altitudes are converted by their frame: 3 (and 6) are relative to home, 0 (and 5)
-    above sea level (altitude - home altitude), 1 local NED (-z).
+    y/longitude, z/altitude, autocontinue. Line 0 is home when it is a WAYPOINT (16):
+    in frame 0 or 5 its altitude is above sea level; in another frame (3, relative to
+    home) home's altitude above sea level is unknown, and so is it without a home line,
+    or with a home of 0, 0 (ArduPilot's "not set"): then items above sea level cannot be
+    placed and are refused. A line 0 that is another command (a TAKEOFF, as MAVSDK's
+    Mission Planner sample has) is the mission's first item, not home; home is then the
+    first latitude/longitude of the file. The items are read with ArduPilot's conventions
+    (:mod:`onboard.mission.formats.mavitems`); each choice made is a note of the mission. Fence and rally items
+    (5000-5004, 5100: MAVProxy's ``fence save`` / ``rally save`` files, or among the mission's) become the
+    mission's geofence and rally points; a file of only those is a mission without items, which validate refuses.
     """
     lines = [(n, line) for n, line in enumerate(text.splitlines(), 1) if line.strip()]
     if not lines or not lines[0][1].strip().startswith("QGC WPL"):
@@ -45,29 +53,59 @@ def mission_from_wpl(text: str, src: str = "waypoints") -> Mission:
             raise MissionError(f"{src}: line {n}: param1..4, lat, lon, alt must be numbers") from None
         rows.append((n, ints, params))
     if not rows:
-        raise MissionError(f"{src}: no home line (index 0) after the header")
+        raise MissionError(f"{src}: no items after the header")
     for expect, (n, ints, _) in enumerate(rows):
         if ints[0] != expect:
             raise MissionError(f"{src}: line {n} has index {ints[0]}, expected {expect}")
+    notes: list[str] = []
     n, ints, p = rows[0]
-    if ints[2] not in (MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT):
-        raise MissionError(f"{src}: line {n}: home (index 0) must be in frame 0 (altitude above sea level), "
-                           f"not {ints[2]}")
-    if not all(math.isfinite(x) for x in p[4:7]):
-        raise MissionError(f"{src}: line {n}: home position is not a number")
-    try:
-        home = Home(p[4], p[5], p[6])
-        GlobalPosition(home.lat_deg, home.lon_deg)
-    except MissionError as exc:
-        raise MissionError(f"{src}: line {n}: home: {exc}") from None
-    raw = [_RawItem(f"waypoints index {ints[0]}", ints[2], ints[3], params, ints[4] != 0)
-           for _, ints, params in rows[1:]]
-    return _from_raw(raw, home, src)
+    home: Home | None = None
+    amsl = False
+    if ints[3] == MAV_CMD_NAV_WAYPOINT:
+        items = rows[1:]
+        if not all(math.isfinite(x) for x in p[4:7]):
+            raise MissionError(f"{src}: line {n}: home position is not a number")
+        if p[4] == 0.0 and p[5] == 0.0:
+            notes.append("home line at latitude/longitude 0, 0 (ArduPilot: not set): home is the first position "
+                         "of the file")
+        else:
+            try:
+                GlobalPosition(p[4], p[5])
+            except MissionError as exc:
+                raise MissionError(f"{src}: line {n}: home: {exc}") from None
+            amsl = ints[2] in (MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT)
+            home = Home(p[4], p[5], p[6] if amsl else 0.0)
+            if not amsl:
+                notes.append(f"home line in frame {ints[2]}, not above sea level: home's altitude above sea level "
+                             "is unknown")
+    else:
+        items = rows
+        notes.append(f"line {n} (index 0) is {command_name(ints[3])}, not a home position: it is the mission's "
+                     "first item, and home is the first position of the file")
+    if home is None:
+        first = next(((q[4], q[5]) for _, i2, q in items if i2[2] in _GLOBAL_FRAMES
+                      and math.isfinite(q[4]) and math.isfinite(q[5]) and (q[4], q[5]) != (0.0, 0.0)), (0.0, 0.0))
+        try:
+            GlobalPosition(*first)
+        except MissionError as exc:
+            raise MissionError(f"{src}: home from the first position: {exc}") from None
+        home = Home(first[0], first[1], 0.0)
+    raw = [_RawItem(f"waypoints index {i2[0]}", i2[2], i2[3], params, i2[4] != 0, jump_id=i2[0])
+           for _, i2, params in items]
+    return _from_raw(raw, home, src, ardupilot=True, home_amsl_known=amsl, notes=notes)
 
 
 def mission_to_wpl(mission: Mission) -> str:
-    """``QGC WPL 110`` text: home as index 0 (frame 0, AMSL), then the items of :func:`mission_to_plan` in frame 3."""
+    """``QGC WPL 110`` text: home as index 0 (frame 0, AMSL), then the items of :func:`mission_to_plan` in frame 3,
+    then the geofence's items (5001-5004 in frame 0, the return point 5000 in frame 3) and the rally points (5100,
+    frame 3), as the MAVLink fence and rally lists carry them (:func:`onboard.mission.fence.fence_to_mavlink`).
+    This reader takes them back; a ground station that uploads the whole file as one mission list would send
+    them as mission items (MAVProxy: ``fence load`` and ``rally load`` take files of those items only)."""
     home, raw = _to_raw(mission)
+    if not mission.geofence.is_empty or mission.rally:
+        g = mission.in_frame("global")
+        for f in [*fence_to_mavlink(g.geofence), *rally_to_mavlink(g.rally)]:
+            raw.append((f.frame, f.command, [f.param1, f.param2, f.param3, f.param4, f.lat_deg, f.lon_deg, f.alt_m]))
 
     def num(x: float) -> str:
         return "nan" if math.isnan(x) else repr(float(x))

@@ -6,7 +6,10 @@ from typing import Any
 
 import yaml
 
+from onboard.files import InputFileError, load_yaml
 from onboard.mission.errors import MissionError
+from onboard.mission.fence import YAML_HEADER as FENCE_YAML_HEADER
+from onboard.mission.fence import geofence_from_yaml, geofence_to_yaml_lines
 from onboard.mission.geodesy import Home
 from onboard.mission.model import (
     GlobalPosition,
@@ -16,6 +19,7 @@ from onboard.mission.model import (
     MissionFrame,
     MissionItem,
     Position,
+    describe,
     _number,
 )
 
@@ -36,7 +40,21 @@ YAML_HEADER = """\
 
 
 def mission_to_yaml(mission: Mission) -> str:
-    """The readable YAML list (see the module doc and :data:`YAML_HEADER`); round-trips exactly."""
+    """The readable YAML list (see the module doc and :data:`YAML_HEADER`); round-trips exactly.
+
+    It holds take-off, waypoint and land items; a mission with more (loiters, headings, jumps, a
+    return, payload items, a take-off position or a waypoint heading) is refused rather than
+    written without them: write it as .plan or .waypoints.
+    """
+    for i, it in enumerate(mission.items, 1):
+        extra = it.kind not in _YAML_KEYS or it.yaw_deg is not None or (
+            it.kind == ItemKind.TAKEOFF and (it.position is not None or it.pitch_deg != 0.0))
+        if extra:
+            what = "a take-off position or param1" if it.kind == ItemKind.TAKEOFF else (
+                "a heading" if it.kind == ItemKind.WAYPOINT else f"a {it.kind.value} item")
+            raise MissionError(f"{describe(it, i)}: the project's YAML holds take-off, waypoint and land items, not "
+                               f"{what}: write the mission as .plan or .waypoints")
+
     def flow(d: dict[str, Any]) -> str:
         return yaml.safe_dump(d, default_flow_style=True, sort_keys=False, width=1 << 30).strip()
 
@@ -63,7 +81,10 @@ def mission_to_yaml(mission: Mission) -> str:
         if it.kind == ItemKind.LAND:
             d["precision"] = it.precision
         lines.append(f"  - {it.kind.value}: {flow(d)}")
-    return "\n".join(lines) + "\n"
+    fence_lines = geofence_to_yaml_lines(mission.geofence, mission.rally, flow)
+    if fence_lines:
+        lines[1:1] = FENCE_YAML_HEADER.rstrip("\n").splitlines()
+    return "\n".join(lines + fence_lines) + "\n"
 
 
 def mission_from_yaml(text: str, src: str = "yaml") -> Mission:
@@ -75,17 +96,14 @@ def mission_from_yaml(text: str, src: str = "yaml") -> Mission:
         return MissionError(f"{src}: {msg}")
 
     try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        at = f" (line {mark.line + 1} column {mark.column + 1})" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise bad(f"not a YAML file{at}: {problem}") from None
+        doc = load_yaml(text, src, "mission file")  # the project's one YAML rule: a key twice, nesting too deep
+    except InputFileError as exc:
+        raise MissionError(str(exc)) from None
     if not isinstance(doc, dict):
         raise bad(f"not a mission: the top level is {type(doc).__name__}, not a mapping with 'items'")
-    extra = set(doc) - {"home", "frame", "items"}
+    extra = set(doc) - {"home", "frame", "items", "geofence", "rally"}
     if extra:
-        raise bad(f"unknown key(s) {', '.join(sorted(map(str, extra)))} (known: home, frame, items)")
+        raise bad(f"unknown key(s) {', '.join(sorted(map(str, extra)))} (known: home, frame, items, geofence, rally)")
     home = None
     if doc.get("home") is not None:
         h = doc["home"]
@@ -150,6 +168,7 @@ def mission_from_yaml(text: str, src: str = "yaml") -> Mission:
             raise bad(f"{label}: {exc}") from None
         items.append(item)
     try:
-        return Mission(tuple(items), home, frame)
+        fence, rally = geofence_from_yaml(doc.get("geofence"), doc.get("rally"), frame)
+        return Mission(tuple(items), home, frame, geofence=fence, rally=rally)
     except MissionError as exc:
         raise bad(str(exc)) from None

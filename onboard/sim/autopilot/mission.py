@@ -2,13 +2,16 @@
 
 Missions: the MAVLink mission protocol (upload MISSION_COUNT -> MISSION_REQUEST_INT ->
 MISSION_ITEM_INT (or MISSION_ITEM) -> MISSION_ACK, download from MISSION_REQUEST_LIST,
-MISSION_CLEAR_ALL, MISSION_SET_CURRENT; fence and rally lists are stored, not used). An upload
+MISSION_CLEAR_ALL, MISSION_SET_CURRENT), for the mission, fence and rally lists (``mission_type`` 0, 1, 2,
+each stored apart; a fence or rally list is checked item by item and as a whole, and enforced or flown to by
+:mod:`onboard.sim.autopilot.geofence`). An upload
 that stalls is asked again every 0.5 s, five times at most. Flying the stored mission is
 :mod:`onboard.sim.autopilot.executor`'s job.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -17,7 +20,8 @@ from onboard.sim.autopilot.modes import AUTO, LOITER, MISSION
 from onboard.sim.autopilot.transport import _Peer
 
 NAV_COMMANDS = {mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LOITER_UNLIM, mavlink.MAV_CMD_NAV_LOITER_TIME,
-                mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_TAKEOFF}
+                mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_TAKEOFF,
+                mavlink.MAV_CMD_NAV_SPLINE_WAYPOINT, mavlink.MAV_CMD_NAV_DELAY}
 MISSION_TYPES = (mavlink.MAV_MISSION_TYPE_MISSION, mavlink.MAV_MISSION_TYPE_FENCE, mavlink.MAV_MISSION_TYPE_RALLY)
 
 
@@ -87,6 +91,17 @@ class MissionProtocol:
     def _on_mission_item(self, peer, msg) -> None:
         glob = msg.frame in GLOBAL_FRAMES
         scale = 1e7 if glob else 1e4 if msg.frame == mavlink.MAV_FRAME_LOCAL_NED else 1.0
+        for value, code, name in ((msg.x * scale, mavlink.MAV_MISSION_INVALID_PARAM5_X, "x"),
+                                  (msg.y * scale, mavlink.MAV_MISSION_INVALID_PARAM6_Y, "y")):
+            if not (math.isfinite(value) and abs(value) < 2**31):  # not a number an int32 item can hold
+                mtype = getattr(msg, "mission_type", 0)
+                self.statustext(mavlink.MAV_SEVERITY_CRITICAL, f"Mission item {msg.seq}: {name} is not a "
+                                "finite coordinate")
+                self._mission_ack(peer, msg, code, mtype)
+                up = self._upload
+                if up is not None and up.peer is peer and up.mission_type == mtype:
+                    self._upload = None
+                return
         self._item_received(peer, msg, int(round(msg.x * scale)), int(round(msg.y * scale)))
 
     def _item_received(self, peer, msg, x: int, y: int) -> None:
@@ -115,13 +130,18 @@ class MissionProtocol:
             self._request_next()
             return
         self._upload = None
+        problem = self._fence_list_problem(mtype, up.items)  # a fence or rally list as a whole
+        if problem is not None:
+            self.statustext(mavlink.MAV_SEVERITY_CRITICAL, f"{'Geofence' if mtype == 1 else 'Rally'} upload refused: "
+                                                           f"{problem}")
+            self._mission_ack(peer, msg, mavlink.MAV_MISSION_INVALID, mtype)
+            return
         self._store_mission(mtype, up.items)
         self._mission_ack(peer, msg, mavlink.MAV_MISSION_ACCEPTED, mtype)
 
-    @staticmethod
-    def _check_item(msg) -> tuple[int, str] | None:
+    def _check_item(self, msg) -> tuple[int, str] | None:
         if getattr(msg, "mission_type", 0) != mavlink.MAV_MISSION_TYPE_MISSION:
-            return None
+            return self._fence_item_problem(msg)  # onboard.sim.autopilot.geofence
         if msg.command in NAV_COMMANDS:
             if msg.frame not in GLOBAL_FRAMES and msg.frame != mavlink.MAV_FRAME_MISSION:
                 return mavlink.MAV_MISSION_UNSUPPORTED_FRAME, f"frame {msg.frame} not supported"

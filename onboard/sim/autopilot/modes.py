@@ -103,7 +103,7 @@ class ModeMachine:
         st, _, _ = self._estimate()
         pos = np.array(st.pos_ned_m)
         up = -max(-pos[2], self.params["RTL_RETURN_ALT"])
-        home = self.home_ned_m
+        home = self._return_destination(pos[:2])  # home or the nearest rally point (onboard.sim.autopilot.geofence)
         return [_Step("goto", target=np.array([pos[0], pos[1], up]), value=1.0),
                 _Step("goto", target=np.array([home[0], home[1], up]), value=1.0),
                 _Step("land", target=home[:2].copy())]
