@@ -383,7 +383,7 @@ def test_opencv_node_name_variants_load(tmp_path: Path, k_key: str, d_key: str) 
 def test_published_uiuc_calibration_loads() -> None:
     """The UIUC file is OpenCV FileStorage with nodes K and D and no image size (README: 1440 x 960)."""
     path = UIUC / "published_calibration.yaml"
-    with pytest.raises(CameraFileError, match="missing image size"):
+    with pytest.raises(CameraFileError, match="no image size in the file"):
         load_camera(path)
     cam = load_camera(path, image_size=(1440, 960))
     assert cam.fx == pytest.approx(1112.19, abs=0.01) and cam.fy == pytest.approx(1103.20, abs=0.01)
@@ -456,10 +456,9 @@ GOOD_ROS = ROS_YAML_CPP
      "'camera_matrix' declares 3 x 3 but holds 6 numbers"),
     (GOOD_ROS.replace("521.25, 241, 0, 0, 1]", "521.25, two-forty-one, 0, 0, 1]"),
      "entry 6 of 'camera_matrix' is 'two-forty-one', not a number"),
-    (GOOD_ROS.replace("image_width: 640\nimage_height: 480\n", ""), "missing image size"),
+    (GOOD_ROS.replace("image_width: 640\nimage_height: 480\n", ""), "no image size in the file"),
     (GOOD_ROS.replace("image_height: 480\n", ""), "image height is missing"),
     (GOOD_ROS.replace("image_width: 640", "image_width: -640"), "'image_width' must be a positive whole number"),
-    (GOOD_ROS.replace("distortion_coefficients:", "distortion:"), "missing distortion coefficients"),
     (GOOD_ROS.replace("cols: 5\n  data: [0.105, -0.25, 1e-05, -2.5e-06, 0]", "cols: 3\n  data: [0.105, -0.25, 1]"),
      "3 coefficients"),
     (GOOD_ROS.replace("plumb_bob", "equidistant"), "distortion_model 'equidistant' is not supported"),

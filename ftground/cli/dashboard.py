@@ -29,7 +29,10 @@ def dashboard(
     airframe: Optional[Path] = typer.Option(None, "--airframe", help="Airframe parameter file for the rotor "
                                             "positions (default: the shipped F550 hexarotor)."),
     camera: Optional[Path] = typer.Option(None, "--camera", help="Camera file for the frustum's field of view and "
-                                          "mounting (default: the shipped SR305 file)."),
+                                          "mounting (default: the shipped SR305 file), as "
+                                          "FILE, FILE#CAMERA or FILE#CAMERA@WIDTHxHEIGHT: #CAMERA picks one camera of a stereo "
+                                          "file, @WIDTHxHEIGHT (px) gives the image size of a file that states "
+                                          "none."),
     pad_file: Optional[Path] = typer.Option(None, "--pad", help="Pad layout (pad.yaml) drawn at true size where "
                                             "the simulator puts it (default: the paper's 0.8 m pad)."),
 ) -> None:
@@ -73,15 +76,16 @@ def build_dashboard(client: VehicleClient, host: str = "127.0.0.1", port: int = 
                     pad_file: Optional[Path] = None):
     """The dashboard of ``client``'s vehicle, serving (not yet started); bad files exit with a one-line error."""
     from onboard import params
-    from onboard.flight.geometry import RotorGeometry
+    from onboard.flight.airframe import check_airframe
     from onboard.vision.camera_files import CameraFileError, default_camera_path, load_camera
     from onboard.vision.pad import PadError, PadLayout
     from web.dashboard import Dashboard
 
     try:
         af = params.load("airframe", airframe)
-        geometry = RotorGeometry.from_airframe(af)
-        cam = load_camera(camera or default_camera_path())
+        geometry = check_airframe(af)
+        cam = load_camera(camera or default_camera_path(),
+                          on_warning=lambda m: typer.echo(f"warning: {m}", err=True))
         pad = PadLayout.load(pad_file) if pad_file is not None else PadLayout()
     except (params.ParamError, CameraFileError, PadError) as exc:
         fail(str(exc))

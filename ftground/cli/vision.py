@@ -19,9 +19,12 @@ def detect(
     images: List[Path] = typer.Argument(..., help="Image files (any format OpenCV reads; colour is converted to grey)."),
     pad: Optional[Path] = typer.Option(None, "--pad", help="Pad layout (pad.yaml from `ftground pad generate`); "
                                        "default: the paper's pad."),
-    camera: Optional[Path] = typer.Option(None, "--camera", help="Camera file (OpenCV FileStorage or ROS "
-                                          "camera_info YAML); default: the RealSense SR305 colour stream. A model "
-                                          "of another image size is scaled to the image."),
+    camera: Optional[Path] = typer.Option(None, "--camera", help="Camera file (OpenCV FileStorage YAML or XML, ROS "
+                                          "camera_info, Kalibr, EuRoC; onboard.vision.camera_files), as "
+                                          "FILE or FILE#CAMERA: #CAMERA picks one camera of a stereo file (#1 for "
+                                          "M1/D1, #cam0, #left); default: the RealSense SR305 colour stream. A "
+                                          "model of another image size is scaled to the image; a file that "
+                                          "states no image size takes each image's (px)."),
     json_out: bool = typer.Option(False, "--json", help="End with one JSON object: a list of results per image."),
 ) -> None:
     """Find the pad in each image: marker ids, corners (pixels), the pad's origin in the camera frame (m).
@@ -32,14 +35,17 @@ def detect(
     """
     import cv2
 
-    from onboard.vision.camera import sr305_camera
-    from onboard.vision.camera_files import CameraFileError, load_camera
+    from onboard.vision.camera import CameraModel, sr305_camera
+    from onboard.vision.camera_files import CameraFileError, read_camera_file
     from onboard.vision.detector import PadDetector
     from onboard.vision.pad import PadError, PadLayout
 
     try:
         layout = PadLayout.load(pad) if pad is not None else PadLayout()
-        model = load_camera(camera) if camera is not None else sr305_camera()
+        camfile = None if camera is None else read_camera_file(
+            camera, on_warning=lambda m: typer.echo(f"warning: {m}", err=True))
+        model: CameraModel | None = sr305_camera() if camfile is None else (
+            camfile.model() if camfile.size is not None else None)  # None: the size of each image
     except (PadError, CameraFileError) as exc:
         fail(str(exc))
     results = []
@@ -53,13 +59,19 @@ def detect(
         h, w = img.shape
         key = (w, h)
         if key not in detectors:
-            cam = model if (model.width, model.height) == key else model.scaled(w, h)
+            if model is None:
+                try:
+                    cam = camfile.model((w, h))
+                except CameraFileError as exc:
+                    fail(f"{exc} (image {path})")
+            else:
+                cam = model if (model.width, model.height) == key else model.scaled(w, h)
             detectors[key] = PadDetector(layout, cam)
         r = detectors[key].detect(img, 0.0)
         results.append({
             "image": str(path),
             "size_px": [w, h],
-            "camera_scaled": key != (model.width, model.height),
+            "camera_scaled": model is not None and key != (model.width, model.height),
             "found": r.found,
             "markers": [{"id": m.marker_id, "size_m": m.size_m, "corners_px": [list(c) for c in m.corners_px],
                          "t_cam_marker_m": list(m.t_cam_marker_m)} for m in r.markers],
@@ -69,7 +81,8 @@ def detect(
             "elapsed_ms": round(r.elapsed_ms, 3),
         })
     if json_out:
-        print_json({"pad": layout.to_dict(), "camera": model.name, "results": results})
+        print_json({"pad": layout.to_dict(), "camera": model.name if model is not None else camfile.name,
+                    "results": results})
     else:
         table = Table("image", "markers", "pad in camera frame (m)", "range (m)", "time (ms)")
         for res in results:

@@ -44,6 +44,11 @@ class OpenCvSource:
         self._index = 0
         self._closed = threading.Event()
 
+    @property
+    def frame_size(self) -> tuple[int, int]:
+        """(width, height) px of the frames, as the camera or video reports it when opened."""
+        return int(self._cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(self._cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+
     def read(self) -> Frame | None:
         if self._closed.is_set():
             return None
