@@ -12,8 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ftground.figures import save_figure
 from onboard.flight.rotations import quat_to_euler
 from onboard.log import read_log
+from onboard.msgs import MotorThrusts
 
 ROTOR_COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"]
 
@@ -30,6 +32,8 @@ class _Flight:
     fdi: list = field(default_factory=list)
     truth: list = field(default_factory=list)
     thrusts: list = field(default_factory=list)
+    fc: list = field(default_factory=list)  # the flight computer's estimate: plotted where there is no truth
+    commands: list = field(default_factory=list)
 
     def marks(self) -> list[tuple[float, str, str]]:
         """(t, label, colour) of the fault, the detection and the reconfiguration."""
@@ -58,6 +62,10 @@ def _read(path: Path, topics: set[str]) -> _Flight:
             f.truth.append(msg)
         elif topic == "truth/motor_thrusts":
             f.thrusts.append(msg)
+        elif topic == "fc/vehicle_state":
+            f.fc.append(msg)
+        elif topic == "fc/motor_commands":
+            f.commands.append(msg)
     return f
 
 
@@ -117,22 +125,28 @@ def plot_residuals(log: Path, out: Path, before_s: float = 0.3, after_s: float =
     fig.suptitle(title)
     fig.tight_layout()
     out = Path(out)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    save_figure(fig, out, dpi=110)
     return {"out": str(out), "fault_t_s": flight.fault_t_s, "identified_rotor": identified,
             "samples": int(sel.sum())}
 
 
 def plot_attitude(log: Path, out: Path, before_s: float = 2.0, after_s: float = 8.0) -> dict:
-    """Roll, pitch, yaw, body rates and rotor thrusts/tilt through the failure and the recovery."""
+    """Roll, pitch, yaw, body rates and rotor thrusts/tilt through the failure and the recovery.
+
+    From the truth (simulation); a log without it (a real flight, an imported PX4 log) is drawn from the
+    flight computer's estimate (``fc/vehicle_state``) and its thrust commands (``fc/motor_commands``)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    flight = _read(Path(log), {"truth/vehicle_state", "truth/motor_thrusts"})
+    flight = _read(Path(log), {"truth/vehicle_state", "truth/motor_thrusts", "fc/vehicle_state", "fc/motor_commands"})
+    estimate = not flight.truth
+    if estimate:
+        flight.truth = flight.fc
+        flight.thrusts = [MotorThrusts(m.t_s, m.thrust_cmd_n, m.tilt_cmd_rad) for m in flight.commands]
     if not flight.truth:
-        raise PlotError(f"{log}: no 'truth/vehicle_state' messages")
+        raise PlotError(f"{log}: no 'truth/vehicle_state' nor 'fc/vehicle_state' messages")
     t = np.array([m.t_s for m in flight.truth])
     eul = np.degrees(np.array([quat_to_euler(np.array(m.q_ned_frd)) for m in flight.truth]))
     eul[:, 2] = np.degrees(np.unwrap(np.radians(eul[:, 2])))
@@ -166,7 +180,7 @@ def plot_attitude(log: Path, out: Path, before_s: float = 2.0, after_s: float = 
         ax_tilt.set_ylabel("servo tilt (deg), dotted")
         if len(tilted):
             ax_tilt.legend(fontsize=8, loc="lower right")
-    axes[3].set_ylabel("rotor thrust (N)")
+    axes[3].set_ylabel("rotor thrust command (N)" if estimate else "rotor thrust (N)")
     axes[3].set_xlabel("time from fault (s)" if has_fault else "time (s)")
     for ax in axes:
         ax.grid(alpha=0.3)
@@ -175,11 +189,12 @@ def plot_attitude(log: Path, out: Path, before_s: float = 2.0, after_s: float = 
     title = "Attitude through failure and recovery" if has_fault else "Attitude"
     if has_fault:
         title += f": {flight.fault_text} at t = {flight.fault_t_s:.2f} s"
+    if estimate:
+        title += " (the flight computer's estimate)"
     fig.suptitle(title)
     fig.tight_layout()
     out = Path(out)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    save_figure(fig, out, dpi=110)
     after = sel & (t >= t0) if has_fault else sel
     return {"out": str(out), "fault_t_s": flight.fault_t_s,
             "max_abs_roll_pitch_deg": float(np.abs(eul[after, :2]).max()) if after.any() else math.nan}
@@ -259,6 +274,5 @@ def plot_landing(log: Path, out: Path) -> dict:
     ax_e.legend(fontsize=8, loc="upper right")
     fig.suptitle("Precision landing")
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    save_figure(fig, out, dpi=110)
     return {"out": str(out), "touchdown_error_m": float(math.hypot(pos[-1, 0] - pn, pos[-1, 1] - pe))}

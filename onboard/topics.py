@@ -21,7 +21,7 @@ class Topic:
     name: str
     type: type
     description: str
-    logged: bool = True  # written to the flight log (camera frames are for the live stream only)
+    logged: bool = True  # written to the flight log as itself (camera frames: only as thinned foxglove images)
     event: bool = False  # every message matters: never rate-limited or dropped on the stream
 
 

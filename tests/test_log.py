@@ -162,6 +162,11 @@ def validate(schema: dict, value: object, where: str = "$") -> None:
                 validate(items, x, f"{where}[{i}]")
 
 
+def project_count(summary: dict) -> int:
+    """Messages of the project's own topics in a log summary (the Foxglove views' topics start with '/')."""
+    return sum(t["count"] for name, t in summary["topics"].items() if not name.startswith("/"))
+
+
 def same(a: object, b: object) -> bool:
     """Dataclass equality that also treats NaN == NaN."""
     return json.dumps(to_dict(a), sort_keys=True) == json.dumps(to_dict(b), sort_keys=True) and type(a) is type(b)
@@ -216,7 +221,7 @@ def test_flight_report_is_stamped_with_latest_log_time(tmp_path: Path) -> None:
         w.write("report", rep)
         w.write("report2", rep, t_s=4.0)
     with open(path, "rb") as f:
-        times = {c.topic: m.log_time for _, c, m in make_reader(f).iter_messages()}
+        times = {c.topic: m.log_time - w.epoch_ns for _, c, m in make_reader(f).iter_messages()}
     assert times == {"imu": 3_250_000_000, "report": 3_250_000_000, "report2": 4_000_000_000}
 
 
@@ -250,7 +255,7 @@ def test_vehicle_state_schema_validates_its_serialised_message(tmp_path: Path) -
     with FlightLogWriter(path) as w:
         w.write("fc/vehicle_state", vehicle_state(0.5))
     with open(path, "rb") as f:
-        (schema, _channel, message), = make_reader(f).iter_messages()
+        (schema, _channel, message), = make_reader(f).iter_messages(topics=["fc/vehicle_state"])
     stored = json.loads(schema.data)
     assert stored == json_schema(VehicleState)
     assert stored["title"] == "VehicleState"
@@ -288,22 +293,24 @@ def test_plain_mcap_reader_sees_json_and_jsonschema(tmp_path: Path) -> None:
         reader = make_reader(f)
         summary = reader.get_summary()
         assert summary is not None
-        schemas = {s.name: s for s in summary.schemas.values()}
+        schemas = {s.name: s for s in summary.schemas.values() if not s.name.startswith("foxglove.")}
         assert set(schemas) == {"onboard.msgs.ImuSample", "onboard.msgs.VehicleState", "onboard.msgs.GnssFix"}
         for name, s in schemas.items():
             assert s.encoding == "jsonschema"
             assert json.loads(s.data)["title"] == name.rsplit(".", 1)[1]
-        channels = {c.topic: c for c in summary.channels.values()}
+        channels = {c.topic: c for c in summary.channels.values() if not c.topic.startswith("/")}
         assert set(channels) == {"imu", "fc/vehicle_state", "gnss"}
         assert {c.message_encoding for c in channels.values()} == {"json"}
-        assert summary.statistics.message_count == len(written)
+        per_channel = summary.statistics.channel_message_counts
+        assert sum(per_channel[c.id] for c in channels.values()) == len(written)
         assert {ci.compression for ci in summary.chunk_indexes} == {flightlog.COMPRESSION}
         assert len(summary.chunk_indexes) >= 3  # 3 s of flight, 1 s chunks
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
         assert meta["flight"] == {"scenario": "sequence", "seed": "7"}
-        msgs = [(c.topic, json.loads(m.data), m.log_time) for _, c, m in reader.iter_messages()]
+        epoch = int(meta["onboard.log.clock"]["epoch_ns"])
+        msgs = [(c.topic, json.loads(m.data), m.log_time) for _, c, m in reader.iter_messages(topics=list(channels))]
     assert [(t, d) for t, d, _ in msgs] == [(t, to_dict(m)) for t, m in written]
-    assert all(ns == round(d["t_s"] * 1e9) for _, d, ns in msgs)
+    assert all(ns == epoch + round(d["t_s"] * 1e9) for _, d, ns in msgs)  # Unix time: epoch + the vehicle clock
     assert flightlog.COMPRESSION == ("zstd" if mcap.writer.zstandard is not None else "lz4")
 
 
@@ -319,7 +326,7 @@ def test_unclosed_writer_log_is_readable_up_to_last_chunk(tmp_path: Path) -> Non
     last_written = written[-1][1].t_s
     assert back[-1][1].t_s >= last_written - 1.0 - 1e-9  # at most about a second lost
     summary = log_summary(path)
-    assert summary["complete"] is False and summary["message_count"] == len(back)
+    assert summary["complete"] is False and project_count(summary) == len(back)
     assert summary["metadata"]["flight"]["scenario"] == "sequence"
     w.close()
     w.close()  # idempotent
@@ -367,7 +374,7 @@ def test_truncated_file_reads_a_clean_prefix(tmp_path: Path) -> None:
             summary = log_summary(cut)
         assert back == written[: len(back)], n
         assert len(back) >= previous  # more bytes never give fewer messages
-        assert summary["message_count"] == len(back) and summary["complete"] is False
+        assert project_count(summary) == len(back) and summary["complete"] is False
         previous = len(back)
     assert previous == len(written)  # cut inside the summary: every message is still there
 
@@ -380,8 +387,9 @@ def test_damaged_chunk_is_skipped_by_the_scan_and_reported_by_the_index_reader(t
     bad = chunks[len(chunks) // 2]
     data = bytearray(path.read_bytes())
     data[bad.chunk_start_offset + bad.chunk_length // 2] ^= 0xFF
+    epoch = log_summary(path)["epoch_ns"]
     lost = {round(m.t_s * 1e9) for _, m in written
-            if bad.message_start_time <= round(m.t_s * 1e9) <= bad.message_end_time}
+            if bad.message_start_time <= epoch + round(m.t_s * 1e9) <= bad.message_end_time}
     survivors = [tm for tm in written if round(tm[1].t_s * 1e9) not in lost]
 
     finalised = tmp_path / "damaged.mcap"
@@ -523,11 +531,11 @@ def test_log_summary(tmp_path: Path) -> None:
         w.write_metadata("scenario", {"name": "hover", "wind_m_s": 3.0})
     s = log_summary(path)
     assert s["complete"] is True
-    assert s["message_count"] == 101
+    assert project_count(s) == 101 and s["topics"]["/log"]["count"] == 1  # the event, also as foxglove.Log
     assert s["topics"]["imu"] == {"type": "onboard.msgs.ImuSample", "count": 100, "first_t_s": 0.5,
                                   "last_t_s": pytest.approx(1.49)}
     assert s["topics"]["events"]["count"] == 1 and s["topics"]["events"]["first_t_s"] == 0.75
     assert s["first_t_s"] == 0.5 and s["last_t_s"] == pytest.approx(1.49)
     assert s["metadata"]["flight"] == {"scenario": "hover", "seed": "3", "airframe": "params/hexa.yaml"}
     assert s["metadata"]["scenario"] == {"name": "hover", "wind_m_s": "3.0"}
-    assert s["metadata"]["onboard.log"]["format_version"] == "1"
+    assert s["metadata"]["onboard.log"]["format_version"] == "2"
