@@ -3,7 +3,7 @@
 MAVLink (``onboard sitl`` as its own process, as a user runs it; a pymavlink ground station on the GCS port):
 
 - telemetry: messages per second of each type and bytes per second that reach the ground
-  station over ``--seconds`` (the SITL's default rates);
+  station over ``--seconds`` (the SITL's ground-station profile, sized for a 57600-baud radio: PROTOCOL.md);
 - command round trip: COMMAND_LONG (GET_MESSAGE_INTERVAL) -> COMMAND_ACK, wall clock (median, p95);
 - setpoint round trip: the vehicle flies offboard; each SET_POSITION_TARGET_LOCAL_NED carries a new
   velocity, timed until the first POSITION_TARGET_LOCAL_NED (streamed at 50 Hz, set by

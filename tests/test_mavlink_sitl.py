@@ -8,6 +8,7 @@ with SIGINT. The SITL sends to the ports, as PX4 SITL sends to 14540 and 14550; 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 import os
 import shutil
@@ -17,6 +18,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -50,9 +52,10 @@ class SitlProcess(FlightComputerProcess):
                          ready="sitl: MAVLink autopilot", timeout_s=START_TIMEOUT_S)
 
 
-@pytest.fixture
-def sitl():
-    node = SitlProcess()
+@contextlib.contextmanager
+def running_sitl(*extra: str) -> Iterator[SitlProcess]:
+    """An `onboard sitl` for one test; on the way out it must stop cleanly, with no handler error counted."""
+    node = SitlProcess(*extra)
     try:
         yield node
     finally:
@@ -61,6 +64,12 @@ def sitl():
     assert rc == 0, out
     assert "Traceback" not in out, out
     assert "sitl: stopped" in out and ", 0 errors" in out, out
+
+
+@pytest.fixture
+def sitl():
+    with running_sitl() as node:
+        yield node
 
 
 # ---------------------------------------------------------------------------------------------- pymavlink helpers
@@ -238,15 +247,16 @@ def test_pymavlink_heartbeat_params_and_mission_round_trip(sitl, tmp_path):
     ext = recv(conn, "EXTENDED_SYS_STATE", 3.0)
     assert ext.landed_state == M.MAV_LANDED_STATE_ON_GROUND
 
-    # the FDI residuals: NAMED_VALUE_FLOAT FDI_R0..FDI_R6 and FDI_THR at about 50 Hz
+    # the FDI residuals on the ground-station link: NAMED_VALUE_FLOAT FDI_R0..FDI_R6 and FDI_THR at FDI_RES_RATE
+    # (4 Hz by default; tests/test_gcs_connect.py changes it and counts the offboard link's 50 Hz)
     names: dict[str, int] = {}
     t0 = time.monotonic()
-    while time.monotonic() - t0 < 1.0:
+    while time.monotonic() - t0 < 2.0:
         m = conn.recv_match(type="NAMED_VALUE_FLOAT", blocking=True, timeout=0.5)
         if m is not None:
             names[m.name] = names.get(m.name, 0) + 1
     assert set(names) == {f"FDI_R{i}" for i in range(7)} | {"FDI_THR"}
-    assert all(30 <= n <= 60 for n in names.values()), names
+    assert all(3 <= n <= 16 for n in names.values()), names
     conn.close()
 
 

@@ -19,9 +19,13 @@ it in this list (and of :mod:`onboard.links`' companion side only the wire's own
 - :mod:`~onboard.sim.autopilot.mission`: the mission protocol: upload, download, clear,
   the current item (:class:`MissionItemRecord`) and MISSION_CURRENT.
 - :mod:`~onboard.sim.autopilot.executor`: the mission executor: AUTO.MISSION item by item.
-- :mod:`~onboard.sim.autopilot.parameters`: the parameter protocol (:data:`PARAMS`).
-- :mod:`~onboard.sim.autopilot.telemetry`: the telemetry scheduler: the streams and their
-  rates (:data:`DEFAULT_RATES_HZ`), one-shot messages, STATUSTEXT.
+- :mod:`~onboard.sim.autopilot.geofence`: the geofence and rally points: their upload checks, the breach
+  check each tick and its action (``GF_ACTION``), where a return goes.
+- :mod:`~onboard.sim.autopilot.parameters`: the parameter protocol (:data:`PARAMS`, among them the
+  ground stations' setup parameters :data:`SETUP_PARAMS`).
+- :mod:`~onboard.sim.autopilot.telemetry`: the telemetry scheduler: the streams and their rates per
+  link profile (:data:`DEFAULT_RATES_HZ` onboard, :data:`RADIO_RATES_HZ` for ground stations),
+  one-shot messages (PROTOCOL_VERSION among them), STATUSTEXT.
 - :mod:`~onboard.sim.autopilot.fdi`: the autopilot's own FDI: the observer bank on the flight
   computer's samples, its events and its NAMED_VALUE_FLOAT residuals.
 - :mod:`~onboard.sim.autopilot.commands`: the command handlers: COMMAND_LONG and COMMAND_INT
@@ -37,10 +41,12 @@ from onboard.sim.autopilot.common import COMPONENT_ID, DEFAULT_HOME, GLOBAL_FRAM
 from onboard.sim.autopilot.mission import MISSION_TYPES, NAV_COMMANDS, MissionItemRecord
 from onboard.sim.autopilot.modes import (ACC_IGNORE, ALTCTL, AUTO, AUTO_SUB_MODES, LAND, LOITER, MAIN_MODES, MISSION,
                                          OFFBOARD, POS_IGNORE, POSCTL, RTL, TAKEOFF, VEL_IGNORE, YAW_RATE_IGNORE)
-from onboard.sim.autopilot.parameters import INT32, PARAMS, REAL32, float_as_int, int_as_float
+from onboard.sim.autopilot.parameters import (FDI_RES_RATE_DEFAULT_HZ, FIXED, INT32, PARAMS, REAL32, SETUP_PARAMS,
+                                              check_param, float_as_int, int_as_float)
 from onboard.sim.autopilot.sitl import MavlinkSitl, build_sitl, parse_home
 from onboard.sim.autopilot.telemetry import (CAPABILITIES, DEFAULT_RATES_HZ, FLIGHT_SW_VERSION, MAG_FIELD_NED_G,
-                                             SENSORS)
+                                             PROFILES, PROTOCOL_VERSION_ID, RADIO_RATES_HZ, SENSORS,
+                                             ProtocolVersionMessage)
 from onboard.sim.autopilot.transport import PEER_TIMEOUT_S
 
 __all__ = [
@@ -50,7 +56,9 @@ __all__ = [
     "MAIN_MODES", "AUTO_SUB_MODES", "AUTO", "OFFBOARD", "POSCTL", "ALTCTL", "TAKEOFF", "LOITER", "MISSION", "RTL",
     "LAND", "POS_IGNORE", "VEL_IGNORE", "ACC_IGNORE", "YAW_RATE_IGNORE",
     "MissionItemRecord", "NAV_COMMANDS", "MISSION_TYPES",
-    "PARAMS", "REAL32", "INT32", "int_as_float", "float_as_int",
-    "DEFAULT_RATES_HZ", "FLIGHT_SW_VERSION", "CAPABILITIES", "SENSORS", "MAG_FIELD_NED_G",
+    "PARAMS", "SETUP_PARAMS", "FIXED", "FDI_RES_RATE_DEFAULT_HZ", "check_param", "REAL32", "INT32", "int_as_float",
+    "float_as_int",
+    "DEFAULT_RATES_HZ", "RADIO_RATES_HZ", "PROFILES", "PROTOCOL_VERSION_ID", "ProtocolVersionMessage",
+    "FLIGHT_SW_VERSION", "CAPABILITIES", "SENSORS", "MAG_FIELD_NED_G",
     "FORCE_DISARM", "MAV_CMD_RECONFIGURE",
 ]

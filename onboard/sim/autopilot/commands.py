@@ -4,8 +4,10 @@ Commands (COMMAND_LONG and COMMAND_INT; the ack comes from component 1 at once, 
 sender): COMPONENT_ARM_DISARM (disarm in the air only with the force code 21196), NAV_TAKEOFF
 (p7 is an altitude above sea level as for PX4; NaN: the ``MIS_TAKEOFF_ALT`` parameter),
 NAV_LAND, NAV_RETURN_TO_LAUNCH, NAV_LOITER_UNLIM (hold), DO_SET_MODE, MISSION_START,
-DO_SET_MISSION_CURRENT, DO_CHANGE_SPEED, DO_REPOSITION, DO_SET_HOME, SET_MESSAGE_INTERVAL,
-GET_MESSAGE_INTERVAL, REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES and INJECT_FAILURE
+DO_SET_MISSION_CURRENT, DO_CHANGE_SPEED, DO_REPOSITION, DO_SET_HOME, SET_MESSAGE_INTERVAL and
+GET_MESSAGE_INTERVAL (of the sender's link), REQUEST_MESSAGE (AUTOPILOT_VERSION, PROTOCOL_VERSION,
+HOME_POSITION, the streams; any other message: UNSUPPORTED), REQUEST_AUTOPILOT_CAPABILITIES,
+REQUEST_PROTOCOL_VERSION (519: MAVLink 2), GET_HOME_POSITION (410) and INJECT_FAILURE
 (unit SYSTEM_MOTOR 101; type OFF 1 = total loss of motor ``instance`` 1..6, OK 0 = recovery,
 instance 0 = all motors for OK only; refused with DENIED while ``SYS_FAILURE_EN`` is 0 and
 UNSUPPORTED for other units or types) and MAV_CMD_RECONFIGURE (31010, MAV_CMD_USER_1: p1 failed
@@ -24,7 +26,7 @@ import numpy as np
 from onboard.commands import ClearFault, CommandError, InjectFault
 from onboard.links.mavsdk_link import MAV_CMD_RECONFIGURE  # MAV_CMD_USER_1 from the companion: switch the allocation
 from onboard.flight.geometry import N_ROTORS, FailureState
-from onboard.mission import Home, local_to_global
+from onboard.mission import Home, MissionError, local_to_global
 from onboard.sim.autopilot.common import GLOBAL_FRAMES, LOOP_RATE_HZ, mavlink
 from onboard.sim.autopilot.modes import AUTO, LOITER, MISSION, OFFBOARD
 from onboard.sim.autopilot.navigator import _Step
@@ -53,7 +55,11 @@ class CommandHandlers:
             result = mavlink.MAV_RESULT_UNSUPPORTED
             after = None
         else:
-            result, after = handler(self, peer, msg, p, frame)
+            try:
+                result, after = handler(self, peer, msg, p, frame)
+            except MissionError as exc:  # a position the vehicle cannot fly to (too far from home, not a number)
+                self.statustext(mavlink.MAV_SEVERITY_WARNING, f"Command {command} denied: {exc}")
+                result, after = mavlink.MAV_RESULT_DENIED, None
         self._ack(peer, msg, command, result)
         if after is not None:
             after()
@@ -179,23 +185,24 @@ class CommandHandlers:
 
     # ------------------------------------------------------------------ telemetry requests
     def _cmd_set_interval(self, peer, msg, p, frame):
-        mid = int(p[0])
-        if mid not in DEFAULT_RATES_HZ:
+        """The interval of one stream on the sender's link: us > 0, 0 (its profile's rate) or -1 (off)."""
+        mid = int(p[0]) if math.isfinite(p[0]) else -1
+        if mid not in DEFAULT_RATES_HZ or not math.isfinite(p[1]):
             return mavlink.MAV_RESULT_UNSUPPORTED, None
         us = p[1]
         if us == 0:
-            self._intervals_s[mid] = 1.0 / DEFAULT_RATES_HZ[mid]
+            peer.intervals[mid] = self._profile_interval(peer, mid)
         elif us < 0:
-            self._intervals_s[mid] = math.inf
+            peer.intervals[mid] = math.inf
         else:
-            self._intervals_s[mid] = max(us * 1e-6, 1.0 / LOOP_RATE_HZ)
+            peer.intervals[mid] = max(us * 1e-6, 1.0 / LOOP_RATE_HZ)
         return mavlink.MAV_RESULT_ACCEPTED, None
 
     def _cmd_get_interval(self, peer, msg, p, frame):
-        mid = int(p[0])
+        mid = int(p[0]) if math.isfinite(p[0]) else -1
         if mid not in DEFAULT_RATES_HZ:
             return mavlink.MAV_RESULT_UNSUPPORTED, None
-        iv = self._intervals_s[mid]
+        iv = peer.intervals[mid]
         us = -1 if math.isinf(iv) else int(round(iv * 1e6))
         return mavlink.MAV_RESULT_ACCEPTED, lambda: self._send(mavlink.MAVLink_message_interval_message(mid, us), peer)
 
@@ -208,6 +215,12 @@ class CommandHandlers:
 
     def _cmd_capabilities(self, peer, msg, p, frame):
         return mavlink.MAV_RESULT_ACCEPTED, lambda: self._send(self._autopilot_version(), peer)
+
+    def _cmd_protocol_version(self, peer, msg, p, frame):
+        return mavlink.MAV_RESULT_ACCEPTED, lambda: self._send(self._protocol_version(), peer)
+
+    def _cmd_get_home(self, peer, msg, p, frame):
+        return mavlink.MAV_RESULT_ACCEPTED, lambda: self._send(self._home_position(), peer)
 
     # ------------------------------------------------------------------ faults and the allocation
     def _cmd_inject_failure(self, peer, msg, p, frame):
@@ -268,6 +281,8 @@ _COMMANDS = {
     mavlink.MAV_CMD_GET_MESSAGE_INTERVAL: CommandHandlers._cmd_get_interval,
     mavlink.MAV_CMD_REQUEST_MESSAGE: CommandHandlers._cmd_request_message,
     mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: CommandHandlers._cmd_capabilities,
+    mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION: CommandHandlers._cmd_protocol_version,
+    mavlink.MAV_CMD_GET_HOME_POSITION: CommandHandlers._cmd_get_home,
     mavlink.MAV_CMD_INJECT_FAILURE: CommandHandlers._cmd_inject_failure,
     MAV_CMD_RECONFIGURE: CommandHandlers._cmd_reconfigure,
 }

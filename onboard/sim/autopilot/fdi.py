@@ -6,7 +6,8 @@ and a detection not yet handled nor withdrawn makes the HEARTBEAT's system statu
 
 FDI residuals: NAMED_VALUE_FLOAT ``FDI_R0`` (nominal hypothesis) .. ``FDI_R6`` ("rotor i
 failed"), rad/s, and ``FDI_THR`` (the detection threshold now), all with the same
-``time_boot_ms``, 50 Hz (SET_MESSAGE_INTERVAL on id 251). NAMED_VALUE_FLOAT is what MAVLink
+``time_boot_ms``: 50 Hz on the offboard link, the ``FDI_RES_RATE`` parameter (4 Hz) on ground-station links
+(:mod:`~onboard.sim.autopilot.telemetry`; SET_MESSAGE_INTERVAL on id 251 per link). NAMED_VALUE_FLOAT is what MAVLink
 plotters chart by name: QGroundControl's MAVLink Inspector, MAVProxy's ``graph
 NAMED_VALUE_FLOAT[FDI_R0].value``, MAVExplorer/mavgraph on a tlog, PlotJuggler.
 """

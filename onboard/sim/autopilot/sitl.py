@@ -30,6 +30,7 @@ from onboard.sim.autopilot.commands import CommandHandlers
 from onboard.sim.autopilot.common import DEFAULT_HOME, LOOP_RATE_HZ, Coordinates, mavlink
 from onboard.sim.autopilot.executor import MissionExecutor
 from onboard.sim.autopilot.fdi import AutopilotFdi
+from onboard.sim.autopilot.geofence import GeofenceGuard
 from onboard.sim.autopilot.mission import MissionProtocol
 from onboard.sim.autopilot.modes import ModeMachine
 from onboard.sim.autopilot.navigator import Navigator
@@ -39,15 +40,16 @@ from onboard.sim.autopilot.transport import Transport
 
 
 class MavlinkSitl(Transport, ModeMachine, CommandHandlers, ParameterProtocol, MissionProtocol, MissionExecutor,
-                  Navigator, TelemetryScheduler, AutopilotFdi, Coordinates):
+                  Navigator, TelemetryScheduler, AutopilotFdi, GeofenceGuard, Coordinates):
     """The MAVLink autopilot in front of a started or not yet started ``world`` (the package's docstring).
 
-    ``targets``: (host, port) pairs always sent to; ``bind``: the local address of the socket.
+    ``targets``: (host, port, profile) always sent to (profile ``onboard``: the offboard API link, ``normal``: a
+    ground station; :mod:`~onboard.sim.autopilot.telemetry`); ``bind``: the local address of the socket.
     ``airframe``/``fdi``: the parameter sets of the FDI bank (``fdi_enabled`` False: no bank).
     """
 
     def __init__(self, world, *, airframe, fdi, home: Home = DEFAULT_HOME,
-                 targets=(("127.0.0.1", 14540), ("127.0.0.1", 14550)), bind=("127.0.0.1", 0),
+                 targets=(("127.0.0.1", 14540, "onboard"), ("127.0.0.1", 14550, "normal")), bind=("127.0.0.1", 0),
                  fdi_enabled: bool = True):
         self.world = world
         self.link = world.link()
@@ -65,6 +67,7 @@ class MavlinkSitl(Transport, ModeMachine, CommandHandlers, ParameterProtocol, Mi
         self._init_modes()
         self._init_navigator()
         self._init_missions()
+        self._init_geofence()
         # faults and errors
         self.injected = []
         self.errors = 0
@@ -98,6 +101,8 @@ class MavlinkSitl(Transport, ModeMachine, CommandHandlers, ParameterProtocol, Mi
                "setpoints_received": self.setpoints_received, "errors": self.errors,
                "mission_items": len(self.missions[mavlink.MAV_MISSION_TYPE_MISSION]),
                "mission_items_reached": list(self.items_reached),
+               "payload_done": list(self.payload_done), "camera_triggers": self.camera_triggers,
+               "geofence_breaches": list(self.fence_breaches),
                "frames_sent": None if self.frames is None else self.frames.frames_sent}
         out.update(v.touchdown_report(self.pad_ne_m))
         self._fdi_report(out)
@@ -129,6 +134,7 @@ class MavlinkSitl(Transport, ModeMachine, CommandHandlers, ParameterProtocol, Mi
     def _tick(self) -> None:
         self._fdi_tick()
         self._flight_logic()
+        self._geofence_tick()
         self._step_nav()
         self._upload_timeout()
         self._telemetry()
@@ -161,7 +167,8 @@ def build_sitl(*, seed: int = 0, home: Home = DEFAULT_HOME, mavlink_port: int = 
     ps = {kind: (params or {}).get(kind) or params_mod.load(kind) for kind in ("airframe", "controller", "sim", "fdi")}
     world = PacedWorld(seed, ps["airframe"], ps["controller"], ps["sim"], fdi_rate_hz=ps["fdi"]["fdi_rate_hz"],
                        wind_m_s=wind_m_s)
-    targets = [("127.0.0.1", port) for port in (mavlink_port, gcs_port) if port]
+    targets = [("127.0.0.1", port, profile) for port, profile in ((mavlink_port, "onboard"), (gcs_port, "normal"))
+               if port]
     node = MavlinkSitl(world, airframe=ps["airframe"], fdi=ps["fdi"], home=home, targets=targets, bind=bind,
                        fdi_enabled=fdi_enabled)
     node.pad_ne_m = (float(pad_ne_m[0]), float(pad_ne_m[1]))

@@ -1,18 +1,34 @@
 """The simulated autopilot's telemetry scheduler: the streams, their rates, one-shot messages and STATUSTEXT.
 
-Telemetry (default rates, changed by SET_MESSAGE_INTERVAL up to the 50 Hz loop): HEARTBEAT 1 Hz,
-SYS_STATUS 2 Hz, ATTITUDE, ATTITUDE_QUATERNION, HIGHRES_IMU and LOCAL_POSITION_NED 50 Hz,
-GLOBAL_POSITION_INT 25 Hz, POSITION_TARGET_LOCAL_NED 10 Hz (the offboard setpoint in force, else the
-position target), GPS_RAW_INT and VFR_HUD 5 Hz, EXTENDED_SYS_STATE 2 Hz, MISSION_CURRENT 1 Hz,
-HOME_POSITION 0.5 Hz. Positions are the flight computer's estimates; times are the
-vehicle clock. STATUSTEXT reports arming, take-off and landing, failsafes, injected faults and
-the FDI events (detection, withdrawal, identification: CRITICAL; reconfiguration: WARNING),
-split into MAVLink 2 chunks beyond 50 characters.
+Telemetry goes out per peer, at the rates of the peer's profile, as PX4 runs one MAVLink instance
+per link in a mode of its own (``mavlink start -m onboard`` for the offboard API, the default
+"normal" mode for a ground station):
+
+- ``onboard`` (the offboard API port, 14540; :data:`DEFAULT_RATES_HZ`): HEARTBEAT 1 Hz, SYS_STATUS
+  2 Hz, ATTITUDE, ATTITUDE_QUATERNION, HIGHRES_IMU and LOCAL_POSITION_NED 50 Hz, GLOBAL_POSITION_INT
+  25 Hz, POSITION_TARGET_LOCAL_NED 10 Hz (the offboard setpoint in force, else the position target),
+  GPS_RAW_INT and VFR_HUD 5 Hz, EXTENDED_SYS_STATE 2 Hz, MISSION_CURRENT 1 Hz, HOME_POSITION 0.5 Hz,
+  the FDI residuals (NAMED_VALUE_FLOAT) 50 Hz;
+- ``normal`` (the GCS port, 14550, and any other peer that sends to the SITL; :data:`RADIO_RATES_HZ`):
+  PX4's normal-mode rates, sized for a 57600-baud telemetry radio (PROTOCOL.md gives the budget):
+  ATTITUDE 15 Hz, ATTITUDE_QUATERNION 10 Hz, GLOBAL_POSITION_INT 5 Hz, VFR_HUD 4 Hz, the others 1 Hz
+  or less, no HIGHRES_IMU, and the residuals at the ``FDI_RES_RATE`` parameter (4 Hz by default).
+
+SET_MESSAGE_INTERVAL changes a stream of the peer that sends it (up to the 50 Hz loop; 0: the
+profile's rate, -1: off), GET_MESSAGE_INTERVAL reads it. Positions are the flight computer's
+estimates; times are the vehicle clock. STATUSTEXT (to every peer) reports arming, take-off and
+landing, failsafes, injected faults and the FDI events (detection, withdrawal, identification:
+CRITICAL; reconfiguration: WARNING), split into MAVLink 2 chunks beyond 50 characters.
+
+One-shot messages (MAV_CMD_REQUEST_MESSAGE): AUTOPILOT_VERSION, PROTOCOL_VERSION (MAVLink 2; the
+message is defined here, :class:`ProtocolVersionMessage`, as pymavlink's common dialect has dropped
+it while QGroundControl still asks for it), HOME_POSITION and every stream but the residuals.
 """
 
 from __future__ import annotations
 
 import math
+import struct
 import time
 
 import numpy as np
@@ -38,7 +54,7 @@ SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR
            | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
            | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mavlink.MAV_SYS_STATUS_AHRS
            | mavlink.MAV_SYS_STATUS_PREARM_CHECK)
-#: the telemetry streams: message id -> default rate (Hz)
+#: the telemetry streams of the ``onboard`` profile (the offboard API link): message id -> rate (Hz)
 DEFAULT_RATES_HZ = {
     mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0, mavlink.MAVLINK_MSG_ID_SYS_STATUS: 2.0,
     mavlink.MAVLINK_MSG_ID_ATTITUDE: 50.0, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0,
@@ -48,6 +64,63 @@ DEFAULT_RATES_HZ = {
     mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0, mavlink.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
     mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 50.0, mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 10.0,
 }
+_M = mavlink
+#: the telemetry streams of the ``normal`` profile (ground stations; PX4's normal mode): message id -> rate (Hz);
+#: 0: not streamed (SET_MESSAGE_INTERVAL starts it); the residuals' rate is the FDI_RES_RATE parameter
+RADIO_RATES_HZ = {
+    _M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, _M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    _M.MAVLINK_MSG_ID_ATTITUDE: 15.0, _M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 10.0,
+    _M.MAVLINK_MSG_ID_HIGHRES_IMU: 0.0, _M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1.0,
+    _M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0, _M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
+    _M.MAVLINK_MSG_ID_VFR_HUD: 4.0, _M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    _M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0, _M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    _M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 0.0, _M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 1.0,
+}
+#: a peer's profile -> its stream rates
+PROFILES = {"onboard": DEFAULT_RATES_HZ, "normal": RADIO_RATES_HZ}
+RESIDUALS = _M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT
+#: MAVLink's PROTOCOL_VERSION message id; this autopilot speaks MAVLink 2 only (version 200, min 100, max 200)
+PROTOCOL_VERSION_ID = 300
+
+
+class ProtocolVersionMessage(mavlink.MAVLink_message):
+    """PROTOCOL_VERSION (#300): version, min_version, max_version (MAVLink version * 100), spec_version_hash and
+    library_version_hash (8 bytes each); CRC extra 217, as MAVLink's common.xml defined it."""
+
+    id = PROTOCOL_VERSION_ID
+    msgname = "PROTOCOL_VERSION"
+    fieldnames = ["version", "min_version", "max_version", "spec_version_hash", "library_version_hash"]
+    ordered_fieldnames = list(fieldnames)
+    fieldtypes = ["uint16_t", "uint16_t", "uint16_t", "uint8_t", "uint8_t"]
+    fielddisplays_by_name: dict = {}
+    fieldenums_by_name: dict = {}
+    fieldunits_by_name: dict = {}
+    native_format = bytearray(b"<HHHBB")
+    orders = [0, 1, 2, 3, 4]
+    lengths = [1, 1, 1, 8, 8]
+    array_lengths = [0, 0, 0, 8, 8]
+    crc_extra = 217
+    unpacker = struct.Struct("<HHH8B8B")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, version, min_version, max_version, spec_version_hash, library_version_hash):
+        mavlink.MAVLink_message.__init__(self, self.id, self.msgname)
+        self._fieldnames = self.fieldnames
+        self._instance_field = self.instance_field
+        self._instance_offset = self.instance_offset
+        self.version, self.min_version, self.max_version = version, min_version, max_version
+        self.spec_version_hash, self.library_version_hash = list(spec_version_hash), list(library_version_hash)
+
+    def pack(self, mav, force_mavlink1: bool = False) -> bytes:
+        payload = self.unpacker.pack(self.version, self.min_version, self.max_version, *self.spec_version_hash,
+                                     *self.library_version_hash)
+        return self._pack(mav, self.crc_extra, payload, force_mavlink1=force_mavlink1)
+
+
+# decoded in this process too (pymavlink peers, the tests), where the dialect has no such message
+mavlink.mavlink_map.setdefault(PROTOCOL_VERSION_ID, ProtocolVersionMessage)
+
 #: the simulated Earth field (gauss, NED): 0.5 G pointing north, 60 deg down
 MAG_FIELD_NED_G = 0.5 * np.array([math.cos(math.radians(60.0)), 0.0, math.sin(math.radians(60.0))])
 
@@ -61,10 +134,28 @@ class TelemetryScheduler:
     """Mixin of :class:`~onboard.sim.autopilot.sitl.MavlinkSitl`: what is sent when, and how it is built."""
 
     def _init_telemetry(self) -> None:
-        self._intervals_s = {mid: 1.0 / hz for mid, hz in DEFAULT_RATES_HZ.items()}
-        self._next_due = {mid: 0.0 for mid in DEFAULT_RATES_HZ}
         self._statustext_id = 0
         self.events: list[tuple[float, str, str]] = []
+        for peer in self._peers.values():
+            self._init_peer_streams(peer)
+
+    def _init_peer_streams(self, peer) -> None:
+        """A new peer's streams at its profile's rates."""
+        peer.intervals = {mid: self._profile_interval(peer, mid) for mid in DEFAULT_RATES_HZ}
+        peer.next_due = {mid: 0.0 for mid in DEFAULT_RATES_HZ}
+
+    def _profile_interval(self, peer, mid: int) -> float:
+        """The interval (s, inf: off) of stream ``mid`` in ``peer``'s profile (the residuals: FDI_RES_RATE there)."""
+        hz = PROFILES[peer.profile][mid]
+        if mid == RESIDUALS and peer.profile == "normal":
+            hz = float(self.params["FDI_RES_RATE"])
+        return 1.0 / hz if hz > 0 else math.inf
+
+    def _residual_rate_changed(self) -> None:
+        """FDI_RES_RATE was set: the ground-station links stream the residuals at the new rate."""
+        for peer in self._peers.values():
+            if peer.profile == "normal":
+                peer.intervals[RESIDUALS] = self._profile_interval(peer, RESIDUALS)
 
     def statustext(self, severity: int, text: str) -> None:
         """A STATUSTEXT to every peer, in 50-character chunks (MAVLink 2 ``id`` / ``chunk_seq``) when longer."""
@@ -82,28 +173,32 @@ class TelemetryScheduler:
 
     def _heartbeat_soon(self) -> None:
         """A HEARTBEAT on the next tick (after the command's ack) to show a new mode or arming state."""
-        self._next_due[mavlink.MAVLINK_MSG_ID_HEARTBEAT] = 0.0
+        for peer in self._peers.values():
+            peer.next_due[mavlink.MAVLINK_MSG_ID_HEARTBEAT] = 0.0
 
     # ------------------------------------------------------------------ telemetry
     def _telemetry(self) -> None:
+        """Send each live peer the streams due for it; a message is built once per tick for all peers."""
         now = time.monotonic()
-        due = []
-        for mid, iv in self._intervals_s.items():
-            if math.isinf(iv) or now + 0.25 / LOOP_RATE_HZ < self._next_due[mid]:
-                continue
-            nxt = self._next_due[mid] + iv
-            self._next_due[mid] = nxt if nxt > now - iv else now + iv
-            due.append(mid)
-        if not due:
-            return
-        snap = self._estimate()
-        for mid in due:
-            for msg in self._stream_messages(mid, snap):
-                self._send(msg)
+        built: dict[int, list] = {}
+        snap = None
+        for peer in self._live_peers(now):
+            for mid, iv in peer.intervals.items():
+                if math.isinf(iv) or now + 0.25 / LOOP_RATE_HZ < peer.next_due[mid]:
+                    continue
+                nxt = peer.next_due[mid] + iv
+                peer.next_due[mid] = nxt if nxt > now - iv else now + iv
+                if mid not in built:
+                    snap = snap or self._estimate()
+                    built[mid] = self._stream_messages(mid, snap)
+                for msg in built[mid]:
+                    self._send(msg, peer)
 
     def _one_shot(self, mid: int):
         if mid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return self._autopilot_version
+        if mid == PROTOCOL_VERSION_ID:
+            return self._protocol_version
         if mid == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
             return self._home_position
         if mid in DEFAULT_RATES_HZ and mid != mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
@@ -212,3 +307,8 @@ class TelemetryScheduler:
         uid = 0x5F1700000000 + SYSTEM_ID
         return mavlink.MAVLink_autopilot_version_message(CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8,
                                                          [0] * 8, 0, 0, uid)
+
+    @staticmethod
+    def _protocol_version():
+        """MAVLink 2 only: version 200, from 100 (a MAVLink 1 frame is parsed) to 200; no hashes."""
+        return ProtocolVersionMessage(200, 100, 200, [0] * 8, [0] * 8)

@@ -8,7 +8,9 @@ PX4 SITL does, whether anyone listens or not) and to whoever else sends it a pac
 address that has been silent for :data:`PEER_TIMEOUT_S` is forgotten). Each peer is its own
 channel, with its own parser and its own outgoing sequence numbers, so that a message meant
 for one peer (a command ack, the mission protocol, a parameter list) leaves no gap in the
-others' sequence. Broadcasts (telemetry, STATUSTEXT, a changed parameter) go to all.
+others' sequence, and its own telemetry profile (``onboard`` for the offboard API target,
+``normal`` for the GCS target and learned peers: :mod:`~onboard.sim.autopilot.telemetry`).
+Broadcasts (STATUSTEXT, a changed parameter) go to all.
 
 A received message goes to the handler ``_on_<message name>`` of the composed autopilot (each job's
 mixin has its own), if it is addressed to this system and component. HEARTBEAT, PING and TIMESYNC
@@ -22,7 +24,7 @@ import select
 import socket
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from onboard.sim.autopilot.common import COMPONENT_ID, SYSTEM_ID, mavlink
 
@@ -36,25 +38,30 @@ class _Peer:
     mav: mavlink.MAVLink
     fixed: bool
     last_rx: float = -math.inf
+    profile: str = "normal"  # the telemetry profile (onboard: the offboard API link; normal: ground stations)
+    intervals: dict = field(default_factory=dict)  # message id -> stream interval (s, inf: off)
+    next_due: dict = field(default_factory=dict)  # message id -> when it is due (time.monotonic)
 
 
 class Transport:
     """Mixin of :class:`~onboard.sim.autopilot.sitl.MavlinkSitl`: the socket, the peers, sending and receiving.
 
     The composed class provides ``_lock`` (held while a packet's messages are handled), ``_stop`` and
-    ``errors``; :class:`~onboard.sim.autopilot.telemetry.TelemetryScheduler` provides ``statustext``.
+    ``errors``; :class:`~onboard.sim.autopilot.telemetry.TelemetryScheduler` provides ``statustext`` and
+    ``_init_peer_streams``.
     """
 
     def _init_transport(self, targets, bind) -> None:
-        """The socket, bound to ``bind``, and the fixed ``targets`` (host, port) as peers."""
+        """The socket, bound to ``bind``, and the fixed ``targets`` (host, port[, profile]) as peers (profile
+        ``onboard`` by default)."""
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(bind)
         self.sock.setblocking(False)
         self.address = self.sock.getsockname()
         self._peers: dict[tuple[str, int], _Peer] = {}
-        for host, port in targets:
+        for host, port, *profile in targets:
             addr = (socket.gethostbyname(host), int(port))
-            self._peers[addr] = _Peer(addr, self._new_channel(), fixed=True)
+            self._peers[addr] = _Peer(addr, self._new_channel(), fixed=True, profile=(profile or ["onboard"])[0])
         self._send_lock = threading.Lock()
 
     @staticmethod
@@ -64,12 +71,15 @@ class Transport:
         return mav
 
     # ------------------------------------------------------------------ sending
+    def _live_peers(self, now: float) -> list[_Peer]:
+        """Every fixed target and every learned peer heard from in the last :data:`PEER_TIMEOUT_S`."""
+        return [p for p in list(self._peers.values()) if p.fixed or now - p.last_rx < PEER_TIMEOUT_S]
+
     def _send(self, msg, peer: _Peer | None = None) -> None:
         """Send to one peer, or (None) to every fixed target and every live learned peer."""
         now = time.monotonic()
         with self._send_lock:
-            peers = [peer] if peer is not None else [p for p in list(self._peers.values())
-                                                    if p.fixed or now - p.last_rx < PEER_TIMEOUT_S]
+            peers = [peer] if peer is not None else self._live_peers(now)
             for p in peers:
                 buf = msg.pack(p.mav)
                 p.mav.seq = (p.mav.seq + 1) % 256
@@ -101,6 +111,7 @@ class Transport:
             peer = self._peers.get(addr)
             if peer is None:
                 peer = self._peers[addr] = _Peer(addr, self._new_channel(), fixed=False)
+                self._init_peer_streams(peer)
             peer.last_rx = time.monotonic()
             try:
                 msgs = peer.mav.parse_buffer(data) or []
@@ -135,6 +146,5 @@ class Transport:
                                                     msg.get_srcComponent()), peer)
 
     def _on_timesync(self, peer, msg) -> None:
-        if msg.tc1 == 0:
-            self._send(mavlink.MAVLink_timesync_message(int(self.vehicle.t_s * 1e9), msg.ts1,
-                                                        msg.get_srcSystem(), msg.get_srcComponent()), peer)
+        if msg.tc1 == 0:  # a request: answer with our clock (the dialect's TIMESYNC has no target fields)
+            self._send(mavlink.MAVLink_timesync_message(int(self.vehicle.t_s * 1e9), msg.ts1), peer)
