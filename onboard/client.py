@@ -10,12 +10,18 @@ The telemetry stream yields typed messages (:mod:`onboard.msgs`, decoded by
 :class:`onboard.msgs.FaultEvent`; the other REST answers are the API's JSON objects (dicts).
 Failures come back as :class:`VehicleError` with one sentence naming what went wrong (the API's
 own ``detail`` when it answered, else why it could not be reached).
+
+The token goes with every call, reads and the stream included (the API refuses them without it
+unless the runner serves reads publicly, API.md "Authentication"). An ``https://`` vehicle is
+verified against the system's certificates (``SSL_CERT_FILE`` names another bundle, e.g. the
+runner's self-signed certificate) or against ``ca_file``.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import ssl
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -62,6 +68,14 @@ def _detail(resp: httpx.Response) -> str:
     return str(d) if d else (resp.text.strip()[:200] or resp.reason_phrase)
 
 
+def _ws_detail(body: bytes) -> str:
+    try:
+        d = json.loads(body).get("detail")
+    except (ValueError, AttributeError):
+        d = None
+    return str(d)[:200] if d else body[:200].decode("utf-8", "replace")
+
+
 def decode_frame(text: str | bytes) -> tuple[str, Any]:
     """``(topic, message)`` of one telemetry frame (``{"topic": ..., "msg": {...}}``, API.md), the message typed.
 
@@ -85,16 +99,25 @@ def decode_frame(text: str | bytes) -> tuple[str, Any]:
 class VehicleClient:
     """The onboard API of one vehicle at ``url`` (http://host:port)."""
 
-    def __init__(self, url: str = DEFAULT_URL, token: str | None = None, timeout_s: float = 5.0):
+    def __init__(self, url: str = DEFAULT_URL, token: str | None = None, timeout_s: float = 5.0,
+                 ca_file: Path | None = None):
         parts = urlsplit(url)
         if parts.scheme not in ("http", "https") or not parts.hostname:
             raise VehicleError(f"vehicle URL must look like http://HOST:PORT, got {url!r}")
         self.url = url.rstrip("/")
+        if token is not None and not (token.isascii() and token.isprintable() and " " not in token):
+            raise VehicleError("the API token must be printable ASCII without spaces (a header cannot carry it)")
         self.token = token
         #: telemetry frames skipped since this client was made: ones that did not decode, ones of unknown topics
         self.bad_frames = 0
         self.unknown_frames = 0
-        self._http = httpx.Client(base_url=self.url, timeout=timeout_s)
+        self._tls: ssl.SSLContext | None = None
+        if parts.scheme == "https":  # one context for REST and the stream; SSL_CERT_FILE works through OpenSSL
+            try:
+                self._tls = ssl.create_default_context(cafile=str(ca_file) if ca_file else None)
+            except (OSError, ssl.SSLError) as exc:
+                raise VehicleError(f"cannot read the certificate file {ca_file}: {exc}") from None
+        self._http = httpx.Client(base_url=self.url, timeout=timeout_s, verify=self._tls or True)
 
     def close(self) -> None:
         self._http.close()
@@ -106,19 +129,26 @@ class VehicleClient:
         self.close()
 
     # ------------------------------------------------------------------ plumbing
+    def _headers(self) -> dict[str, str]:
+        return {"Authorization": f"Bearer {self.token}"} if self.token else {}
+
+    def _no_token(self) -> str:
+        return ("no API token: give --token, or run on the vehicle's machine where the runner stored it "
+                f"({state_dir() / TOKEN_FILE_NAME})")
+
     def _call(self, method: str, path: str, *, mutating: bool, json_body: Any = None, content: str | None = None,
               params: dict | None = None) -> httpx.Response:
-        headers = {}
-        if mutating:
-            if not self.token:
-                raise VehicleError("no API token: give --token, or run on the vehicle's machine where the runner "
-                                   f"stored it ({state_dir() / TOKEN_FILE_NAME})")
-            headers["Authorization"] = f"Bearer {self.token}"
+        if mutating and not self.token:
+            raise VehicleError(self._no_token())
         try:
-            resp = self._http.request(method, path, json=json_body, content=content, params=params, headers=headers)
+            resp = self._http.request(method, path, json=json_body, content=content, params=params,
+                                      headers=self._headers())
         except httpx.TransportError as exc:
             raise VehicleError(f"cannot reach the vehicle at {self.url}: {exc.__class__.__name__}"
                                f"{': ' + str(exc) if str(exc) else ''}") from None
+        if resp.status_code == 401 and not self.token:  # a runner that does not serve reads publicly
+            raise VehicleError(f"{method} {path}: 401: the vehicle needs its token for reads too; {self._no_token()}",
+                               401)
         if resp.status_code >= 400:
             raise VehicleError(f"{method} {path}: {resp.status_code} {_detail(resp)}", resp.status_code)
         return resp
@@ -201,10 +231,13 @@ class VehicleClient:
 
         url = self.telemetry_url(topics, rate_hz)
         try:
-            ws = connect(url, open_timeout=open_timeout_s, max_size=8 * 2 ** 20)
+            ws = connect(url, open_timeout=open_timeout_s, max_size=8 * 2 ** 20, additional_headers=self._headers(),
+                         ssl=self._tls)
         except InvalidStatus as exc:
-            raise VehicleError(f"telemetry at {url} refused: HTTP {exc.response.status_code}",
-                               exc.response.status_code) from None
+            status = exc.response.status_code
+            why = f": {self._no_token()}" if status == 401 and not self.token else (
+                f": {_ws_detail(exc.response.body)}" if exc.response.body else "")
+            raise VehicleError(f"telemetry at {url} refused: HTTP {status}{why}", status) from None
         except (OSError, WebSocketException, TimeoutError) as exc:
             raise VehicleError(f"cannot open the telemetry stream at {url}: {exc}") from None
         logged = False

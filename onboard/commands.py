@@ -43,7 +43,7 @@ def check_rotor(value: Any, what: str = "rotor") -> int:
         n = value
     elif isinstance(value, float) and math.isfinite(value) and value == int(value):
         n = int(value)
-    elif isinstance(value, str) and value.strip().isdigit():
+    elif isinstance(value, str) and value.strip().isascii() and value.strip().isdigit():  # not "³" or "٣"
         n = int(value.strip())
     if n is None or not 1 <= n <= N_ROTORS:
         raise CommandError(f"{what} {value} is not a rotor number 1..{N_ROTORS} (CONVENTIONS.md)", 400)

@@ -22,8 +22,12 @@ def state_dir() -> Path:
 
 
 def load_or_create_token(directory: Path) -> tuple[str, bool]:
-    """(token, created): the stored token, or a new one written with mode 0600."""
-    directory.mkdir(parents=True, exist_ok=True)
+    """(token, created): the stored token, or a new one written with mode 0600 (a new state folder: 0700).
+
+    Written atomically (a temporary file of mode 0600 in the same folder, then renamed over the name), so
+    that a reader never sees a half-written token and no instant exists where the file is readable by
+    others."""
+    directory.mkdir(mode=0o700, parents=True, exist_ok=True)
     path = directory / TOKEN_FILE_NAME
     if path.exists():
         token = path.read_text(encoding="utf-8").strip()
@@ -32,8 +36,16 @@ def load_or_create_token(directory: Path) -> tuple[str, bool]:
                 os.chmod(path, 0o600)
             return token, False
     token = secrets.token_urlsafe(24)
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    with os.fdopen(fd, "w", encoding="utf-8") as f:
-        f.write(token + "\n")
-    os.chmod(path, 0o600)
+    tmp = directory / f".{TOKEN_FILE_NAME}.{os.getpid()}.tmp"
+    tmp.unlink(missing_ok=True)  # left by a process of the same id that died
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(token + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return token, True

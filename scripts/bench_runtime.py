@@ -58,9 +58,10 @@ def start_runner(tmp: Path, *extra: str) -> tuple[subprocess.Popen, VehicleClien
     t_end = time.monotonic() + 60
     while True:
         try:
-            if httpx.get(url + "/api/status", timeout=1.0).status_code == 200:
+            auth = {"Authorization": f"Bearer {(tmp / 'api_token').read_text().strip()}"}  # reads need it too
+            if httpx.get(url + "/api/status", headers=auth, timeout=1.0).status_code == 200:
                 break
-        except httpx.TransportError:
+        except (httpx.TransportError, FileNotFoundError):
             pass
         if proc.poll() is not None or time.monotonic() > t_end:
             raise SystemExit("the runner did not start")
@@ -120,7 +121,7 @@ def _stream(client, connect, published, n_clients: int, seconds: float, n_events
     ready = threading.Barrier(n_clients + 1)
 
     def reader(i: int) -> None:
-        with connect(url, max_size=2 ** 23) as ws:
+        with connect(url, max_size=2 ** 23, additional_headers={"Authorization": f"Bearer {client.token}"}) as ws:
             ready.wait()
             while not done.is_set():
                 try:

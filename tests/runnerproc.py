@@ -107,9 +107,11 @@ def fly_mission(link: str, camera: str, tmp_path: Path, fault_alt_m: float | Non
     try:
         def up() -> bool:
             assert proc.poll() is None, (tmp_path / "runner.out").read_text()
-            try:
-                return httpx.get(url + "/api/status", timeout=1.0).status_code == 200
-            except httpx.TransportError:
+            try:  # every read needs the token (API.md): the runner writes its file before the API answers
+                token = (state / "api_token").read_text().strip()
+                return httpx.get(url + "/api/status", headers={"Authorization": f"Bearer {token}"},
+                                 timeout=1.0).status_code == 200
+            except (httpx.TransportError, FileNotFoundError):
                 return False
         wait_for(up, 60.0, "the runner's API", 0.2)
         token = (state / "api_token").read_text().strip()
@@ -140,9 +142,9 @@ def fly_mission(link: str, camera: str, tmp_path: Path, fault_alt_m: float | Non
                     injected = True
                 return now == "landed"
             wait_for(progressed, 120.0, "the mission to land", 0.1)
-            status = ftground("status", "--vehicle", url, "--json", cwd=tmp_path)
+            status = ftground("status", "--vehicle", url, "--token", token, "--json", cwd=tmp_path)
             assert status.returncode == 0 and json.loads(status.stdout.strip().splitlines()[-1])["mission"][
-                "state"] == "landed", status.stdout
+                "state"] == "landed", (status.returncode, status.stdout[-2000:], status.stderr[-2000:])
             # the landed state may follow the disarm by a moment (MAVLink: EXTENDED_SYS_STATE at 2 Hz)
             ground = wait_for(lambda: (s := c.status())["vehicle"]["on_ground"] and s, 5.0, "the landed state")
         assert fault_alt_m is None or injected, seen

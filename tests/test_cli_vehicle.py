@@ -28,7 +28,7 @@ from typer.testing import CliRunner
 
 from ftground.cli import vehicle as vcli
 from ftground.cli.main import app
-from onboard.client import VehicleClient, VehicleError, decode_frame
+from onboard.client import VehicleClient, VehicleError, decode_frame, read_token
 from onboard import mission as mm
 from onboard.msgs import (AllocationStatus, Event, FaultEvent, FaultKind, FdiStatus, FlightMode, LandingPhase,
                           LandingStatus, VehicleState, to_dict)
@@ -88,7 +88,7 @@ class Runner:
         return VehicleClient(self.url, self.token)
 
     def status(self) -> dict:
-        with VehicleClient(self.url) as c:
+        with VehicleClient(self.url, self.token) as c:  # reads need the token too (API.md)
             return c.status()
 
 
@@ -108,7 +108,7 @@ def runner(tmp_path_factory) -> Runner:
         if proc.poll() is not None:
             pytest.fail(f"onboard run exited with {proc.returncode}:\n{log.read_text()[-3000:]}")
         try:
-            with VehicleClient(url, timeout_s=1.0) as c:
+            with VehicleClient(url, read_token(state / "api_token"), timeout_s=1.0) as c:
                 c.status()
             return True
         except VehicleError:
@@ -187,7 +187,7 @@ DEAD_URL = f"http://127.0.0.1:{free_port()}"  # nothing listens: a call that wen
     (["watch", "--rate-hz", "500"], "--rate-hz 500 is outside 1..100 Hz"),
 ])
 def test_bad_input_is_refused_before_any_call(args, says, tmp_path):
-    token = ["--token", "x"] if args[0] == "fault" else []  # the reading commands take none
+    token = ["--token", "x"] if args[0] == "fault" else []  # the reading ones use the stored token
     res = CliRunner().invoke(app, [*args, "--vehicle", DEAD_URL, *token])
     assert res.exit_code == 2, res.output
     lines = [line for line in res.stderr.splitlines() if line.strip()]

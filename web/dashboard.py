@@ -516,5 +516,5 @@ class Dashboard:
             e = s.landing.horizontal_error_m
             lines.append(f"landing: {s.landing.phase.value}" + (f", pad {e:.2f} m off" if e is not None else ""))
         if self.client.token is None:
-            lines.append("_no API token: view only_")
+            lines.append("_no API token: view only (the vehicle serves reads publicly)_")
         return "  \n".join(lines)

@@ -38,7 +38,8 @@ VehicleUrl = Annotated[str, typer.Option(
     "--vehicle", metavar="URL", help="The vehicle's onboard API, http://HOST:PORT; the default is the local "
     "runner (`onboard run --api`).")]
 Token = Annotated[Optional[str], typer.Option(
-    "--token", help=f"API token for calls that change anything; default: the one the runner stored in its state "
+    "--token", help=f"API token (every call needs it, reads too, unless the runner serves reads publicly); "
+    f"default: the one the runner stored in its state "
     f"dir ($ONBOARD_STATE_DIR, else $XDG_STATE_HOME/onboard, else ~/.local/state/onboard)/{TOKEN_FILE_NAME}.")]
 
 HYPOTHESES = ("nominal", *(f"rotor {n}" for n in range(1, N_ROTORS + 1)))
@@ -147,6 +148,7 @@ def failure_line(fdi: Optional[FdiStatus]) -> str:
 
 def status(
     vehicle: VehicleUrl = DEFAULT_URL,
+    token: Token = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the status object of API.md (m, m/s, s, rad) as "
                                            "one JSON line instead.")] = False,
 ) -> None:
@@ -155,9 +157,9 @@ def status(
     Position in m north/east of the take-off point and altitude in m above it, speeds m/s; the landing's
     phase and pad estimate (m, NED, pad minus vehicle); the detected and the handled rotor failure.
 
-    Needs no token. Exit status: 0 answered, 1 the vehicle could not be reached.
+    Reads with the stored token. Exit status: 0 answered, 1 the vehicle could not be reached or refused.
     """
-    with vehicle_client(vehicle) as client:
+    with vehicle_client(vehicle, token) as client:
         st = client.status()
     if json_out:
         print_json(st)
@@ -487,6 +489,7 @@ def watch_summary(latest: Mapping[str, Any], counts: Mapping[str, int], watched_
 
 def watch(
     vehicle: VehicleUrl = DEFAULT_URL,
+    token: Token = None,
     rate_hz: Annotated[float, typer.Option("--rate-hz", help="Most messages per second of each periodic topic "
                                            "the vehicle sends (1..100 Hz).")] = 20.0,
     duration_s: Annotated[float, typer.Option("--duration-s", help="Stop after this many seconds and print a "
@@ -506,7 +509,7 @@ def watch(
     (failed and tilted rotor, tilt in degrees); the landing phase and the pad estimate (m, NED, pad minus
     vehicle); the latest events.
 
-    The screen refreshes 15 times a second. Ctrl-C stops cleanly (exit status 0). Needs no token.
+    The screen refreshes 15 times a second. Ctrl-C stops cleanly (exit status 0). Reads with the stored token.
     Exit status: 0 stopped by Ctrl-C, --duration-s or --once; 1 the stream could not be opened or the link to
     the vehicle was lost (no message for --timeout-s, or the stream closed); 2 bad input.
     """
@@ -516,7 +519,7 @@ def watch(
         fail(f"--duration-s {duration_s:g} must be 0 (until Ctrl-C) or a positive number of seconds")
     if not timeout_s > 0:
         fail(f"--timeout-s {timeout_s:g} must be a positive number of seconds")
-    with vehicle_client(vehicle) as client:
+    with vehicle_client(vehicle, token) as client:
         feed = TelemetryFeed(client, WATCH_TOPICS, rate_hz, history_len=max(2, round(HISTORY_S * rate_hz)))
         feed.start()
         try:  # the first message (or the reason there is none) before drawing anything
