@@ -8,6 +8,8 @@
 from __future__ import annotations
 
 import json
+import math
+import re
 import signal
 import sys
 import threading
@@ -33,9 +35,17 @@ def check(
     file: Path = typer.Argument(..., help="Parameter file (YAML) to validate."),
     kind: str = typer.Option("airframe", "--kind", help=f"Kind of file: {', '.join(params.DEFINITIONS)}."),
 ) -> None:
-    """Validate FILE against the definitions of its kind and print every value with its unit and range."""
+    """Validate FILE against the definitions of its kind and print every value with its unit and range.
+
+    An airframe is also checked for what makes it flyable (spins, rotor places, steering, hover thrust,
+    the reconfiguration table): the same check every command that takes an airframe runs."""
     try:
-        ps = params.load(kind, file)
+        if kind == "airframe":
+            from onboard.flight.airframe import load_airframe  # scipy: only when an airframe is checked
+
+            ps = load_airframe(file)
+        else:
+            ps = params.load(kind, file)
     except params.ParamError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2)
@@ -44,6 +54,10 @@ def check(
         spec = ps.specs[key]
         table.add_row(key, str(list(value) if isinstance(value, tuple) else value), spec.unit, spec.range_text())
     Console().print(table)
+
+
+#: `onboard run` stopping: the link (or the simulated world) and the API get this long to close (s)
+_CLOSE_S = 2.0
 
 
 def _fail(message: str) -> None:
@@ -72,8 +86,22 @@ def run(
                              "paced by the wall clock)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the simulated world (sensor noise, wind)."),
     api: str = typer.Option("127.0.0.1:8765", "--api", help="HOST:PORT to serve the onboard API on (API.md); "
-                            "port 0 picks a free port. Bind 0.0.0.0 only on a trusted network."),
+                            "port 0 picks a free port. Any address but loopback (e.g. 0.0.0.0) makes it reachable "
+                            "from other machines: a warning says so; serve it with --tls-cert/--tls-key there."),
     no_api: bool = typer.Option(False, "--no-api", help="Run without the API."),
+    api_public_read: bool = typer.Option(False, "--api-public-read", help="Serve the API's reads (GET routes, the "
+                                         "telemetry stream, the docs) to anyone who can reach it, without the token; "
+                                         "changes still need it (API.md \"Authentication\")."),
+    api_hostname: Optional[list[str]] = typer.Option(None, "--api-hostname", help="A name clients reach the API by "
+                                                     "(e.g. drone.local; IP addresses and localhost always work); "
+                                                     "a request whose Host names anything else is refused "
+                                                     "(DNS rebinding). Repeatable."),
+    tls_cert: Optional[Path] = typer.Option(None, "--tls-cert", help="PEM certificate to serve the API over HTTPS "
+                                            "(and the stream over WSS) with; needs --tls-key."),
+    tls_key: Optional[Path] = typer.Option(None, "--tls-key", help="PEM private key of --tls-cert."),
+    api_timeout_s: float = typer.Option(10.0, "--api-timeout-s", help="Seconds a client has to send a request's "
+                                        "headers, and again its body; a half-sent request is answered 408 and "
+                                        "closed."),
     state_dir: Optional[Path] = typer.Option(None, "--state-dir", help="Folder of the API token and the logs "
                                              "(default $ONBOARD_STATE_DIR, $XDG_STATE_HOME/onboard or "
                                              "~/.local/state/onboard)."),
@@ -84,7 +112,15 @@ def run(
                                "`onboard sitl`, JPEG over UDP, PROTOCOL.md), a device number or /dev/videoN (V4L2), "
                                "or a video file."),
     camera_file: Optional[Path] = typer.Option(None, "--camera-file", help="Camera calibration file (OpenCV "
-                                               "FileStorage or ROS camera_info YAML; default: the SR305's)."),
+                                               "FileStorage YAML or XML, ROS camera_info, Kalibr, EuRoC; default: "
+                                               "the SR305's), as FILE, FILE#CAMERA or FILE#CAMERA@WIDTHxHEIGHT: #CAMERA picks one "
+                                               "camera of a stereo file (#1 for M1/D1, #cam0, #left); a file that "
+                                               "states no image size takes the --camera's frame size, or "
+                                               "@WIDTHxHEIGHT (px)."),
+    accept_poor_calibration: bool = typer.Option(
+        False, "--accept-poor-calibration", help="Fly with a camera file whose calibration is marked POOR "
+        "(`ftground calibrate run` writes the verdict into it); without this such a file is refused. Status "
+        "reports the file's verdict either way."),
     camera_fps: float = typer.Option(60.0, "--camera-fps", help="Frames per second of the simulated camera "
                                      "(the SR305 gives 60)."),
     link: str = typer.Option("sim", "--link", help="Flight link: sim (with --sim); mavlink://MAVSDK-URL (e.g. "
@@ -101,7 +137,8 @@ def run(
     allow_faults: bool = typer.Option(False, "--allow-faults", help="Allow fault injection through the API on "
                                       "a real vehicle (always allowed in simulation)."),
     no_fdi: bool = typer.Option(False, "--no-fdi", help="Run without the FDI observer bank (no reconfiguration)."),
-    fc_mission: bool = typer.Option(False, "--fc-mission", help="MAVLink: hand each mission's waypoints to the "
+    fc_mission: bool = typer.Option(False, "--fc-mission", help="MAVLink: hand each mission's waypoints, with its "
+                                    "payload items (camera, gimbal, gripper, servo, relay) in their place, to the "
                                     "flight computer, which flies them in its own mission mode; the runner takes "
                                     "over for the landing (default: the runner flies them with offboard setpoints)."),
     mission: Optional[Path] = typer.Option(None, "--mission", help="Mission file to load at start (.plan, "
@@ -115,18 +152,34 @@ def run(
     """Run the onboard software in real time: camera acquisition, vision, control and FDI threads, the log, the API.
 
     Ctrl-C or SIGTERM stops it cleanly: a flying vehicle is commanded to hold and land (a simulated one is
-    flown down before the runner exits), the log is closed, and the report is printed.
+    flown down before the runner exits), the log is closed, and the report is printed; within a few seconds
+    on a real link in every link state (nothing is sent over a lost link). A flight computer silent for 1 s
+    is a lost link (API.md "link_state"): the runner refuses commands, keeps reconnecting and says when the
+    link has recovered; it resumes nothing by itself.
     """
-    from onboard.api import ApiServer, create_app
+    if (tls_cert is None) != (tls_key is None):
+        _fail("--tls-cert and --tls-key go together: give both PEM files, or neither")
+    if tls_cert is not None:
+        import ssl
+
+        try:  # first (before the imports), so that a bad file is one line now, not a server that does not start
+            ssl.create_default_context(ssl.Purpose.CLIENT_AUTH).load_cert_chain(tls_cert, tls_key)
+        except (OSError, ssl.SSLError) as exc:
+            _fail(f"--tls-cert {tls_cert} / --tls-key {tls_key}: {getattr(exc, 'strerror', None) or exc}")
+    if not (0.5 <= api_timeout_s <= 600):
+        _fail(f"--api-timeout-s must be in [0.5, 600] s, got {api_timeout_s}")
+    for name in api_hostname or ():
+        if not re.fullmatch(r"[A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?", name):
+            _fail(f"--api-hostname {name!r} is not a host name (letters, digits, dots and dashes; no port)")
+    from onboard.api import ApiServer, create_app, is_local_address
     from onboard.mission import MissionError, load_mission, validate
     from onboard.log import FlightLogWriter
-    from onboard.topics import TOPICS
     from onboard.commands import CommandError, StartMission, UploadMission
     from onboard.sim.realtime import build_sim_runner
     from onboard.sources.opencv import CameraSourceError
     from onboard.sources.stream import FrameStreamError, parse_stream_url
-    from onboard.statedir import load_or_create_token, state_dir as default_state_dir
-    from onboard.vision.camera_files import CameraFileError, default_camera_path, load_camera
+    from onboard.statedir import TOKEN_FILE_NAME, load_or_create_token, state_dir as default_state_dir
+    from onboard.vision.camera_files import CameraFileError, default_camera_path, read_camera_file
     from onboard.vision.pad import PadLayout
 
 
@@ -163,7 +216,11 @@ def run(
     host, port = _host_port(api)
     sdir = state_dir or default_state_dir()
     try:
-        cam = load_camera(camera_file or default_camera_path())
+        camfile = read_camera_file(camera_file or default_camera_path(), on_warning=_warn)
+        calibration = _calibration_quality(camera_file or default_camera_path(), camfile.extra,
+                                           accept_poor_calibration)
+        # a file without an image size waits for the frames of a real camera (_hardware_runner)
+        cam = camfile if camfile.size is None and not sim and camera != "none" else camfile.model()
         landing = params.load("landing")
         airframe, controller, fdi = params.load("airframe"), params.load("controller"), params.load("fdi")
         plan = None
@@ -200,15 +257,17 @@ def run(
         sdir.mkdir(parents=True, exist_ok=True)
         log_path = log or sdir / "logs" / time.strftime("flight-%Y%m%d-%H%M%S.mcap")
         log_path.parent.mkdir(parents=True, exist_ok=True)
+        # the log's place on the globe (foxglove.LocationFix): the mission's home, else the simulator's
+        log_home = getattr(plan, "home", None)
+        if log_home is None and sim:
+            from onboard.sim.autopilot.common import DEFAULT_HOME as log_home
         writer = FlightLogWriter(log_path, metadata={"runner": "onboard run", "seed": str(seed),
-                                                     "simulated": str(sim)})
+                                                     "simulated": str(sim), "home": str(log_home)}, home=log_home)
     except OSError as exc:
         _fail(f"{exc.filename or sdir}: {exc.strerror or exc}")
     log_lock = threading.Lock()
 
-    def to_log(topic: str, msg) -> None:
-        if not TOPICS[topic].logged:
-            return  # camera frames are for the stream, not the log
+    def to_log(topic: str, msg) -> None:  # camera frames: the writer logs them only as foxglove images, thinned
         with log_lock:
             if not writer.closed:
                 writer.write(topic, msg)
@@ -221,19 +280,28 @@ def run(
     server = None
     if world is not None:
         world.start()
+    runner.camera_calibration = calibration
     runner.start()
     try:
         if not no_api:
-            token, created = load_or_create_token(sdir)
-            server = ApiServer(create_app(runner, token), host, port)
+            token, _ = load_or_create_token(sdir)
+            server = ApiServer(create_app(runner, token, public_read=api_public_read, hostnames=api_hostname or ()),
+                               host, port, tls_cert=tls_cert, tls_key=tls_key, request_timeout_s=api_timeout_s)
             try:
                 port = server.start()
             except OSError as exc:
                 stop.set()
                 raise typer.Exit(_early_error(str(exc)))
-            typer.echo(f"api: http://{host}:{port}  (token in {sdir / 'api_token'})")
-            if created:
-                typer.echo(f"token (printed once, stored owner-only): {token}")
+            # the token itself is never printed (logs and terminals are read by others): its file is owner-only
+            typer.echo(f"api: {server.scheme}://{host}:{port}  (token in {sdir / TOKEN_FILE_NAME}"
+                       + ("; reads are public" if api_public_read else "") + ")")
+            if not is_local_address(host):
+                typer.echo(f"warning: the API on {host}:{port} is reachable from other machines; anyone there who "
+                           + ("can reach it reads the vehicle's telemetry, and anyone who " if api_public_read
+                              else "") + "has the token commands it"
+                           + ("" if tls_cert else "; without --tls-cert/--tls-key the token and the telemetry cross "
+                              "the network in clear text (or keep --api on 127.0.0.1 behind an SSH tunnel or a TLS "
+                              "reverse proxy, API.md)"), err=True)
         typer.echo(f"log: {log_path}")
         sys.stdout.flush()
         if plan is not None:
@@ -254,14 +322,21 @@ def run(
     except CommandError as exc:
         typer.echo(f"error: {exc}", err=True)
     finally:
-        runner.stop()
-        if world is not None:
-            world.stop()
-        else:
-            runner.link.close()
+        runner.stop()  # bounded on a real vehicle, in every link state (onboard.rt); a simulated one is flown down
+        # the link (or the world) and the API close side by side, within _CLOSE_S; the log is finalised after them
+        closers = [threading.Thread(target=world.stop if world is not None else runner.link.close, daemon=True)]
         if server is not None:
-            server.stop()
+            closers.append(threading.Thread(target=server.stop, daemon=True))
+        t_closed = time.monotonic() + _CLOSE_S
+        for th in closers:
+            th.start()
+        for th in closers:
+            th.join(max(0.0, t_closed - time.monotonic()))
         with log_lock:
+            try:  # the runner's own figures (frames, overruns, FDI latencies) for `ftground log summary`
+                writer.write_metadata("onboard.run.report", {"json": json.dumps(runner.report(), default=str)})
+            except Exception as exc:  # a report that cannot be built must not cost the log its summary
+                typer.echo(f"warning: the runner's report is not in the log ({type(exc).__name__}: {exc})", err=True)
             writer.close()
     report = runner.report()
     report["log"] = str(log_path)
@@ -289,6 +364,23 @@ def _mavsdk_runner(url, bus, cam, camera, pad, allow_faults, airframe, controlle
                                   fdi_enabled=False, fc_mission=fc_mission)
 
 
+def _calibration_quality(path, extra: dict, accept_poor: bool) -> dict:
+    """What the camera file says of its calibration; a POOR one is refused unless the operator accepts it."""
+    from onboard.vision.camera_files import CameraFileError
+
+    verdict = extra.get("calibration_verdict")
+    verdict = verdict if verdict in ("good", "usable", "poor") else None
+    rms = extra.get("rms_reprojection_error_px")
+    rms = float(rms) if isinstance(rms, (int, float)) and math.isfinite(float(rms)) else None
+    if verdict == "poor" and not accept_poor:
+        raise CameraFileError(f"{path}: the calibration in this file is marked POOR"
+                              + ("" if rms is None else f" (RMS reprojection error {rms:.3f} px)")
+                              + ": recalibrate (`ftground calibrate run`) or start with --accept-poor-calibration")
+    if verdict == "poor":
+        _warn(f"{path}: flying with a calibration marked POOR (--accept-poor-calibration)")
+    return {"file": str(path), "verdict": verdict, "rms_px": rms, "accepted": verdict != "poor" or accept_poor}
+
+
 def _hardware_runner(link, bus, cam, camera, pad, allow_faults, airframe, controller, fdi, landing, fdi_enabled,
                      fc_mission=False):
     """A Runner over a connected flight link (closed again on a camera error), its camera stamped on the link's
@@ -297,14 +389,43 @@ def _hardware_runner(link, bus, cam, camera, pad, allow_faults, airframe, contro
     from onboard.sources import open_source
     from onboard.sources.opencv import CameraSourceError
     from onboard.sources.stream import FrameStreamError
+    from onboard.vision.camera_files import CameraFile, CameraFileError
 
+    source = None
     try:
-        source = open_source(camera, link.now, (cam.width, cam.height))
-    except (CameraSourceError, FrameStreamError, OSError) as exc:
+        source = open_source(camera, link.now, None if isinstance(cam, CameraFile) else (cam.width, cam.height))
+        if isinstance(cam, CameraFile):  # the camera file states no image size: the camera's frames give it
+            cam = cam.model(_frame_size(source, camera))
+    except (CameraSourceError, FrameStreamError, CameraFileError, OSError) as exc:
+        if source is not None:
+            source.close()
         link.close()
         _fail(str(exc))
     return Runner(link, cam, source, bus, airframe=airframe, controller=controller, fdi=fdi, landing=landing,
                   pad=pad, allow_faults=allow_faults, fdi_enabled=fdi_enabled, fc_mission=fc_mission)
+
+
+def _frame_size(source, spec: str, timeout_s: float = 30.0) -> tuple[int, int]:
+    """(width, height) px of a camera source's frames: an OpenCV camera or video says it when opened, a frame
+    stream with its first frame (waited for up to ``timeout_s``)."""
+    from onboard.sources.opencv import CameraSourceError, OpenCvSource
+
+    if isinstance(source, OpenCvSource):
+        return source.frame_size
+    box: list = []
+    reader = threading.Thread(target=lambda: box.append(source.read()), daemon=True)
+    reader.start()
+    reader.join(timeout_s)
+    if not box or box[0] is None:
+        raise CameraSourceError(f"--camera {spec}: no frame came in {timeout_s:g} s to take the image size from "
+                                "(the camera file states none): give it as --camera-file FILE@WIDTHxHEIGHT")
+    height, width = box[0].image.shape[:2]
+    source.size = (width, height)  # later frames of another size are an error, as with a stated size
+    return width, height
+
+
+def _warn(message: str) -> None:
+    typer.echo(f"warning: {message}", err=True)
 
 
 def _uart_device(link: str) -> tuple[str, int]:
@@ -372,7 +493,10 @@ def sitl(
     no_camera: bool = typer.Option(False, "--no-camera", help="Serve no camera frames."),
     camera_fps: float = typer.Option(30.0, "--camera-fps", help="Frames per second of the frame stream."),
     camera_file: Optional[Path] = typer.Option(None, "--camera-file", help="Camera calibration file of the "
-                                               "simulated camera (default: the SR305's)."),
+                                               "simulated camera (default: the SR305's), as "
+                                               "FILE, FILE#CAMERA or FILE#CAMERA@WIDTHxHEIGHT: #CAMERA picks one camera of a "
+                                               "stereo file, @WIDTHxHEIGHT (px) gives the image size of a file "
+                                               "that states none."),
     pad_ne_m: str = typer.Option("0,0", "--pad-ne-m", help="Where the landing pad lies, NORTH,EAST in m from the "
                                  "take-off point (what the camera sees; the report's landing error is from it)."),
     json_out: bool = typer.Option(False, "--json", help="Print the final report (truth: touchdown, landing error "
@@ -403,7 +527,7 @@ def sitl(
     cam = None
     if not no_camera:
         try:
-            cam = load_camera(camera_file or default_camera_path())
+            cam = load_camera(camera_file or default_camera_path(), on_warning=_warn)
         except CameraFileError as exc:
             _fail(str(exc))
     try:

@@ -21,6 +21,18 @@ Every topic goes to the bus, and from there to the log and the API's stream.
 :meth:`Runner.stop` (Ctrl-C, SIGTERM) commands a landing where the vehicle is,
 waits for it on a simulated vehicle (a real flight computer lands by itself),
 closes the log and returns the flight report.
+
+Link loss is a state (API.md, ``link_state``): no telemetry for :data:`LINK_LOST_S` and the link
+is *lost*: an event says so, every operator command is refused (503), and what the runner was
+flying (take-off, waypoints, a landing by vision) is interrupted: the flight computer flies its
+own failsafe (``onboard sitl``: hold for COM_FAIL_ACT_T, then land; ``onboard fc-sim``: hold,
+then land 3 s later) and the mission state becomes ``holding``. The links keep reconnecting by
+themselves (MAVSDK listens on its port; the UART link reopens a failed port, ``transport_error``).
+When telemetry comes again, an event says "link recovered after X s" with what the vehicle is
+doing, and commands are taken again. Nothing resumes on its own: no mission, no offboard stream,
+no re-arming; a vehicle that comes back flying is where its failsafe has put it (holding or
+landing) until the operator commands it. A restarted flight computer's clock starts again, and
+the runner follows it.
 """
 
 from __future__ import annotations
@@ -48,12 +60,37 @@ from onboard.vision.pad import PadLayout
 
 #: no telemetry for this long (wall clock, s): the link to the flight computer is lost
 LINK_LOST_S = 1.0
+#: Runner.stop: how long the landing command may take, and the threads to end (s); the whole stop stays
+#: within the 5 s of a SIGTERM (a simulated vehicle is flown down first)
+STOP_COMMAND_TIMEOUT_S = 2.0
+STOP_JOIN_TIMEOUT_S = 1.5
 
 #: the API's camera/frame topic: at most this many frames a second, reduced to this width
 CAMERA_TOPIC_HZ = 5.0
 CAMERA_TOPIC_WIDTH_PX = 480
 
 __all__ = ["Runner", "CommandError", "MISSION_STATES", "WorldTruth"]
+
+
+def _bounded(fn: Callable[[], Any], timeout_s: float, what: str) -> Any:
+    """``fn()`` in a daemon thread, waited for ``timeout_s`` (s): its result, its exception, or CommandError (503)
+    when it has not returned by then (it is left behind)."""
+    box: list = []
+
+    def run() -> None:
+        try:
+            box.append((True, fn()))
+        except BaseException as exc:  # handed to the caller
+            box.append((False, exc))
+    th = threading.Thread(target=run, name="onboard-bounded", daemon=True)
+    th.start()
+    th.join(timeout_s)
+    if not box:
+        raise CommandError(f"{what} did not return within {timeout_s:g} s", 503)
+    ok, value = box[0]
+    if not ok:
+        raise value
+    return value
 
 
 class WorldTruth(Protocol):
@@ -99,12 +136,19 @@ class Runner:
         self.frames_skipped = 0  # overwritten by a newer frame before the vision thread took them
         self.frames_processed = 0
         self.control_overruns = 0
+        #: what the camera file says of its calibration ({"file", "verdict", "rms_px", "accepted"}), for status
+        self.camera_calibration: dict | None = None
         self.latency_s: list[float] = []  # frame exposure -> the setpoint that used it (wall-clock, s)
         self._frame_wall: dict[float, float] = {}
         self._last_camera_pub = -math.inf
         self._last_obs_wall: float | None = None
         self._last_t = 0.0
         self.link_lost = False  # no telemetry for LINK_LOST_S: commands are refused until it comes back
+        self.link_outages = 0  # times the link was lost
+        self.last_outage_s: float | None = None  # how long the last outage lasted (s), once recovered
+        self._silent_since: float | None = None  # monotonic time of the last telemetry before the link was lost
+        self._transport_error: str | None = None  # what the link last said about its port (events on a change)
+        self._interrupted = False  # the link loss interrupted a flight, and no command has been carried out since
         self.error: BaseException | None = None
 
     # ------------------------------------------------------------------ what the core holds
@@ -137,13 +181,24 @@ class Runner:
             self.truth.publish_pad(self.bus)
 
     def stop(self, land_timeout_s: float = 60.0) -> None:
-        """Land where the vehicle is (hold first), wait for it on a simulated vehicle, stop every thread."""
+        """Land where the vehicle is (hold first), wait for it on a simulated vehicle, stop every thread.
+
+        Bounded on a real vehicle (a few seconds in every link state): nothing is sent over a lost link (the
+        flight computer flies its failsafe), the landing command gets :data:`STOP_COMMAND_TIMEOUT_S`, the
+        threads :data:`STOP_JOIN_TIMEOUT_S` (they are daemons: one blocked in the link is left behind)."""
         core = self.core
-        try:  # on the control thread, like every command (the core has one thread)
-            landing = self._on_control_thread(lambda: not self.link_lost and core.land_where_it_is(
-                self.link.vehicle_state(), "runner stopping"))
-        except CommandError:  # the control thread is gone: the flight logic is still the core's
-            landing = not self.link_lost and core.land_where_it_is(self.link.vehicle_state(), "runner stopping")
+
+        def land() -> bool:
+            return not self._link_down() and core.land_where_it_is(self.link.vehicle_state(), "runner stopping")
+        landing = False
+        if not self._link_down():
+            try:  # on the control thread, like every command (the core has one thread)
+                if self._control_alive():
+                    landing = self._on_control_thread(land, STOP_COMMAND_TIMEOUT_S)
+                else:  # the control thread is gone: the flight logic is still the core's
+                    landing = _bounded(land, STOP_COMMAND_TIMEOUT_S, "the landing command")
+            except (CommandError, ValueError, RuntimeError, OSError) as exc:
+                core.event("mode", f"runner stopping: no landing commanded ({exc})")
         if landing:
             if self.simulated:
                 t_end = time.monotonic() + land_timeout_s
@@ -154,8 +209,9 @@ class Runner:
             self.source.close()
         with self._frame_lock:
             self._frame_lock.notify_all()
+        t_end = time.monotonic() + STOP_JOIN_TIMEOUT_S
         for th in self._threads:
-            th.join(timeout=5.0)
+            th.join(timeout=max(0.0, t_end - time.monotonic()))
 
     @property
     def running(self) -> bool:
@@ -166,18 +222,21 @@ class Runner:
         """Carry out an operator command on the control thread; returns its result or raises CommandError."""
         return self._on_control_thread(cmd)
 
-    def _on_control_thread(self, cmd: Command | Callable[[], Any]) -> Any:
+    def _control_alive(self) -> bool:
+        return any(th.name == "onboard-control" and th.is_alive() for th in self._threads)
+
+    def _on_control_thread(self, cmd: Command | Callable[[], Any], timeout_s: float = 5.0) -> Any:
         """``core.handle(cmd)`` (or ``cmd()``, for the runner's own calls) on the control thread."""
         if self._stop.is_set():
             raise CommandError("the runner is stopping", 409)
-        if not any(th.name == "onboard-control" and th.is_alive() for th in self._threads):
+        if not self._control_alive():
             raise CommandError("the runner's control loop is not running", 503)
         reply: queue.Queue = queue.Queue(maxsize=1)
         self._commands.put((cmd, reply))
         try:
-            ok, value = reply.get(timeout=5.0)
+            ok, value = reply.get(timeout=timeout_s)
         except queue.Empty:
-            raise CommandError("the control loop did not answer within 5 s", 503) from None
+            raise CommandError(f"the control loop did not answer within {timeout_s:g} s", 503) from None
         if not ok:
             raise value
         return value
@@ -252,19 +311,83 @@ class Runner:
         self._guard(run)
 
     def _link_check(self) -> None:
-        """A silent flight computer is a state: an event when it goes quiet and when it comes back."""
-        age = self.link.telemetry_age_s()  # inf: nothing heard yet (waiting, not lost)
+        """A silent flight computer is a state (module docstring): events when it goes quiet, when its port
+        fails and is reopened, and when it comes back ("link recovered after X s")."""
+        link, core = self.link, self.core
+        age = link.telemetry_age_s()  # inf: nothing heard yet (waiting, not lost)
+        err = link.transport_error()
+        if err != self._transport_error:
+            if err is not None and self._transport_error is None:
+                core.event("link", f"link to the flight computer: {err}")
+            elif err is None:
+                core.event("link", "link to the flight computer: its port is open again")
+            self._transport_error = err
         if not self.link_lost and LINK_LOST_S < age < math.inf:
             self.link_lost = True
-            self.core.event("link", f"link to the flight computer lost: no telemetry for {age:.1f} s")
+            self.link_outages += 1
+            self._silent_since = time.monotonic() - age
+            core.event("link", f"link to the flight computer lost: no telemetry for {age:.2f} s"
+                               + ("" if err is None else f" ({err})"))
+            self._interrupt_flight()
         elif self.link_lost and age <= LINK_LOST_S:
             self.link_lost = False
-            self.core.event("link", "link to the flight computer back: telemetry again")
+            self.last_outage_s = time.monotonic() - age - self._silent_since
+            self._last_t = 0.0  # a restarted flight computer's clock starts again
+            st = link.vehicle_state()
+            doing = (f"mode {st.mode.value}, {'armed' if st.armed else 'disarmed'}, "
+                     f"{'on the ground' if st.on_ground else 'in the air'}")
+            core.event("link", f"link recovered after {self.last_outage_s:.1f} s: telemetry again ({doing}); "
+                               "commands are taken again, nothing was resumed")
+
+    def _interrupt_flight(self) -> None:
+        """The link is lost: what the runner flies (take-off, waypoints, a landing by vision, whose setpoints no
+        longer arrive) ends; the flight computer flies its own failsafe (module docstring). A landing the flight
+        computer flies itself (a plain one) goes on, and its touchdown is still seen once the link is back.
+        A simulated world that stalls (a loaded machine) stalls its vehicle with it: nothing is interrupted."""
+        core = self.core
+        if core.simulated:
+            return
+        if core.state in ("takeoff", "waypoint") or (core.state == "landing" and core.loop.active):
+            was = core.state
+            core.loop.active = False
+            core.loop_armed = False
+            core.state = "holding"
+            self._interrupted = True
+            core.event("mode", f"mission interrupted ({was}) by the link loss: the flight computer flies its "
+                               "failsafe; nothing resumes when the link returns")
+
+    def _after_interruption(self, st) -> None:
+        """An interrupted flight that the flight computer's failsafe has put down is ``landed`` (the core's own
+        rule sees only its own landings); any state other than ``holding`` is the operator's again."""
+        core = self.core
+        if core.state != "holding":
+            self._interrupted = False
+        elif not st.armed and st.on_ground:
+            self._interrupted = False
+            core.state = "landed"
+            core.event("landed", "landed by the flight computer's failsafe, disarmed")
+
+    def _link_down(self) -> bool:
+        """The link is lost or its port is down (checked now, not only at the control thread's last tick)."""
+        age = self.link.telemetry_age_s()
+        return self.link_lost or age > LINK_LOST_S or self.link.transport_error() is not None
+
+    def _went_down(self) -> bool:
+        """After a link call failed: did the flight computer fall silent? (waits up to LINK_LOST_S + 0.5 s to see)"""
+        t_end = time.monotonic() + LINK_LOST_S + 0.5
+        while not self._link_down():
+            if time.monotonic() >= t_end or self._stop.is_set():
+                return False
+            time.sleep(0.05)
+        return True
 
     def link_status(self) -> dict:
+        """The API's ``link_state`` (API.md): state, telemetry age, the port's trouble, outages."""
         age = self.link.telemetry_age_s()
         state = "lost" if self.link_lost else ("waiting" if math.isinf(age) else "up")
-        return {"state": state, "age_s": None if math.isinf(age) else round(age, 3)}
+        return {"state": state, "age_s": None if math.isinf(age) else round(age, 3),
+                "transport_error": self.link.transport_error(), "outages": self.link_outages,
+                "last_outage_s": None if self.last_outage_s is None else round(self.last_outage_s, 3)}
 
     def _control_tick(self) -> None:
         core = self.core
@@ -282,6 +405,11 @@ class Runner:
                 reply.put((True, cmd() if callable(cmd) else core.handle(cmd)))
             except (CommandError, ValueError) as exc:
                 reply.put((False, exc if isinstance(exc, CommandError) else CommandError(str(exc), 400)))
+            except Exception as exc:  # the link failed under the command: the link loss, if the FC fell silent
+                down = self._went_down()
+                reply.put((False, CommandError(f"the link to the flight computer failed: {exc}", 503)))
+                if not down:
+                    raise
         if core.bank is not None:
             for s in self.link.fdi_samples():
                 core.fdi(s)
@@ -296,7 +424,15 @@ class Runner:
         self._last_t = st.t_s
         was_active = core.loop.active and not core.loop.done
         obs_wall = self._last_obs_wall
-        core.step(st, fc_fdi)
+        try:
+            core.step(st, fc_fdi)
+        except Exception as exc:  # a setpoint or command the core sent as the flight computer fell silent
+            if not self._went_down():
+                raise
+            core.event("link", f"the link to the flight computer failed under a command: {exc}")
+            return
+        if self._interrupted:
+            self._after_interruption(st)
         if was_active and obs_wall is not None and core.loop.last_obs_t is not None:
             self.latency_s.append(time.monotonic() - obs_wall)
             self._last_obs_wall = None
@@ -347,6 +483,7 @@ class Runner:
             "frames": {"read": self.frames_read, "processed": self.frames_processed, "skipped": self.frames_skipped},
             "frame_to_command_ms": self.latency_summary_ms(),
             "control_overruns": self.control_overruns,
+            "camera_calibration": self.camera_calibration,
         }
 
     def latency_summary_ms(self) -> dict | None:

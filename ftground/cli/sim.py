@@ -39,6 +39,9 @@ def run(
     wind_m_s: Optional[float] = typer.Option(None, "--wind-m-s", min=0.0, max=30.0,
                                              help="Mean wind speed in m/s (gusts scale with it); "
                                              "default: the sim parameter file's."),
+    gust_intensity: Optional[float] = typer.Option(None, "--gust-intensity", min=0.0, max=2.0,
+                                                   help="Gust standard deviation as a fraction of the mean wind "
+                                                   "(dimensionless, each axis); default: the sim parameter file's."),
     duration_s: Optional[float] = typer.Option(None, "--duration-s", min=0.1,
                                                help="Time limit in simulated seconds; default: the scenario's."),
     airframe: Optional[Path] = typer.Option(None, "--airframe", help="Airframe parameter file (YAML); "
@@ -81,7 +84,6 @@ def run(
     Distances are in metres, speeds in m/s, angles in degrees, times in seconds.
     Exit status: 0 landed, 1 any other outcome, 2 bad input.
     """
-    from onboard import params
     from onboard.msgs import FlightOutcome, to_dict
     from onboard.bus import Bus
     from onboard.msgs import FaultKind
@@ -144,14 +146,18 @@ def run(
     if log is not None and log.parent and not log.parent.exists():
         fail(f"cannot write the log: folder {log.parent} does not exist")
     with user_errors():
-        af = params.load("airframe", airframe)
+        from onboard.flight.airframe import load_airframe
+
+        af = load_airframe(airframe)
         bus = Bus()
         writer = None
         if log is not None:
             from onboard.log import FlightLogWriter
+            from onboard.sim.autopilot.common import DEFAULT_HOME  # the simulated world's place on the globe
 
             writer = FlightLogWriter(log, metadata={"scenario": scenario, "seed": str(seed),
-                                                    "airframe": str(af.path)})
+                                                    "airframe": str(af.path), "home": str(DEFAULT_HOME)},
+                                     home=DEFAULT_HOME)
             bus.subscribe_all(writer.write)
         err = Console(stderr=True)
         show = not quiet and err.is_terminal
@@ -160,8 +166,13 @@ def run(
                           TextColumn("{task.fields[t]:6.1f} s sim"), TimeRemainingColumn(),
                           console=err, disable=not show, transient=True) as bar:
                 task = bar.add_task("sim", total=1.0, t=0.0)
+                sim_p = None
+                if gust_intensity is not None:
+                    from onboard import params as params_mod
+
+                    sim_p = params_mod.load("sim").with_values(gust_intensity=gust_intensity)
                 report = run_scenario(flown, seed=seed, wind_m_s=wind_m_s, duration_s=duration_s,
-                                      airframe=af, faults=faults, fdi_enabled=not no_fdi, bus=bus,
+                                      airframe=af, sim=sim_p, faults=faults, fdi_enabled=not no_fdi, bus=bus,
                                       pad_offset_m=offset, camera_degradation=camera, blinding=blinding,
                                       progress=lambda t, d: bar.update(task, completed=t / d, t=t))
         finally:

@@ -41,9 +41,13 @@ Commands
 - ``inject_fault(rotor, LOSS)``: MAVSDK failure plugin, SYSTEM_MOTOR / OFF / motor number (PX4 needs
   ``SYS_FAILURE_EN`` 1); a loss of effectiveness cannot be injected over MAVLink (ValueError).
   ``clear_fault(rotor)``: failure type OK (motor 0: all).
-- ``fly_mission(takeoff_alt, waypoints)``: the mission plugin uploads the waypoints (placed on the
-  globe from the FC's home) and starts AUTO.MISSION; ``mission_progress()`` follows it. The runner
-  uses it with ``--fc-mission`` and takes over (offboard) for the precision landing.
+- ``fly_mission(takeoff_alt, waypoints, payload)``: the mission_raw plugin uploads the waypoints (placed on
+  the globe from the FC's home) with the mission's payload items (camera, gimbal, gripper, servo, relay) between
+  them, in order, and starts AUTO.MISSION; ``mission_progress()`` follows it. The runner uses it with
+  ``--fc-mission`` and takes over (offboard) for the precision landing.
+- ``upload_geofence(geofence, rally)``: the mission_raw plugin uploads the mission's fence and rally points
+  (MAVLink mission types FENCE and RALLY), placed on the globe from the FC's home; the FC enforces the fence
+  (PX4: ``GF_ACTION``) besides the runner.
 - ``reconfigure(state)``: COMMAND_LONG :data:`MAV_CMD_RECONFIGURE` (31010, MAV_CMD_USER_1) with p1 the
   failed rotor, p2 the tilted rotor (0: none for both), p3 the tilt angle in radians; sent with the
   MAVLink-direct plugin's ``send_command``. ``onboard sitl`` accepts it (idempotent: a state already in
@@ -61,14 +65,29 @@ reports: :meth:`MavsdkLink.fc_fdi_status` builds an :class:`~onboard.msgs.FdiSta
 STATUSTEXT reports ("failure detected", "rotor N identified as failed", "allocation switched to
 rotor N failed", "detection withdrawn") and the NAMED_VALUE_FLOAT residuals ``FDI_R0`` .. ``FDI_R6``
 and ``FDI_THR``; :meth:`MavsdkLink.take_events` hands over every STATUSTEXT as an event.
+
+Link loss, reconnecting, closing
+--------------------------------
+MAVSDK keeps listening on its connection while the flight computer is silent, and takes up a restarted one
+on the same port by itself (the same system id: its heartbeats and the subscribed telemetry come again).
+When the telemetry has been silent for :data:`SETPOINT_STALE_S` the link drops its offboard setpoint (the
+flight computer has left offboard for its failsafe; a stale stream must not take the vehicle back when it
+returns), the mode awaited from a command and the FC's home (a restarted FC sends its own): after a
+recovery nothing is flown until the runner commands it again. MAVSDK's blocking calls run on daemon
+threads (:class:`_DaemonExecutor`): a call waiting for a dead flight computer's answer never returns once
+the link is closed, and must not hold up the process's exit. :meth:`MavsdkLink.close` returns within
+:data:`CLOSE_TIMEOUT_S`, even on a dead link. (A serial MAVLink adapter that disappears is not reopened:
+MAVSDK does not reopen a serial port by itself.)
 """
 
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import json
 import logging
 import math
+import queue
 import re
 import threading
 import time
@@ -90,6 +109,10 @@ SETPOINT_RATE_HZ = 25.0
 #: a commanded mode is reported at most this long before the HEARTBEAT shows it
 MODE_GRACE_S = 4.0
 COMMAND_TIMEOUT_S = 8.0
+#: close() returns within this (s), even on a dead link
+CLOSE_TIMEOUT_S = 2.0
+#: the offboard setpoint is dropped when the telemetry has been silent this long (s): the runner's LINK_LOST_S
+SETPOINT_STALE_S = 1.0
 #: how long fly_mission waits for the first HOME_POSITION (the origin it places waypoints from)
 HOME_WAIT_S = 5.0
 MAV_RESULT_ACCEPTED = 0
@@ -102,6 +125,58 @@ _WITHDRAWN = re.compile(r"detection withdrawn")
 
 class MavsdkCommandError(ValueError):
     """The flight computer refused a command, or did not answer it."""
+
+
+class _DaemonExecutor(concurrent.futures.ThreadPoolExecutor):
+    """The link's loop's executor (MAVSDK's asyncio wrappers run every blocking call in the loop's default
+    executor): daemon threads that the interpreter does not wait for at exit, one more whenever every thread
+    is busy. A call into MAVSDK waiting for a dead flight computer's answer never returns once MAVSDK is
+    destroyed; in the standard pool, whose threads are joined at exit, the process would then never exit.
+    (asyncio takes only a ThreadPoolExecutor as the default executor: this one replaces all of its workings.)"""
+
+    def __init__(self, max_workers: int = 32):  # noqa: the base's threads are not used
+        self._work: queue.SimpleQueue = queue.SimpleQueue()
+        self._pool_lock = threading.Lock()
+        self._max, self._threads_n, self._idle, self._queued = max_workers, 0, 0, 0
+        self._closed = False
+
+    def submit(self, fn, /, *args, **kwargs) -> concurrent.futures.Future:
+        fut: concurrent.futures.Future = concurrent.futures.Future()
+        with self._pool_lock:
+            if self._closed:
+                raise RuntimeError("cannot schedule new calls after shutdown")
+            self._queued += 1
+            self._work.put((fut, fn, args, kwargs))
+            if self._queued > self._idle and self._threads_n < self._max:
+                self._threads_n += 1
+                threading.Thread(target=self._worker, name=f"mavsdk-call-{self._threads_n}", daemon=True).start()
+        return fut
+
+    def _worker(self) -> None:
+        while True:
+            with self._pool_lock:
+                self._idle += 1
+            item = self._work.get()
+            with self._pool_lock:
+                self._idle -= 1
+                self._queued -= item is not None
+            if item is None:
+                return
+            fut, fn, args, kwargs = item
+            if not fut.set_running_or_notify_cancel():
+                continue
+            try:
+                fut.set_result(fn(*args, **kwargs))
+            except BaseException as exc:  # handed to the caller
+                fut.set_exception(exc)
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        """Idle threads end; busy ones end after their call (never waited for)."""
+        with self._pool_lock:
+            self._closed = True
+            n = self._threads_n
+        for _ in range(n):
+            self._work.put(None)
 
 
 def mavsdk_url(link: str) -> str:
@@ -122,8 +197,8 @@ class MavsdkLink:
     """A flight computer reached through MAVSDK (module docstring). Call :meth:`connect` first, :meth:`close` last."""
 
     name = "mavsdk"
-    capabilities = LinkCapabilities(fc_fdi=True, fc_mission=True, telemetry_clock=True,
-                                    fault_kinds=frozenset({FaultKind.LOSS}))
+    capabilities = LinkCapabilities(fc_fdi=True, fc_mission=True, fc_geofence=True, telemetry_clock=True,
+                                    heading=True, fault_kinds=frozenset({FaultKind.LOSS}))
 
     def __init__(self, url: str, *, connect_timeout_s: float = 30.0):
         self.url = mavsdk_url(url)
@@ -132,6 +207,8 @@ class MavsdkLink:
         self._lock = threading.Lock()
         self._fresh = threading.Event()
         self._loop = asyncio.new_event_loop()
+        self._loop.set_default_executor(_DaemonExecutor())
+        self._closed = False
         self._thread = threading.Thread(target=self._loop.run_forever, name="mavsdk-loop", daemon=True)
         self._tasks: list[asyncio.Task] = []
         self._cmd_lock: asyncio.Lock | None = None
@@ -156,6 +233,7 @@ class MavsdkLink:
         self._carrot: np.ndarray | None = None
         self._yaw_deg: float | None = None
         self._offboard = False  # started by us and not stopped since
+        self._silent = False  # no telemetry for SETPOINT_STALE_S (module docstring)
         self._offboard_retry_t = 0.0
         self.setpoints_sent = 0
         # the flight computer's FDI and its texts
@@ -178,21 +256,29 @@ class MavsdkLink:
             raise
         return self
 
-    def close(self) -> None:
-        if not self._thread.is_alive():
+    def close(self, timeout_s: float = CLOSE_TIMEOUT_S) -> None:
+        """Stop the subscriptions, MAVSDK and the loop thread, within ``timeout_s`` (s) even on a dead link: what
+        has not ended by then is left to daemon threads. Commands after it fail at once."""
+        if not self._thread.is_alive() or self._closed:
             return
+        t_end = time.monotonic() + timeout_s
+        self._stop_setpoints()
         try:
-            self._call(self._shutdown(), 5.0)
+            self._call(self._shutdown(), 0.75 * timeout_s)
         except Exception as exc:  # closing anyway
             log.warning("mavsdk link: %s while closing", exc)
+        self._closed = True
         self._loop.call_soon_threadsafe(self._loop.stop)
-        self._thread.join(timeout=5.0)
+        self._thread.join(timeout=max(0.0, t_end - time.monotonic()))
 
     def now(self) -> float:
         """The link's clock (s since it was made): the time base of ``vehicle_state().t_s``."""
         return time.monotonic() - self._t0
 
     def _call(self, coro, timeout_s: float = COMMAND_TIMEOUT_S) -> Any:
+        if self._closed:
+            coro.close()
+            raise MavsdkCommandError("the link to the flight computer is closed")
         fut = asyncio.run_coroutine_threadsafe(coro, self._loop)
         try:
             return fut.result(timeout_s)
@@ -206,6 +292,7 @@ class MavsdkLink:
         from mavsdk.asyncio.plugins.failure import FailureAsync
         from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
         from mavsdk.asyncio.plugins.mission import MissionAsync
+        from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
         from mavsdk.asyncio.plugins.offboard import OffboardAsync
         from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
@@ -220,6 +307,7 @@ class MavsdkLink:
         self.action, self.offboard, self.failure = ActionAsync(system), OffboardAsync(system), FailureAsync(system)
         self.telemetry, self.direct = TelemetryAsync(system), MavlinkDirectAsync(system)
         self.mission = MissionAsync(system)
+        self.mission_raw = MissionRawAsync(system)
         t = self.telemetry
         for name, gen, fn in (
                 ("pvn", t.subscribe_position_velocity_ned(), self._on_pvn),
@@ -233,7 +321,7 @@ class MavsdkLink:
                 ("text", t.subscribe_status_text(), self._on_text),
                 ("nvf", self.direct.subscribe_message("NAMED_VALUE_FLOAT"), self._on_named_value),
                 ("home", t.subscribe_home(), self._on_home),
-                ("progress", self.mission.subscribe_mission_progress(), self._on_progress)):
+                ("progress", self.mission_raw.subscribe_mission_progress(), self._on_progress)):
             self._tasks.append(asyncio.create_task(self._consume(name, gen, fn)))
         self._tasks.append(asyncio.create_task(self._stream_setpoints()))
 
@@ -344,6 +432,10 @@ class MavsdkLink:
         with self._lock:
             return math.inf if self.samples == 0 else self.now() - self._t_s
 
+    def transport_error(self) -> str | None:
+        """None: MAVSDK keeps its connection open and takes up a returning flight computer itself."""
+        return None
+
     def wait_telemetry(self, timeout_s: float) -> bool:
         """Block until a new position sample has arrived; False on timeout."""
         got = self._fresh.wait(timeout_s)
@@ -443,12 +535,16 @@ class MavsdkLink:
         if first and self._fc_mode != "OFFBOARD":
             self._expect(FlightMode.VELOCITY, "OFFBOARD")
 
-    def goto(self, pos_ned_m, speed_m_s: float | None = None) -> None:
+    def goto(self, pos_ned_m, speed_m_s: float | None = None, yaw_rad: float | None = None) -> None:
+        """Stream position setpoints toward ``pos_ned_m`` (at ``speed_m_s``), with heading ``yaw_rad`` if given
+        (else the heading held)."""
         target = np.array(pos_ned_m, dtype=float).reshape(3)
         with self._lock:
             if self._carrot is None or self._sp is None or self._sp[0] != "pos":
                 self._carrot = np.array(self._pos, dtype=float)
             self._sp = ("pos", target, None if speed_m_s is None or not speed_m_s > 0 else float(speed_m_s))
+            if yaw_rad is not None:
+                self._yaw_deg = (math.degrees(float(yaw_rad)) + 180.0) % 360.0 - 180.0
         if self._fc_mode != "OFFBOARD":
             self._expect(FlightMode.POSITION, "OFFBOARD")
 
@@ -486,18 +582,73 @@ class MavsdkLink:
             self._expect(FlightMode.LAND, "LAND")
 
     # ------------------------------------------------------------------ missions flown by the flight computer
-    def fly_mission(self, takeoff_alt_m: float, waypoints) -> None:
-        """Upload ``waypoints`` and fly them in the flight computer's own mission mode (AUTO.MISSION).
+    def fly_mission(self, takeoff_alt_m: float, waypoints, payload=()) -> int:
+        """Upload ``waypoints`` with the ``payload`` items between them and fly them in the flight computer's own
+        mission mode (AUTO.MISSION); returns the number of MAVLink mission items uploaded.
 
         ``waypoints``: (pos_ned_m, speed_m_s or None, acceptance_radius_m, hold_s) in the local NED
         frame of the telemetry, placed on the globe from the FC's home (the local origin of PX4 SITL
-        and ``onboard sitl``; on a real PX4 the EKF origin may differ from home by metres). From the
-        ground the FC takes off to ``takeoff_alt_m`` (``MIS_TAKEOFF_ALT``) first. Progress:
-        :meth:`mission_progress`; the FC holds at the last waypoint.
+        and ``onboard sitl``; on a real PX4 the EKF origin may differ from home by metres). ``payload``:
+        (waypoints flown before it, MAVLink command, frame, 7 params), as
+        :attr:`onboard.core.plan.FlightPlan.payload` gives them: uploaded as the mission file has them, in
+        order. MAVSDK's mission_raw plugin uploads the list: a DO_CHANGE_SPEED (178, p2 m/s) where a
+        waypoint's speed differs from the one before, NAV_WAYPOINT (16, frame 3: p1 hold s, p2 acceptance
+        radius m, p4 NaN: keep the heading; a hold until the operator: NAV_LOITER_UNLIM, 17), the payload
+        items (for ArduPilot after a home item 0, as MAVSDK's Mission plugin uploads; not tried here: no ArduPilot
+        SITL). From the ground the FC takes off to ``takeoff_alt_m`` (``MIS_TAKEOFF_ALT``) first. Progress:
+        :meth:`mission_progress` (mission_raw's, in these items); the FC holds at the last item.
         """
-        from mavsdk.plugins.mission import MissionItem, MissionPlan
+        from mavsdk.plugins.mission_raw import MissionItem as RawItem
 
-        from onboard.mission import Home, local_to_global
+        from onboard.mission import local_to_global
+
+        origin = self._home_origin()
+        nan = float("nan")
+        rows: list[tuple[int, int, tuple[float, ...], int, int, float]] = []  # frame, command, p1-4, x, y, z
+        payload = list(payload)
+
+        def add_payload(flown: float) -> None:
+            while payload and payload[0][0] <= flown:
+                _, cmd, frame, ps = payload.pop(0)
+                rows.append((int(frame), int(cmd), tuple(float(x) for x in ps[:4]), *_raw_xy(frame, ps[4], ps[5]),
+                             float(ps[6])))
+
+        speed = None
+        add_payload(0)
+        for k, (pos, wp_speed, radius, hold) in enumerate(waypoints, 1):
+            if wp_speed and wp_speed != speed:
+                rows.append((2, 178, (1.0, float(wp_speed), -1.0, 0.0), 0, 0, 0.0))  # DO_CHANGE_SPEED, ground
+                speed = wp_speed
+            lat, lon = local_to_global(float(pos[0]), float(pos[1]), origin)
+            cmd, p1 = (16, float(hold)) if math.isfinite(hold) else (17, 0.0)
+            rows.append((3, cmd, (p1, float(radius), 0.0, nan), round(lat * 1e7), round(lon * 1e7), -float(pos[2])))
+            add_payload(k)
+        add_payload(math.inf)  # any left: at the end
+        self._stop_setpoints()
+
+        async def go():
+            from mavsdk.asyncio import Autopilot
+
+            if await self.system.autopilot_type() == Autopilot.ARDUPILOT:  # its item 0 is home (MAVSDK's Mission
+                rows.insert(0, (0, 16, (0.0, 0.0, 0.0, 0.0), round(origin.lat_deg * 1e7),  # plugin does the same)
+                                round(origin.lon_deg * 1e7), origin.alt_amsl_m))
+            items = [RawItem(seq=k, frame=f, command=c, current=int(k == 0), autocontinue=1, param1=p[0],
+                             param2=p[1], param3=p[2], param4=p[3], x=x, y=y, z=z, mission_type=0)
+                     for k, (f, c, p, x, y, z) in enumerate(rows)]
+            with self._lock:
+                self._progress = (0, len(items))
+            await self.mission_raw.upload_mission(items)
+            await self.action.set_takeoff_altitude(float(takeoff_alt_m))
+            if not self._armed:
+                await self.action.arm()
+            await self.mission_raw.start_mission()
+        self._run("mission", go)
+        self._expect(FlightMode.POSITION, "MISSION")
+        return len(rows)
+
+    def _home_origin(self):
+        """The FC's home (onboard.mission.Home), the origin local positions are placed on the globe from."""
+        from onboard.mission import Home
 
         t_end = time.monotonic() + HOME_WAIT_S  # HOME_POSITION comes at 0.5 Hz from PX4 and the SITL
         while self._home is None and time.monotonic() < t_end:
@@ -505,26 +656,54 @@ class MavsdkLink:
         home = self._home
         if home is None:
             raise MavsdkCommandError(f"the flight computer has not sent its home position within {HOME_WAIT_S:g} s")
-        origin = Home(home.latitude_deg, home.longitude_deg, home.absolute_altitude_m)
-        items = []
-        for pos, speed, radius, hold in waypoints:
-            lat, lon = local_to_global(float(pos[0]), float(pos[1]), origin)
-            items.append(MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=-float(pos[2]),
-                                     speed_m_s=float(speed) if speed else float("nan"), is_fly_through=False,
-                                     loiter_time_s=float(hold), acceptance_radius_m=float(radius)))
-        self._stop_setpoints()
+        return Home(home.latitude_deg, home.longitude_deg, home.absolute_altitude_m)
+
+    def upload_geofence(self, geofence, rally) -> None:
+        """Upload a geofence and rally points (local, m from the FC's home: placed on the globe from it as
+        :meth:`fly_mission` places waypoints) with MAVSDK's mission_raw plugin, as MAVLink mission lists of
+        types FENCE and RALLY (:func:`onboard.mission.fence.fence_to_mavlink`); empty ones clear the FC's.
+        Blocks until both are acked; MavsdkCommandError when the FC refuses."""
+        from mavsdk.plugins.mission_raw import MissionItem as RawItem
+
+        from onboard.mission.fence import convert_rally, fence_to_mavlink, rally_to_mavlink
+
+        origin = self._home_origin()
+        lists = {}
+        for mtype, fitems in ((1, fence_to_mavlink(geofence.in_frame("global", origin))),
+                              (2, rally_to_mavlink(convert_rally(rally, "global", origin)))):
+            lists[mtype] = [RawItem(seq=k, frame=f.frame, command=f.command, current=0, autocontinue=1,
+                                    param1=f.param1, param2=f.param2, param3=f.param3, param4=f.param4,
+                                    x=round(f.lat_deg * 1e7), y=round(f.lon_deg * 1e7), z=f.alt_m, mission_type=mtype)
+                            for k, f in enumerate(fitems)]
+
+        async def clear(mtype: int) -> None:  # MAVSDK refuses to upload an empty list: MISSION_CLEAR_ALL of the type
+            acks = self.direct.subscribe_message("MISSION_ACK")
+            first = asyncio.ensure_future(acks.__anext__())
+            await asyncio.sleep(0)  # subscribed before the request goes out
+            try:
+                await self.direct.send_message(self._message("MISSION_CLEAR_ALL", {
+                    "target_system": self.system_id, "target_component": 1, "mission_type": mtype}))
+                ack = await asyncio.wait_for(first, COMMAND_TIMEOUT_S)
+                while json.loads(ack.fields_json).get("mission_type") != mtype:
+                    ack = await asyncio.wait_for(acks.__anext__(), COMMAND_TIMEOUT_S)
+            finally:
+                first.cancel()
+                await acks.aclose()
+            result = json.loads(ack.fields_json).get("type")
+            if result != 0:
+                raise MavsdkCommandError(f"clearing mission type {mtype}: the flight computer answered "
+                                         f"MAV_MISSION_RESULT {result}")
 
         async def go():
-            await self.mission.set_return_to_launch_after_mission(False)
-            await self.mission.upload_mission(MissionPlan(items))
-            await self.action.set_takeoff_altitude(float(takeoff_alt_m))
-            if not self._armed:
-                await self.action.arm()
-            await self.mission.start_mission()
-        with self._lock:
-            self._progress = (0, len(items))
-        self._run("mission", go)
-        self._expect(FlightMode.POSITION, "MISSION")
+            if lists[1]:
+                await self.mission_raw.upload_geofence(lists[1])
+            else:
+                await clear(1)
+            if lists[2]:
+                await self.mission_raw.upload_rally_points(lists[2])
+            else:
+                await clear(2)
+        self._run("geofence upload", go)
 
     def mission_progress(self) -> tuple[int, int]:
         """(items reached, items) of the mission the flight computer flies (MISSION_CURRENT / ITEM_REACHED)."""
@@ -592,6 +771,12 @@ class MavsdkLink:
         while True:
             await asyncio.sleep(period)
             with self._lock:
+                silent = self.samples > 0 and self.now() - self._t_s > SETPOINT_STALE_S
+                if silent and not self._silent:
+                    # the FC fell silent: it leaves offboard for its failsafe; nothing resumes when it returns
+                    self._sp, self._offboard, self._pending, self._home = None, False, None, None
+                    log.warning("mavsdk link: no telemetry for %.1f s: offboard setpoint dropped", SETPOINT_STALE_S)
+                self._silent = silent
                 sp = self._sp
                 if sp is None:
                     self._yaw_deg = None
@@ -634,3 +819,10 @@ class MavsdkLink:
                 self.errors.append(f"offboard: {exc.__class__.__name__}: {exc}")
                 del self.errors[:-100]
                 log.warning("mavsdk link: offboard: %s", exc)
+
+
+def _raw_xy(frame: int, x: float, y: float) -> tuple[int, int]:
+    """MISSION_ITEM_INT x, y of a mission item's params 5, 6: degrees * 1e7 in the global frames, m * 1e4 in local
+    NED, the value itself in MAV_FRAME_MISSION (as QGroundControl sends them); unset (NaN) is 0."""
+    scale = 1e7 if frame in (0, 3, 5, 6, 10, 11) else 1e4 if frame == 1 else 1.0
+    return tuple(round(v * scale) if math.isfinite(v) else 0 for v in (x, y))  # type: ignore[return-value]

@@ -37,6 +37,10 @@ log = logging.getLogger(__name__)
 DEFAULT_BAUD = 921600
 #: how long a blocked read waits before the reader thread looks at its stop flag (s)
 _READ_TIMEOUT_S = 0.1
+#: the companion tries to reopen a serial device that failed (unplugged, the far end's pseudo-terminal gone) this often (s)
+REOPEN_PERIOD_S = 0.5
+#: the companion's writes give up after this long (s): a stuck line drops what it cannot take, it never blocks the runner
+COMPANION_WRITE_TIMEOUT_S = 0.2
 
 
 class LinkError(RuntimeError):
@@ -84,11 +88,15 @@ class _LinkEnd:
         return self
 
     def _read_loop(self) -> None:
-        port = self.port
         while not self._stop.is_set():
+            port = self.port
             try:
                 data = port.read(port.in_waiting or 1)
             except (serial.SerialException, OSError) as exc:
+                if self._stop.is_set():
+                    return
+                if self._port_failed(exc):
+                    continue  # a new port is open
                 if not self._stop.is_set():
                     self.error = exc
                     log.error("%s: serial read failed, reader stopped: %s", self._reader.name, exc)
@@ -102,6 +110,10 @@ class _LinkEnd:
 
     def _on_frame(self, frame: Decoded, rx_s: float) -> None:
         raise NotImplementedError
+
+    def _port_failed(self, exc: Exception) -> bool:
+        """The port failed under the reader: True once a new one is open (reading goes on), False to stop reading."""
+        return False
 
     def _write(self, data: bytes) -> None:
         """Write whole frames; what the port does not take in time is dropped and counted, as on a UART."""
@@ -125,11 +137,15 @@ class _LinkEnd:
         self._stop.set()
         for worker in self._workers:
             if worker.is_alive():
-                worker.join()
+                worker.join(timeout=2.0)  # each wakes on the stop flag; a write is bounded by the port's timeout
         if self._reader.is_alive():
-            self.port.cancel_read()
-            self._reader.join()
-        self.port.close()
+            try:
+                self.port.cancel_read()
+            except (serial.SerialException, OSError, AttributeError, TypeError):  # a failed port is closed already
+                pass
+            self._reader.join(timeout=2.0)
+        with self._tx_lock:
+            self.port.close()
 
     def __enter__(self) -> Self:
         return self
@@ -164,6 +180,12 @@ class UartCompanionLink(_LinkEnd):
     FC for that long. ``heartbeat_rate_hz``: the companion's heartbeat, which keeps
     the FC out of its link-loss failsafe; the first goes out as soon as :meth:`start`
     is called.
+
+    Reconnecting: a silent FC needs nothing (the port stays open; a restarted FC's frames are simply
+    read again). When the port itself fails (a USB adapter unplugged, the far end's pseudo-terminal
+    gone), the reader closes it and reopens ``device`` (a link made by :meth:`open`) every
+    :data:`REOPEN_PERIOD_S` until it opens or the link is closed; :meth:`transport_error` says why it
+    is down meanwhile, and the heartbeat goes out again on the new port.
     """
 
     name = "uart"
@@ -191,11 +213,52 @@ class UartCompanionLink(_LinkEnd):
         self._att_rx_s: float | None = None  # monotonic arrival of the newest ATTITUDE
         self._imu_unpaired: ImuSample | None = None  # the IMU sample of the tick whose MOTOR_COMMANDS come next
         self._fresh = threading.Event()
+        self._device: tuple[str, int] | None = None  # what to reopen when the port fails (a link made by open())
+        self._transport_error: str | None = None  # why the port is down while it is being reopened
+        self.reopens = 0  # the port reopened after a failure
+        self.send_failures = 0  # frames that could not be written (the port down)
 
     @classmethod
     def open(cls, device: str, baudrate: int = DEFAULT_BAUD, **kwargs: Any) -> "UartCompanionLink":
-        """Open ``device`` (a serial device or pyserial URL) and start the link."""
-        return cls(open_port(device, baudrate), **kwargs).start()
+        """Open ``device`` (a serial device or pyserial URL) and start the link; ``device`` is reopened when the
+        port fails (class docstring)."""
+        link = cls(open_port(device, baudrate, COMPANION_WRITE_TIMEOUT_S), **kwargs)
+        link._device = (device, baudrate)
+        return link.start()
+
+    def transport_error(self) -> str | None:
+        """Why the serial port is down while it is being reopened (None: it is open)."""
+        return self._transport_error
+
+    def _port_failed(self, exc: Exception) -> bool:
+        """Close the failed port and reopen the device every REOPEN_PERIOD_S (class docstring); False when the
+        link was not made by :meth:`open` (nothing to reopen) or is closed meanwhile."""
+        if self._device is None:
+            return False
+        device, baud = self._device
+        self._transport_error = f"serial port {device} failed ({exc}); reopening it every {REOPEN_PERIOD_S:g} s"
+        log.warning("companion: %s", self._transport_error)
+        with self._tx_lock:
+            try:
+                self.port.close()
+            except (serial.SerialException, OSError):
+                pass
+        while not self._stop.wait(REOPEN_PERIOD_S):
+            try:
+                port = open_port(device, baud, COMPANION_WRITE_TIMEOUT_S)
+            except (serial.SerialException, OSError, ValueError) as err:  # not there (yet)
+                self._transport_error = (f"serial port {device} failed ({exc}); reopening it every "
+                                         f"{REOPEN_PERIOD_S:g} s: {err}")
+                continue
+            with self._tx_lock:
+                self.port = port
+            if self._stop.is_set():
+                return False
+            self.reopens += 1
+            self._transport_error = None
+            log.warning("companion: serial port %s reopened", device)
+            return True
+        return False
 
     def _now_s(self) -> float:
         """The companion's clock for the ``t_s`` of what it sends: seconds since the link was made."""
@@ -205,12 +268,21 @@ class UartCompanionLink(_LinkEnd):
         while True:
             try:
                 self._send(Heartbeat(self._now_s()))
-            except (serial.SerialException, OSError) as exc:
-                self.error = exc
-                log.error("companion: heartbeat write failed, heartbeat stopped: %s", exc)
-                return
+            except LinkError as exc:  # the port is down: the reader reopens it, the heartbeat goes on there
+                if self._device is None:
+                    self.error = exc
+                    log.error("companion: heartbeat write failed, heartbeat stopped: %s", exc)
+                    return
             if self._stop.wait(self.heartbeat_period_s):
                 return
+
+    def _send(self, msg: Any) -> int:
+        """Frame and write ``msg``; :class:`LinkError` when the port is down (failed, being reopened)."""
+        try:
+            return super()._send(msg)
+        except (serial.SerialException, OSError) as exc:
+            self.send_failures += 1
+            raise LinkError(f"cannot write to the flight computer's port: {exc}") from exc
 
     def _on_frame(self, frame: Decoded, rx_s: float) -> None:
         msg = frame.msg
@@ -360,7 +432,8 @@ class UartCompanionLink(_LinkEnd):
         self._command(Command(self._now_s(), CommandKind.TAKEOFF, (0.0, 0.0, -float(altitude_m))),
                       f"take-off to {altitude_m:g} m")
 
-    def goto(self, pos_ned_m, speed_m_s: float | None = None) -> None:
+    def goto(self, pos_ned_m, speed_m_s: float | None = None, yaw_rad: float | None = None) -> None:
+        """Fly to a position; the protocol's GOTO carries no heading (``capabilities.heading`` is false)."""
         target = tuple(float(x) for x in pos_ned_m)
         self._command(Command(self._now_s(), CommandKind.GOTO, target, float(speed_m_s or 0.0)),
                       f"goto {target} m NED")
@@ -369,8 +442,12 @@ class UartCompanionLink(_LinkEnd):
         self._command(Command(self._now_s(), CommandKind.HOLD), "hold")
 
     def set_velocity(self, vel_ned_m_s, yaw_rate_rad_s: float = 0.0) -> None:
-        """Stream a velocity setpoint (NED, m/s; yaw rate rad/s); the FC holds when they stop coming."""
-        self._send(VelocitySetpoint(self._now_s(), tuple(float(v) for v in vel_ned_m_s), float(yaw_rate_rad_s)))
+        """Stream a velocity setpoint (NED, m/s; yaw rate rad/s); the FC holds when they stop coming. Fire and
+        forget, as on a wire: one that cannot be written (the port down) is dropped and counted."""
+        try:
+            self._send(VelocitySetpoint(self._now_s(), tuple(float(v) for v in vel_ned_m_s), float(yaw_rate_rad_s)))
+        except LinkError:
+            pass  # counted in send_failures
 
     def land(self, target_ne_m=None) -> None:
         target = (0.0, 0.0) if target_ne_m is None else tuple(float(x) for x in target_ne_m)
@@ -405,5 +482,9 @@ class UartCompanionLink(_LinkEnd):
     def mission_progress(self) -> tuple[int, int]:
         return (0, 0)
 
-    def fly_mission(self, takeoff_alt_m: float, waypoints) -> None:
+    def fly_mission(self, takeoff_alt_m: float, waypoints, payload=()) -> int:
         raise NotImplementedError("the UART flight computer has no mission mode (capabilities.fc_mission)")
+
+    def upload_geofence(self, geofence, rally) -> None:
+        raise NotImplementedError("the UART flight computer takes no geofence (capabilities.fc_geofence): "
+                                  "the runner enforces it")

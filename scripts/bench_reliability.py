@@ -1,0 +1,263 @@
+"""Reliability figures of issue 14 ("Measure"), one function per measurement, each result under its own key.
+
+Measurements (``--only NAME``, repeatable; default: all):
+
+- ``link_loss``: `onboard run` over MAVLink (`onboard sitl`) and UART (`onboard fc-sim` on a null-modem cable
+  of pseudo-terminals owned here), the flight computer killed ``--repeats`` times (median, max; target
+  <= 1.5 s): ``detection_by_runner``, the telemetry's age when the runner declared the link lost (its event
+  says "no telemetry for X s"; the last telemetry came at most one period, 4-20 ms, before the kill), and
+  ``detection_seen_by_client``, from the kill until the API's status says ``lost`` (polled every 20 ms over
+  HTTP: on a loaded machine this adds the API's own delay); ``reconnect``, from the restarted flight
+  computer's "ready" line until the status is ``up`` again. One runner per link lives through all
+  repetitions (it reconnects).
+- ``sigterm_exit``: seconds from SIGTERM until `onboard run` has exited, in each link state (target <= 5 s):
+  ``up`` (on the ground), ``flying`` (up, taken off: hold and land are commanded first), ``lost`` (the
+  flight computer killed), and for UART ``reconnecting`` (the serial device gone, being reopened; MAVSDK
+  keeps its UDP port open, so MAVLink has no such state). Each case also reports the exit status and
+  whether the log is finalised (read through its index by the project's reader and by the mcap library's
+  indexed reader).
+
+- ``loader_fuzz``: ``--fuzz-inputs`` damaged files per loader (mission .plan/WPL/YAML, camera YAML/XML, pad,
+  board, airframe and landing parameters; tests/test_fuzz_loaders.py's mutations of real files): inputs
+  tried, failures (target 0) and the slowest input's time.
+- ``kill9_log_loss``: seconds of flight and messages lost from a log whose writer was killed with SIGKILL
+  (scripts/bench_log_crash.py; target <= 1 s).
+
+Not measured yet: the API's p99 latency of other calls during a 10 MB upload (``api_latency_under_upload``).
+
+The far ends and the runner are run as the tests run them (tests/test_link_loss.py: ``FarEnd``,
+``RunnerProcess``, ``check_log``). The load average is recorded: on a loaded machine the figures grow.
+
+Usage: ``python scripts/bench_reliability.py [--only NAME ...] [--repeats 5] [--fuzz-inputs 300]``. The last line
+of the output is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import signal
+import statistics
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "scripts"))
+
+from test_link_loss import FarEnd, RunnerProcess, check_log  # noqa: E402
+
+LINKS = ("mavlink", "uart")
+POLL_S = 0.02
+LOST_RE = re.compile(r"link to the flight computer lost: no telemetry for ([0-9.]+) s")
+DETECTION_TARGET_S, EXIT_TARGET_S = 1.5, 5.0
+HOVER_YAML = """frame: local
+items:
+  - takeoff: {alt_m: 3}
+  - waypoint: {north_m: 1, east_m: 0, alt_m: 3, speed_m_s: 1.0, acceptance_m: 0.5, hold_s: 120}
+  - land: {north_m: 1, east_m: 0}
+"""
+
+
+def _wait(pred, timeout_s: float, what: str, step_s: float = POLL_S):
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        value = pred()
+        if value:
+            return value
+        time.sleep(step_s)
+    raise TimeoutError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+def _link_state(runner: RunnerProcess) -> dict:
+    s = runner.status()
+    return {} if s is None else s["link_state"]
+
+
+def _summary(xs: list[float], target: float | None = None) -> dict:
+    out = {"median_s": round(statistics.median(xs), 3), "max_s": round(max(xs), 3), "n": len(xs),
+           "samples_s": [round(x, 3) for x in xs]}
+    if target is not None:
+        out["target_s"] = target
+        out["met"] = max(xs) <= target
+    return out
+
+
+# ------------------------------------------------------------------------------------------- measurements
+
+
+def link_loss(args, work: Path) -> dict:
+    """Kill -> status ``lost`` and restart -> status ``up``, per link (module docstring)."""
+    out = {}
+    for kind in LINKS:
+        tmp = work / f"link_loss-{kind}"
+        tmp.mkdir()
+        fc = FarEnd(kind)
+        runner = RunnerProcess(fc.link, tmp)
+        detect, reconnect = [], []
+        try:
+            _wait(lambda: _link_state(runner).get("state") == "up", 90.0, "the link up", 0.2)
+            for i in range(args.repeats):
+                t0 = time.monotonic()
+                fc.kill()
+                _wait(lambda: _link_state(runner).get("state") == "lost", 30.0, "the link lost")
+                detect.append(time.monotonic() - t0)
+                fc.start()
+                t1 = time.monotonic()
+                _wait(lambda: _link_state(runner).get("state") == "up", 60.0, "the link recovered")
+                reconnect.append(time.monotonic() - t1)
+            rc = runner.signal(signal.SIGTERM)
+            texts = [ev.text for topic, ev in check_log(runner.log) if topic == "events" and ev.kind == "link"]
+            # the runner's own figure: the telemetry's age when it declared the link lost ("no telemetry for X s")
+            ages = [float(m.group(1)) for t in texts if (m := LOST_RE.match(t))]
+            out[kind] = {"detection_by_runner": _summary(ages, DETECTION_TARGET_S),
+                         "detection_seen_by_client": _summary(detect, DETECTION_TARGET_S),
+                         "reconnect": _summary(reconnect),
+                         "recoveries_logged": sum(t.startswith("link recovered after") for t in texts),
+                         "exit_status": rc}
+        except Exception as exc:  # one link's failure is its result; the other is still measured
+            out[kind] = {"error": f"{exc.__class__.__name__}: {exc}", "detection": detect, "reconnect": reconnect,
+                         "runner_output_tail": runner.text()[-2000:]}
+        finally:
+            runner.close()
+            fc.close()
+    return out
+
+
+def _to_state(kind: str, state: str, fc: FarEnd, runner: RunnerProcess) -> None:
+    _wait(lambda: _link_state(runner).get("state") == "up", 90.0, "the link up", 0.2)
+    if state == "flying":
+        with runner.client() as c:
+            c.upload_mission(HOVER_YAML, "yaml")
+            c.start_mission()
+        _wait(lambda: (s := runner.status())["armed"] and -s["vehicle"]["pos_ned_m"][2] > 1.0, 90.0,
+              "the vehicle in the air", 0.2)
+    elif state == "lost":
+        fc.kill()
+        _wait(lambda: _link_state(runner).get("state") == "lost", 30.0, "the link lost")
+    elif state == "reconnecting":
+        fc.kill()
+        fc.unplug()
+        _wait(lambda: _link_state(runner).get("transport_error"), 30.0, "the port's failure")
+
+
+def sigterm_exit(args, work: Path) -> dict:
+    """SIGTERM -> exit of `onboard run` per link and link state (module docstring)."""
+    out: dict = {}
+    cases = [(k, s) for k in LINKS for s in ("up", "flying", "lost", "reconnecting")
+             if not (k == "mavlink" and s == "reconnecting")]
+    for kind, state in cases:
+        tmp = work / f"sigterm-{kind}-{state}"
+        tmp.mkdir()
+        fc = FarEnd(kind, device=tmp / "ttyFC") if kind == "uart" else FarEnd(kind)
+        runner = RunnerProcess(fc.link, tmp)
+        try:
+            _to_state(kind, state, fc, runner)
+            rc = runner.signal(signal.SIGTERM)
+            try:
+                finalised, n = True, len(check_log(runner.log))
+            except (AssertionError, Warning, Exception) as exc:  # what is wrong with it is the result
+                finalised, n = f"{exc.__class__.__name__}: {exc}", None
+            out.setdefault(kind, {})[state] = {"exit_s": round(runner.exit_s, 3), "exit_status": rc,
+                                               "log_finalised": finalised, "log_messages": n}
+        except Exception as exc:
+            out.setdefault(kind, {})[state] = {"error": f"{exc.__class__.__name__}: {exc}",
+                                               "runner_output_tail": runner.text()[-2000:]}
+        finally:
+            runner.close()
+            fc.close()
+    exits = [c["exit_s"] for k in out.values() for c in k.values() if "exit_s" in c]
+    out["all"] = {"max_exit_s": max(exits) if exits else None, "target_s": EXIT_TARGET_S,
+                  "met": bool(exits) and max(exits) <= EXIT_TARGET_S
+                  and all(c.get("exit_status") == 0 and c.get("log_finalised") is True
+                          for k in out.values() if isinstance(k, dict) for c in k.values() if isinstance(c, dict)
+                          and "exit_s" in c)}
+    if "mavlink" in out:
+        out["mavlink"]["reconnecting"] = "no such state: MAVSDK keeps its UDP port open (a silent FC is 'lost')"
+    return out
+
+
+def loader_fuzz(args, work: Path) -> dict:
+    """Damaged files (tests/test_fuzz_loaders.py's ``mutate`` on its real seed files) through every loader:
+    inputs tried, failures (another exception, or an error of several lines; target 0), and the slowest input."""
+    import random
+    import warnings
+
+    from test_fuzz_loaders import LOADERS, check_input, mutate
+
+    out = {}
+    rng = random.Random(args.seed)
+    for name, (_, _, seeds) in LOADERS.items():
+        if not seeds:
+            continue
+        times, failures = [], []
+        for _ in range(args.fuzz_inputs):
+            data = mutate(rng.choice(seeds), rng)
+            t0 = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                problem = check_input(name, data, work)
+            times.append(time.perf_counter() - t0)
+            if problem is not None:
+                failures.append(problem[:300])
+        out[name] = {"inputs": len(times), "failures": len(failures), "examples": failures[:3],
+                     "max_s": round(max(times), 4), "median_s": round(statistics.median(times), 5)}
+    out["all"] = {"inputs": sum(v["inputs"] for v in out.values()),
+                  "failures": sum(v["failures"] for v in out.values()), "target_failures": 0,
+                  "max_s": max(v["max_s"] for v in out.values())}
+    return out
+
+
+def kill9_log_loss(args, work: Path) -> dict:
+    """Flight lost from a log whose writer was killed with SIGKILL (scripts/bench_log_crash.py; target <= 1 s)."""
+    from bench_log_crash import measure
+
+    return measure(args.log_reps, 1, args.seed)
+
+
+#: every measurement, by the name ``--only`` takes
+MEASUREMENTS = {
+    "link_loss": link_loss,
+    "sigterm_exit": sigterm_exit,
+    "loader_fuzz": loader_fuzz,
+    "kill9_log_loss": kill9_log_loss,
+    # not measured yet: "api_latency_under_upload" (other calls' p99 during a 10 MB upload, target <= 100 ms)
+}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--only", action="append", choices=sorted(MEASUREMENTS), help="run only this measurement "
+                    "(repeatable); default: all")
+    ap.add_argument("--repeats", type=int, default=5, help="link_loss: kills per link (default 5)")
+    ap.add_argument("--fuzz-inputs", type=int, default=300, help="loader_fuzz: damaged files per loader "
+                    "(default 300)")
+    ap.add_argument("--log-reps", type=int, default=3, help="kill9_log_loss: kills of the log writer (default 3; "
+                    "plus one of `onboard run --sim`)")
+    ap.add_argument("--seed", type=int, default=1, help="loader_fuzz, kill9_log_loss: seed of the draws")
+    args = ap.parse_args()
+    for opt in ("repeats", "fuzz_inputs", "log_reps"):
+        if getattr(args, opt) < 1:
+            ap.error(f"--{opt.replace('_', '-')} must be at least 1, got {getattr(args, opt)}")
+    result: dict = {"load_avg_1_5_15": [round(x, 2) for x in os.getloadavg()], "cpus": os.cpu_count()}
+    with tempfile.TemporaryDirectory(prefix="bench_reliability-") as d:
+        for name in args.only or list(MEASUREMENTS):
+            t0 = time.monotonic()
+            try:
+                result[name] = MEASUREMENTS[name](args, Path(d))
+            except Exception as exc:
+                traceback.print_exc()
+                result[name] = {"error": f"{exc.__class__.__name__}: {exc}"}
+            print(f"{name}: done in {time.monotonic() - t0:.0f} s", file=sys.stderr)
+    result["load_avg_after"] = [round(x, 2) for x in os.getloadavg()]
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
