@@ -21,11 +21,12 @@ PACKAGES = ("onboard", "ftground", "web")
 LAYERS: dict[str, int] = {
     # 0: foundations: messages, parameters, topics, typed commands, constants
     "onboard.constants": 0, "onboard.msgs": 0, "onboard.params": 0, "onboard.topics": 0, "onboard.commands": 0,
-    "onboard.statedir": 0,
+    "onboard.statedir": 0, "onboard.files": 0,
     # 1: the pure cores
     "onboard.flight": 1, "onboard.fdi": 1, "onboard.vision": 1, "onboard.landing": 1, "onboard.mission": 1,
     # 2: the interfaces of the outside world and the thread-free flight core
-    "onboard.links": 2, "onboard.sources": 2, "onboard.bus": 2, "onboard.log": 2, "onboard.core": 2,
+    "onboard.links": 2, "onboard.sources": 2, "onboard.bus": 2, "onboard.log": 2, "onboard.log_foxglove": 2,
+    "onboard.core": 2,
     # 3: the real-time runtime
     "onboard.rt": 3,
     # 4: the onboard API and its client
@@ -36,7 +37,7 @@ LAYERS: dict[str, int] = {
 #: the simulator plays the far ends; it may use anything up to the runtime, and only these may import it
 SIMULATOR = "onboard.sim"
 SIM_LAYER = 3
-MAY_IMPORT_SIMULATOR = ("onboard.cli", "ftground.cli")
+MAY_IMPORT_SIMULATOR = ("onboard.cli", "ftground.cli", "ftground.campaign")  # campaign: flies many
 PURE_CORES = [n for n, layer in LAYERS.items() if layer == 1]
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import typer
 
 from ftground.cli import analyze, calibrate, demo, log, mission, pad, sim, vehicle, vision
+from ftground.cli import campaign
 from ftground.cli import dashboard
 
 app = typer.Typer(
@@ -17,6 +18,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.add_typer(sim.app, name="sim")
+app.add_typer(campaign.app, name="campaign")
 app.add_typer(analyze.app, name="analyze")
 app.add_typer(log.app, name="log")
 app.add_typer(pad.app, name="pad")

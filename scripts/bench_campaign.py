@@ -1,0 +1,146 @@
+#!/usr/bin/env python3
+"""Campaign engine benchmark: flights per hour, 1 -> 2 worker scaling, the engine's per-flight overhead, and the
+resume check (kill -9 of `ftground campaign run` half way, run again, count).
+
+- throughput: the same campaign of ``--flights`` flights (``--scenario``, cut at ``--duration-s`` simulated
+  seconds when given) on a local Dask cluster of 1 and then 2 workers; flights per hour from the wall time of
+  the flying (the cluster's start-up excluded, and reported);
+- scaling efficiency: (flights/h with 2 workers) / (2 x flights/h with 1 worker);
+- per-flight overhead: (workers x wall time - the flights' own wall time) / flights, with 1 worker;
+- resume: `ftground campaign run` killed with -9 once half the flights are written, run again; flights lost
+  (missing ids) and flown twice (ids written twice) must both be 0.
+
+Prints progress on stderr and one JSON object as its last line. Targets (issue 15): >= 5,000 fault-landing
+flights per hour on 2 cores in the fast camera mode (not implemented yet: the render mode is measured), >= 85 %
+scaling from 1 to 2 workers, resume with 0 lost and 0 duplicated.
+
+    .venv/bin/python scripts/bench_campaign.py [--scenario fault-landing] [--flights 8] [--duration-s S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from ftground.campaign import engine  # noqa: E402
+from ftground.campaign.spec import parse_spec  # noqa: E402
+from ftground.campaign.store import Store  # noqa: E402
+
+
+def _spec(args, name: str):
+    fixed = {} if args.duration_s is None else {"duration_s": args.duration_s}
+    data = {"name": name, "scenario": args.scenario, "seed": 4242, "repeats": args.flights, "fixed": fixed}
+    if args.scenario == "fault-landing":
+        data["random"] = {"fault_rotor": {"integers": [1, 6]}, "fault_below_m": {"uniform": [1.0, 6.0]},
+                          "wind_m_s": {"uniform": [0.0, 6.0]}}
+    return parse_spec(data), data
+
+
+def _warm() -> None:
+    """A worker's first flight pays for imports and loading the compiled kernels; pay it before timing."""
+    from onboard.sim.scenarios import run_scenario
+
+    run_scenario("hover", duration_s=0.5)
+
+
+def throughput(args, workers: int, tmp: Path) -> dict:
+    spec, _ = _spec(args, f"bench-{workers}")
+    store = Store(tmp / f"w{workers}")
+    store.create_or_check(spec, "bench", "bench")
+    marks = {}
+
+    def start(prog, client) -> None:
+        # warm every worker (imports, compiled kernels loaded) so the timing is of flying, not of starting
+        client.run(_warm)
+        marks["t0"] = time.perf_counter()
+
+    t_start = time.perf_counter()
+    prog = engine.run(spec, store, workers=workers, batch_rows=10 ** 6, batch_s=1e9, on_start=start,
+                      on_row=lambda r, p: print(f"{workers} workers: {p.done}/{p.total}", file=sys.stderr))
+    wall = time.perf_counter() - marks["t0"]
+    rows = store.rows()
+    flight_wall = sum(r["wall_s"] for r in rows)
+    return {"workers": workers, "flights": len(rows), "wall_s": round(wall, 2),
+            "cluster_start_s": round(marks["t0"] - t_start, 2),
+            "flights_per_hour": round(3600.0 * len(rows) / wall, 1),
+            "flight_wall_s_mean": round(flight_wall / len(rows), 3),
+            "overhead_s_per_flight": round((workers * wall - flight_wall) / len(rows), 3),
+            "outcomes": {o: sum(r["outcome"] == o for r in rows) for o in {r["outcome"] for r in rows}}}
+
+
+def resume_check(args, tmp: Path) -> dict:
+    spec, data = _spec(args, "bench-resume")
+    spec_path = tmp / "resume.yaml"
+    spec_path.write_text(json.dumps(data))  # JSON is YAML
+    out = tmp / "resume"
+    cmd = [str(Path(sys.executable).parent / "ftground"), "campaign", "run", str(spec_path), "--out", str(out),
+           "--workers", "2", "--batch-rows", "1", "--quiet", "--json"]
+    first = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    half = spec.n_flights // 2
+    t_end = time.monotonic() + 3600
+    while time.monotonic() < t_end and first.poll() is None:
+        if (out / "rows").is_dir() and len(Store(out).done_ids()) >= half:
+            break
+        time.sleep(0.2)
+    killed_at = len(Store(out).done_ids()) if (out / "rows").is_dir() else 0
+    if first.poll() is None:
+        os.kill(first.pid, signal.SIGKILL)
+    first.wait()
+    try:
+        os.killpg(first.pid, signal.SIGKILL)  # its orphaned local workers
+    except ProcessLookupError:
+        pass
+    second = subprocess.run(cmd, capture_output=True, text=True)
+    ids = Store(out).table(["flight_id"]).column("flight_id").to_pylist()
+    return {"flights": spec.n_flights, "written_when_killed": killed_at, "second_run_rc": second.returncode,
+            "lost": len(set(range(spec.n_flights)) - set(ids)), "duplicated": len(ids) - len(set(ids))}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="fault-landing")
+    ap.add_argument("--flights", type=int, default=8, help="flights per measurement (default 8)")
+    ap.add_argument("--duration-s", type=float, default=None, help="cut each flight at this sim time (s)")
+    ap.add_argument("--no-resume", action="store_true", help="skip the kill -9 resume check")
+    args = ap.parse_args()
+    load = os.getloadavg()
+    with tempfile.TemporaryDirectory(prefix="bench_campaign.") as d:
+        tmp = Path(d)
+        one = throughput(args, 1, tmp)
+        two = throughput(args, 2, tmp)
+        resume = None if args.no_resume else resume_check(args, tmp)
+    eff = two["flights_per_hour"] / (2.0 * one["flights_per_hour"])
+    out = {
+        "benchmark": "campaign",
+        "scenario": args.scenario,
+        "duration_s": args.duration_s,
+        "camera_mode": "render",
+        "cpu_count": os.cpu_count(),
+        "load_average_at_start": [round(x, 2) for x in load],
+        "load_average_at_end": [round(x, 2) for x in os.getloadavg()],
+        "one_worker": one,
+        "two_workers": two,
+        "scaling_efficiency_1_to_2": round(eff, 3),
+        "per_flight_overhead_s": one["overhead_s_per_flight"],
+        "resume": resume,
+        "targets": {"fast_mode_flights_per_hour_2_cores": 5000, "scaling_efficiency": 0.85, "lost": 0,
+                    "duplicated": 0},
+        "meets_targets": None if resume is None else bool(eff >= 0.85 and resume["lost"] == 0
+                                                          and resume["duplicated"] == 0),
+        "note": "the fast camera mode is not implemented; flights/h is of the render mode",
+    }
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
