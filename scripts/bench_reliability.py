@@ -23,7 +23,9 @@ Measurements (``--only NAME``, repeatable; default: all):
 - ``kill9_log_loss``: seconds of flight and messages lost from a log whose writer was killed with SIGKILL
   (scripts/bench_log_crash.py; target <= 1 s).
 
-Not measured yet: the API's p99 latency of other calls during a 10 MB upload (``api_latency_under_upload``).
+- ``api_latency_under_upload``: `onboard run --sim` with 10 telemetry clients streaming while 10 MB mission
+  bodies are sent over and over (each refused with 413 past 1 MiB): the latency of other calls (p50, p99,
+  max; target p99 <= 100 ms) and the vehicle clock's rate against the wall clock (1.0: unslowed).
 
 The far ends and the runner are run as the tests run them (tests/test_link_loss.py: ``FarEnd``,
 ``RunnerProcess``, ``check_log``). The load average is recorded: on a loaded machine the figures grow.
@@ -214,6 +216,78 @@ def loader_fuzz(args, work: Path) -> dict:
     return out
 
 
+def api_latency_under_upload(args, work: Path) -> dict:
+    """`onboard run --sim` with 10 telemetry clients streaming at 20 Hz while one client sends 10 MB mission bodies
+    over and over (each refused with 413 once 1 MiB has passed): the latency of other calls (GET /api/status,
+    p50/p99/max; target p99 <= 100 ms) and how fast the vehicle clock ran against the wall clock meanwhile."""
+    import asyncio
+    import threading
+
+    import httpx
+    import websockets
+
+    from apiproc import RunnerProcess as ApiRunner
+
+    runner = ApiRunner(work, camera="none")
+    stop = threading.Event()
+    uploads, refused = [0], [0]
+    body = b"# " + b"x" * (10 * 1024 * 1024) + b"\n"
+
+    def upload() -> None:
+        with httpx.Client(timeout=30.0) as c:
+            while not stop.is_set():
+                try:
+                    r = c.put(runner.url + "/api/mission?format=yaml", content=body, headers=runner.auth)
+                    refused[0] += r.status_code == 413
+                except httpx.HTTPError:
+                    refused[0] += 1  # the server closes the connection once it has refused the body
+                uploads[0] += 1
+
+    async def clients(n: int) -> int:
+        ws_url = runner.url.replace("http", "ws") + "/api/telemetry?rate_hz=20"
+        frames = [0]
+
+        async def one() -> None:
+            async with websockets.connect(ws_url, additional_headers=runner.auth, max_size=None) as ws:
+                while not stop.is_set():
+                    await asyncio.wait_for(ws.recv(), 5.0)
+                    frames[0] += 1
+
+        tasks = [asyncio.create_task(one()) for _ in range(n)]
+        while not stop.is_set():
+            await asyncio.sleep(0.1)
+        await asyncio.gather(*tasks, return_exceptions=True)
+        return frames[0]
+
+    streamed: list[int] = []
+    threads = [threading.Thread(target=upload, daemon=True),
+               threading.Thread(target=lambda: streamed.append(asyncio.run(clients(10))), daemon=True)]
+    lat = []
+    try:
+        with httpx.Client(timeout=10.0, headers=runner.auth) as c:
+            t0_vehicle, t0_wall = c.get(runner.url + "/api/status").json()["t_s"], time.monotonic()
+            for th in threads:
+                th.start()
+            time.sleep(1.0)  # the uploads and streams under way
+            for _ in range(args.latency_calls):
+                t = time.perf_counter()
+                c.get(runner.url + "/api/status").raise_for_status()
+                lat.append(time.perf_counter() - t)
+                time.sleep(0.02)
+            t1_vehicle, t1_wall = c.get(runner.url + "/api/status").json()["t_s"], time.monotonic()
+    finally:
+        stop.set()
+        for th in threads:
+            th.join(10.0)
+        runner.stop(timeout_s=30.0)
+    ms = sorted(x * 1000.0 for x in lat)
+    p99 = ms[min(len(ms) - 1, int(round(0.99 * (len(ms) - 1))))]
+    return {"calls": len(ms), "p50_ms": round(statistics.median(ms), 2), "p99_ms": round(p99, 2),
+            "max_ms": round(ms[-1], 2), "target_p99_ms": 100.0, "met": p99 <= 100.0,
+            "uploads_10mb": uploads[0], "uploads_refused": refused[0], "stream_frames": sum(streamed),
+            "vehicle_clock_rate": round((t1_vehicle - t0_vehicle) / (t1_wall - t0_wall), 3)}
+
+
 def kill9_log_loss(args, work: Path) -> dict:
     """Flight lost from a log whose writer was killed with SIGKILL (scripts/bench_log_crash.py; target <= 1 s)."""
     from bench_log_crash import measure
@@ -227,7 +301,7 @@ MEASUREMENTS = {
     "sigterm_exit": sigterm_exit,
     "loader_fuzz": loader_fuzz,
     "kill9_log_loss": kill9_log_loss,
-    # not measured yet: "api_latency_under_upload" (other calls' p99 during a 10 MB upload, target <= 100 ms)
+    "api_latency_under_upload": api_latency_under_upload,
 }
 
 
@@ -240,9 +314,11 @@ def main() -> None:
                     "(default 300)")
     ap.add_argument("--log-reps", type=int, default=3, help="kill9_log_loss: kills of the log writer (default 3; "
                     "plus one of `onboard run --sim`)")
+    ap.add_argument("--latency-calls", type=int, default=300, help="api_latency_under_upload: status calls timed "
+                    "(default 300)")
     ap.add_argument("--seed", type=int, default=1, help="loader_fuzz, kill9_log_loss: seed of the draws")
     args = ap.parse_args()
-    for opt in ("repeats", "fuzz_inputs", "log_reps"):
+    for opt in ("repeats", "fuzz_inputs", "log_reps", "latency_calls"):
         if getattr(args, opt) < 1:
             ap.error(f"--{opt.replace('_', '-')} must be at least 1, got {getattr(args, opt)}")
     result: dict = {"load_avg_1_5_15": [round(x, 2) for x in os.getloadavg()], "cpus": os.cpu_count()}

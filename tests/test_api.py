@@ -546,6 +546,7 @@ def test_serving_beyond_loopback_warns_and_says_how_to_protect_it(tmp_path) -> N
 
 # --------------------------------------------------------------------------- stopping mid-flight
 
+@pytest.mark.slow  # over 15 s; the default run keeps a faster flight of the same path (README: -m slow)
 def test_stopping_mid_flight_lands_and_leaves_a_readable_log(tmp_path) -> None:
     r = RunnerProcess(tmp_path)
     try:

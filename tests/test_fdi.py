@@ -35,7 +35,7 @@ def test_fault_hover_identifies_reconfigures_and_lands(rotor):
 
 
 @pytest.mark.parametrize("scenario,wind,seed", [("hover", 0.0, 1), ("hover", 6.0, 2), ("waypoints", 3.0, 3),
-                                                ("waypoints", 6.0, 4),
+                                                pytest.param("waypoints", 6.0, 4, marks=pytest.mark.slow),
                                                 pytest.param("waypoints", 6.0, 5, marks=pytest.mark.slow)])
 def test_nominal_flights_raise_no_alarm(scenario, wind, seed):
     bus = Bus()
@@ -72,6 +72,7 @@ def test_partial_loss_is_never_blamed_on_the_wrong_rotor(rotor, factor):
         assert r.fdi["identified_rotor"] == rotor
 
 
+@pytest.mark.slow  # over 15 s; the default run keeps a faster flight of the same path (README: -m slow)
 def test_without_fdi_the_hexarotor_is_lost():
     with_fdi = run_scenario("fault-hover", seed=3, faults=[FaultPlan(rotor=2, at_t_s=15.0)])
     without = run_scenario("fault-hover", seed=3, faults=[FaultPlan(rotor=2, at_t_s=15.0)], fdi_enabled=False)
@@ -151,6 +152,7 @@ def _cli(*args, tmp_path):
     return subprocess.run([str(BIN / "ftground"), *args], capture_output=True, text=True, timeout=300, cwd=tmp_path)
 
 
+@pytest.mark.slow  # over 15 s; the default run keeps a faster flight of the same path (README: -m slow)
 def test_cli_fault_hover_and_plots(tmp_path):
     log = tmp_path / "f.mcap"
     p = _cli("sim", "run", "fault-hover", "--fault-rotor", "5", "--fault-at-s", "12", "--duration-s", "14",

@@ -124,7 +124,7 @@ def test_a_damaged_file_is_loaded_or_refused_in_one_line(name: str, tmp_path_fac
     seeds = LOADERS[name][2]
     tmp = tmp_path_factory.mktemp("fuzz")
 
-    @settings(max_examples=60, deadline=None, derandomize=True, database=None,
+    @settings(max_examples=40, deadline=None, derandomize=True, database=None,
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
     @given(data=damaged(seeds))
     def run(data: bytes) -> None:

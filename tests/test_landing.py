@@ -111,7 +111,8 @@ def test_bad_fallback_is_refused():
 # the shortened scenarios, shared with the golden cases (one definition)
 
 
-@pytest.mark.parametrize("wind,seed,bound_m", [(0.0, 1, 0.05), (3.0, 2, 0.10)])
+@pytest.mark.parametrize("wind,seed,bound_m", [pytest.param(0.0, 1, 0.05, marks=pytest.mark.slow),  # calm: -m slow
+                                               (3.0, 2, 0.10)])
 def test_mission_land_lands_on_the_pad(wind, seed, bound_m):
     r = run_scenario(SHORT_LAND, seed=seed, wind_m_s=wind, pad_offset_m=(0.8, -0.6))
     if (wind, seed) == (0.0, 1):
@@ -124,6 +125,7 @@ def test_mission_land_lands_on_the_pad(wind, seed, bound_m):
     assert r.touchdown_speed_m_s < 0.5
 
 
+@pytest.mark.slow  # over 15 s; the default run keeps a faster flight of the same path (README: -m slow)
 def test_a_blinded_camera_is_re_acquired_and_the_vehicle_still_lands_on_the_pad():
     r = run_scenario(SHORT_LAND, seed=5, blinding=Blinding(below_m=3.0, duration_s=2.0))
     assert r.outcome == FlightOutcome.LANDED

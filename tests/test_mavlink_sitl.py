@@ -260,6 +260,7 @@ def test_pymavlink_heartbeat_params_and_mission_round_trip(sitl, tmp_path):
     conn.close()
 
 
+@pytest.mark.slow  # over 15 s; the default run keeps a faster flight of the same path (README: -m slow)
 def test_pymavlink_flies_the_uploaded_mission_and_offboard_loss_holds(sitl, tmp_path):
     """Arm + AUTO.MISSION flies take-off, speed change, two waypoints and the landing, with MISSION_ITEM_REACHED."""
     conn = gcs(sitl.gcs_port)
@@ -312,6 +313,7 @@ def test_pymavlink_flies_the_uploaded_mission_and_offboard_loss_holds(sitl, tmp_
 
 # ---------------------------------------------------------------------------------------------- (b) MAVSDK
 
+@pytest.mark.slow  # over 15 s; the default run keeps a faster flight of the same path (README: -m slow)
 def test_mavsdk_mission_takeoff_offboard_and_motor_failure(sitl):
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.action import ActionAsync

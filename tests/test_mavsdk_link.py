@@ -113,7 +113,10 @@ def test_reconfigure_command_switches_the_sitl_allocation(sitl):
         link.close()
 
 
-@pytest.mark.parametrize("fault_alt_m, fc_mission", [(None, True), (3.0, False)], ids=["mission-land", "fault-landing"])
+@pytest.mark.parametrize("fault_alt_m, fc_mission", [
+    pytest.param(None, True, id="mission-land"),
+    pytest.param(3.0, False, id="fault-landing", marks=pytest.mark.slow),  # 40-50 s; FDI over MAVLink: other tests
+])
 def test_onboard_run_over_mavlink_lands_on_the_pad_by_the_frame_stream(tmp_path, fault_alt_m, fc_mission):
     """mission-land and fault-landing over `--link mavlink://` with `--camera udp://`: the runner's vision lands the
     SITL on its pad, as in process; with a rotor lost at 3 m in the descent the SITL identifies and reconfigures,

@@ -579,3 +579,21 @@ def test_cli_validate_and_convert(tmp_path: Path) -> None:
     assert (tmp_path / "back.yaml").read_bytes() == before
     forced = ftground("mission", "convert", "square.plan", "back.yaml", "--frame", "global", "--force", cwd=tmp_path)
     assert forced.returncode == 0 and mm.load_mission(tmp_path / "back.yaml") == square().in_frame("global")
+
+
+def test_a_file_of_too_many_items_is_refused_before_its_items_are_read() -> None:
+    """The tester's 100,000-waypoint file took 135-180 s before its error; the count is now checked first."""
+    wpl = "QGC WPL 110\n" + "".join(f"{i}\t0\t3\t16\t0\t0\t0\t0\t47.39\t8.54\t10\t1\n" for i in range(1001))
+    with pytest.raises(mm.MissionError, match=r"big.wpl: 1001 items, more than a mission file may hold \(1000\)"):
+        mm.parse_mission(wpl, "wpl", "big.wpl")
+    plan = json.dumps({"fileType": "Plan", "version": 1, "groundStation": "t", "mission": {
+        "version": 2, "firmwareType": 12, "vehicleType": 2, "cruiseSpeed": 15, "hoverSpeed": 5,
+        "plannedHomePosition": [47.39, 8.54, 488], "items": [
+            {"type": "SimpleItem", "command": 16, "frame": 3, "params": [0, 0, 0, 0, 47.39, 8.54, 10],
+             "autoContinue": True, "doJumpId": i} for i in range(1, 1002)]}})
+    with pytest.raises(mm.MissionError, match=r"big.plan: 1001 items, more than a mission file may hold"):
+        mm.parse_mission(plan, "plan", "big.plan")
+    yml = "frame: local\nitems:\n" + "".join(
+        f"  - {{waypoint: {{north_m: {i % 50}, east_m: 0, alt_m: 10}}}}\n" for i in range(6000))
+    with pytest.raises(mm.MissionError, match=r"big.yaml: \d+ KiB of YAML, more than a mission file holds"):
+        mm.parse_mission(yml, "yaml", "big.yaml")

@@ -244,6 +244,16 @@ ESTIMATE_DESCENT_M_S = 0.5
 END_ACTIONS = ("hold", "return", "land")
 #: a mission unrolled (its DO_JUMP loops repeated) may fly at most this many items
 MAX_FLOWN_ITEMS = 1000
+#: a mission file may hold at most this many items; counted as the file is read, before any item is built, so
+#: a file of 100,000 waypoints is refused at once (validation's own limit, ``MissionLimits.max_items``, is lower)
+MAX_FILE_ITEMS = 1000
+
+
+def check_item_count(n: int, src: str) -> None:
+    """Refuse a file of more than :data:`MAX_FILE_ITEMS` items before its items are read one by one."""
+    if n > MAX_FILE_ITEMS:
+        raise MissionError(f"{src}: {n} items, more than a mission file may hold ({MAX_FILE_ITEMS}); refused "
+                           "before reading them")
 
 
 @dataclass(frozen=True)

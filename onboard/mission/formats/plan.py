@@ -13,7 +13,7 @@ from onboard.mission.fence import (Geofence, convert_rally, geofence_from_plan, 
 from onboard.mission.formats.mavitems import _from_raw, _RawItem, _to_raw
 from onboard.mission.geodesy import Home
 from onboard.mission.mavlink import MAV_FRAME_MISSION
-from onboard.mission.model import DEFAULT_SPEED_M_S, GlobalPosition, Mission, MissionFrame
+from onboard.mission.model import DEFAULT_SPEED_M_S, GlobalPosition, Mission, MissionFrame, check_item_count
 
 #: written into .plan files: MAV_AUTOPILOT_PX4, MAV_TYPE_HEXAROTOR, QGC's "relative to launch" altitude mode
 PLAN_FIRMWARE_TYPE = 12
@@ -127,6 +127,7 @@ def mission_from_plan(obj: Any, src: str = "plan") -> Mission:
         raise bad("no 'mission.items'")
     if not isinstance(items, list):
         raise bad(f"mission.items is a {_json_type(items)}, not a list")
+    check_item_count(len(items), src)
     raw = []
     for k, it in enumerate(items, 1):
         label = f"plan item {k}"

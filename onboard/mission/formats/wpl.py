@@ -10,7 +10,7 @@ from onboard.mission.formats.mavitems import _from_raw, _RawItem, _to_raw
 from onboard.mission.geodesy import Home
 from onboard.mission.mavlink import (_GLOBAL_FRAMES, MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT,
                                      command_name)
-from onboard.mission.model import GlobalPosition, Mission
+from onboard.mission.model import GlobalPosition, Mission, check_item_count
 
 WPL_HEADER = "QGC WPL 110"
 
@@ -36,6 +36,7 @@ def mission_from_wpl(text: str, src: str = "waypoints") -> Mission:
         raise MissionError(f"{src}: not a waypoint file: the first line is not '{WPL_HEADER}'")
     if lines[0][1].split() != WPL_HEADER.split():
         raise MissionError(f"{src}: '{lines[0][1].strip()}' is not supported (only '{WPL_HEADER}')")
+    check_item_count(len(lines) - 1, src)
     rows = []
     for n, line in lines[1:]:
         f = line.split()

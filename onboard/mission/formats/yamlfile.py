@@ -12,7 +12,9 @@ from onboard.mission.fence import YAML_HEADER as FENCE_YAML_HEADER
 from onboard.mission.fence import geofence_from_yaml, geofence_to_yaml_lines
 from onboard.mission.geodesy import Home
 from onboard.mission.model import (
+    MAX_FILE_ITEMS,
     GlobalPosition,
+    check_item_count,
     ItemKind,
     LocalPosition,
     Mission,
@@ -87,6 +89,10 @@ def mission_to_yaml(mission: Mission) -> str:
     return "\n".join(lines + fence_lines) + "\n"
 
 
+#: the largest YAML mission text: far above MAX_FILE_ITEMS items of the project's YAML (about 60 bytes each)
+MAX_YAML_CHARS = 256 * 1024
+
+
 def mission_from_yaml(text: str, src: str = "yaml") -> Mission:
     """A mission from the readable YAML list. Unknown keys are refused (a typo would otherwise vanish).
 
@@ -95,6 +101,9 @@ def mission_from_yaml(text: str, src: str = "yaml") -> Mission:
     def bad(msg: str) -> MissionError:
         return MissionError(f"{src}: {msg}")
 
+    if len(text) > MAX_YAML_CHARS:  # YAML is built in Python, about 10 s per MB: bounded before it starts
+        raise bad(f"{len(text) // 1024} KiB of YAML, more than a mission file holds ({MAX_YAML_CHARS // 1024} KiB for "
+                  f"{MAX_FILE_ITEMS} items); refused before reading")
     try:
         doc = load_yaml(text, src, "mission file")  # the project's one YAML rule: a key twice, nesting too deep
     except InputFileError as exc:
@@ -121,6 +130,7 @@ def mission_from_yaml(text: str, src: str = "yaml") -> Mission:
     items_doc = doc.get("items")
     if not isinstance(items_doc, list):
         raise bad("'items' must be a list (of takeoff, waypoint, land)")
+    check_item_count(len(items_doc), src)
     pos_keys = _YAML_POS[frame]
     other_keys = _YAML_POS[MissionFrame.GLOBAL if frame == MissionFrame.LOCAL else MissionFrame.LOCAL]
     items = []
