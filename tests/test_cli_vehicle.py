@@ -291,7 +291,11 @@ def test_status_lines_decode_the_landing_and_fdi_parts():
     assert "failure: no FDI status" in vcli.status_lines(dict(st, fdi=None))
     assert not any("LINK LOST" in line for line in lines)
     lost = vcli.status_lines(dict(st, link_state={"state": "lost", "age_s": 4.25}))
-    assert "LINK LOST: no telemetry from the flight computer for 4.2 s" in lost[1], lost
+    assert "LINK LOST: no telemetry from the flight computer for 4.2 s; commands are refused" in lost[1], lost
+    port = vcli.status_lines(dict(st, link_state={"state": "lost", "age_s": 2.0, "transport_error": "EIO"}))
+    assert "for 2.0 s (its port: EIO; reopening it); commands" in port[1], port
+    back = vcli.status_lines(dict(st, link_state={"state": "up", "outages": 2, "last_outage_s": 3.04}))
+    assert back[1] == "link up again: 2 outage(s), the last 3.0 s long; nothing was resumed", back
 
 
 # --------------------------------------------------------------------------- the client's stream (typed)

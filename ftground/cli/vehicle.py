@@ -87,8 +87,12 @@ def status_lines(st: Mapping[str, Any]) -> list[str]:
              f"link {st.get('link', '-')}, fault injection {'allowed' if st.get('faults_allowed') else 'not allowed'}"]
     ls = st.get("link_state") or {}
     if ls.get("state") == "lost":
-        lines.append(f"LINK LOST: no telemetry from the flight computer for {_fmt(ls.get('age_s'), '.1f')} s; "
+        port = f" (its port: {ls['transport_error']}; reopening it)" if ls.get("transport_error") else ""
+        lines.append(f"LINK LOST: no telemetry from the flight computer for {_fmt(ls.get('age_s'), '.1f')} s{port}; "
                      "commands are refused until it comes back")
+    elif ls.get("outages"):
+        lines.append(f"link up again: {ls['outages']} outage(s), the last {_fmt(ls.get('last_outage_s'), '.1f')} s "
+                     "long; nothing was resumed")
     v = st.get("vehicle") or {}
     where = "on the ground" if v.get("on_ground") else "in the air"
     mode = st.get("mode", v.get("mode", "-"))
