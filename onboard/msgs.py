@@ -283,8 +283,9 @@ class FrameMarker:
 class CameraFrame:
     """A reduced copy of a camera frame for a person to look at (JPEG, base64), with the markers found in it.
 
-    ``width`` and ``height`` are the full-size image's (px); the JPEG may be smaller. The flight log keeps it only as Foxglove images
-    (`/camera/image`, `/camera/markers`, about 2 Hz: onboard.log_foxglove), not under its own topic.
+    ``width`` and ``height`` are the full-size image's (px); the JPEG may be smaller. The flight log keeps
+    it only as Foxglove images (``/camera/image``, ``/camera/markers``, about 2 Hz: onboard.log_foxglove),
+    not under its own topic.
     """
 
     t_s: float
