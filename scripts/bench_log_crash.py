@@ -36,10 +36,13 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tests"))
 
 from mcap.reader import make_reader  # noqa: E402
 
-from onboard.log import IncompleteLogWarning, LogError, log_summary, repair_log  # noqa: E402
+from cliproc import wait_for  # noqa: E402
+from onboard.log import IncompleteLogWarning, log_summary, repair_log  # noqa: E402
+from test_log_crash import flushed_until  # noqa: E402  (seconds of log time a file holds so far)
 
 TARGET_S = 1.0
 
@@ -78,23 +81,6 @@ MISSION = "frame: local\nitems:\n  - takeoff: {alt_m: 3}\n  - waypoint: {north_m
           "  - land: {north_m: 2, east_m: 0}\n"
 
 
-def flushed_until(path: Path) -> float:
-    if not path.exists() or path.stat().st_size == 0:
-        return 0.0
-    try:
-        return log_summary(path)["last_t_s"] or 0.0
-    except LogError:
-        return 0.0
-
-
-def wait(pred, timeout_s: float, what: str) -> None:
-    t_end = time.monotonic() + timeout_s
-    while not pred():
-        if time.monotonic() > t_end:
-            raise SystemExit(f"error: timed out after {timeout_s} s waiting for {what}")
-        time.sleep(0.05)
-
-
 def check_repaired(log: Path, folder: Path) -> tuple[dict, bool]:
     """Summary of the cut log, and whether its repaired copy opens in mcap's indexed reader with the same count."""
     s = log_summary(log)
@@ -115,7 +101,8 @@ def writer_rep(folder: Path, rng: random.Random) -> dict:
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen([sys.executable, "-c", WRITER, str(log), str(shared)], env=env, cwd=REPO)
     try:
-        wait(lambda: proc.poll() is not None or flushed_until(log) >= 2.0, 120.0, "the writer's log to hold 2 s")
+        wait_for(lambda: proc.poll() is not None or flushed_until(log) >= 2.0, 120.0, "the writer's log to hold 2 s",
+                 0.05)
         time.sleep(rng.uniform(0.0, 1.5))  # a random phase of the open chunk
     finally:
         proc.kill()
@@ -144,7 +131,8 @@ def runner_rep(folder: Path, rng: random.Random) -> dict:
                              "--log", str(log), "--mission", str(folder / "mission.yaml"), "--start"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=folder)
     try:
-        wait(lambda: proc.poll() is not None or flushed_until(log) >= 3.0, 180.0, "the runner's log to hold 3 s")
+        wait_for(lambda: proc.poll() is not None or flushed_until(log) >= 3.0, 180.0, "the runner's log to hold 3 s",
+                 0.05)
         token = (state / "api_token").read_text().strip()
         time.sleep(rng.uniform(0.0, 1.5))
         st = httpx.get(f"http://127.0.0.1:{port}/api/status", headers={"Authorization": f"Bearer {token}"},

@@ -53,6 +53,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "scripts"))
 
+from cliproc import wait_for  # noqa: E402
 from test_link_loss import FarEnd, RunnerProcess, check_log  # noqa: E402
 
 LINKS = ("mavlink", "uart")
@@ -65,16 +66,6 @@ items:
   - waypoint: {north_m: 1, east_m: 0, alt_m: 3, speed_m_s: 1.0, acceptance_m: 0.5, hold_s: 120}
   - land: {north_m: 1, east_m: 0}
 """
-
-
-def _wait(pred, timeout_s: float, what: str, step_s: float = POLL_S):
-    t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
-        value = pred()
-        if value:
-            return value
-        time.sleep(step_s)
-    raise TimeoutError(f"timed out after {timeout_s} s waiting for {what}")
 
 
 def _link_state(runner: RunnerProcess) -> dict:
@@ -104,15 +95,15 @@ def link_loss(args, work: Path) -> dict:
         runner = RunnerProcess(fc.link, tmp)
         detect, reconnect = [], []
         try:
-            _wait(lambda: _link_state(runner).get("state") == "up", 90.0, "the link up", 0.2)
+            wait_for(lambda: _link_state(runner).get("state") == "up", 90.0, "the link up", 0.2)
             for i in range(args.repeats):
                 t0 = time.monotonic()
                 fc.kill()
-                _wait(lambda: _link_state(runner).get("state") == "lost", 30.0, "the link lost")
+                wait_for(lambda: _link_state(runner).get("state") == "lost", 30.0, "the link lost", POLL_S)
                 detect.append(time.monotonic() - t0)
                 fc.start()
                 t1 = time.monotonic()
-                _wait(lambda: _link_state(runner).get("state") == "up", 60.0, "the link recovered")
+                wait_for(lambda: _link_state(runner).get("state") == "up", 60.0, "the link recovered", POLL_S)
                 reconnect.append(time.monotonic() - t1)
             rc = runner.signal(signal.SIGTERM)
             texts = [ev.text for topic, ev in check_log(runner.log) if topic == "events" and ev.kind == "link"]
@@ -133,20 +124,20 @@ def link_loss(args, work: Path) -> dict:
 
 
 def _to_state(kind: str, state: str, fc: FarEnd, runner: RunnerProcess) -> None:
-    _wait(lambda: _link_state(runner).get("state") == "up", 90.0, "the link up", 0.2)
+    wait_for(lambda: _link_state(runner).get("state") == "up", 90.0, "the link up", 0.2)
     if state == "flying":
         with runner.client() as c:
             c.upload_mission(HOVER_YAML, "yaml")
             c.start_mission()
-        _wait(lambda: (s := runner.status())["armed"] and -s["vehicle"]["pos_ned_m"][2] > 1.0, 90.0,
-              "the vehicle in the air", 0.2)
+        wait_for(lambda: (s := runner.status())["armed"] and -s["vehicle"]["pos_ned_m"][2] > 1.0, 90.0,
+                 "the vehicle in the air", 0.2)
     elif state == "lost":
         fc.kill()
-        _wait(lambda: _link_state(runner).get("state") == "lost", 30.0, "the link lost")
+        wait_for(lambda: _link_state(runner).get("state") == "lost", 30.0, "the link lost", POLL_S)
     elif state == "reconnecting":
         fc.kill()
         fc.unplug()
-        _wait(lambda: _link_state(runner).get("transport_error"), 30.0, "the port's failure")
+        wait_for(lambda: _link_state(runner).get("transport_error"), 30.0, "the port's failure", POLL_S)
 
 
 def sigterm_exit(args, work: Path) -> dict:

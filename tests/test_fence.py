@@ -422,3 +422,18 @@ def test_a_fence_only_wpl_file_reads_as_a_geofence_and_bad_fence_items_are_one_c
     path.write_text(_wpl_lines(fence_rows[:3]))
     proc = ftground("mission", "validate", str(path), cwd=tmp_path)
     assert proc.returncode == 2 and "polygon of 4 vertices ends after 3" in one_error_line(proc)
+
+
+def test_a_return_goes_to_the_nearest_of_home_and_the_rally_points_wherever_it_is_decided():
+    """Validation checks the straight return to the nearest of home and the rally points; the plan the core flies
+    (a RETURN_TO_LAUNCH item, a mission that ends by returning) lands there too, by the same rule, and only a return
+    home is a precision landing (the pad is at home)."""
+    near, far = RallyPoint(P(28, 4), 10.0), RallyPoint(P(-40, -40), 10.0)
+    to_wp = (MissionItem.takeoff(10.0), MissionItem.waypoint(P(30, 0), 10.0))
+    rtl = Mission((*to_wp, MissionItem.return_to_launch()), rally=(near, far))
+    plan = rtl.to_local()
+    assert plan.end == "return" and plan.land_ne_m == (28.0, 4.0) and not plan.precision_landing
+    ends = Mission(to_wp, rally=(near, far)).to_local(end_action="return")
+    assert ends.land_ne_m == (28.0, 4.0) and not ends.precision_landing
+    home = Mission((*to_wp, MissionItem.return_to_launch()), rally=(far,)).to_local()
+    assert home.land_ne_m == (0.0, 0.0) and home.precision_landing

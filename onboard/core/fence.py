@@ -9,9 +9,8 @@ A breach is the vehicle outside every inclusion fence or inside an exclusion fen
 :mod:`onboard.mission.fence`), checked while the mission flies (take-off, waypoints), holds or climbs after an
 abort, armed and in the air; a landing and a vehicle on the ground are not interrupted, and a return in
 progress (its legs) only gets the event. With the landing parameter ``fence_predict`` the point checked is
-where the vehicle would stop: its position plus its horizontal velocity times :data:`REACTION_S`, plus the
-braking distance at the controller's ``max_acc_xy_m_s2``, so that the vehicle stops before the fence line
-rather than past it.
+where the vehicle would stop (:func:`onboard.mission.fence.stop_point_ne`, braking at the controller's
+``max_acc_xy_m_s2``), so that the vehicle stops before the fence line rather than past it.
 
 On a breach, once until the vehicle is back inside by :data:`REARM_M`, the core publishes an event (kind
 ``fence``: which fence, where, what is done) and does the landing parameter ``fence_action``: ``hold`` (hold
@@ -28,15 +27,9 @@ import numpy as np
 
 from onboard.commands import CommandError
 from onboard.mission import MissionFrame
-from onboard.mission.fence import Geofence
+from onboard.mission.fence import REARM_M, Geofence, stop_point_ne
 from onboard.msgs import VehicleState
 
-#: the delay the stop-point prediction allows before braking begins (s): a runner period, the link and the
-#: flight computer's response
-REACTION_S = 0.3
-#: after a breach, the vehicle must be this far inside (m) before another breach is acted on (one event, one
-#: action for a vehicle that stops on the line)
-REARM_M = 1.0
 #: the states of the core in which a breach is acted on
 GUARDED_STATES = ("takeoff", "waypoint", "holding", "aborted")
 FENCE_ACTIONS = ("hold", "return", "land")
@@ -81,10 +74,7 @@ class FenceGuard:
 
     def stop_point_ne(self, st: VehicleState) -> np.ndarray:
         """Where the vehicle would stop horizontally (north, east, m) if it began braking now."""
-        pos = np.array(st.pos_ned_m[:2], dtype=float)
-        vel = np.array(st.vel_ned_m_s[:2], dtype=float)
-        speed = float(np.hypot(*vel))
-        return pos + vel * (REACTION_S + speed / (2.0 * self.brake_m_s2))
+        return np.array(stop_point_ne(st.pos_ned_m, st.vel_ned_m_s, self.brake_m_s2))
 
     def check(self, st: VehicleState) -> None:
         """One vehicle state: act on a new breach (module doc)."""

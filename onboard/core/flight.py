@@ -37,6 +37,7 @@ from onboard.flight.rotations import quat_to_euler
 from onboard.landing.loop import LandingLoop
 from onboard.links import refuse_fault_kind
 from onboard.mission import LocalPosition, MissionError, describe, global_to_local
+from onboard.mission.fence import return_destination
 from onboard.msgs import (Event, FaultEvent, FdiStatus, FlightMode, MissionWaypoints, PadObservation,
                           PositionSetpoint, VehicleState, VelocitySetpoint, fault_text, to_dict)
 from onboard.params import ParamSet
@@ -396,12 +397,9 @@ class FlightCore:
         if not st.armed or st.on_ground or self.crash is not None:
             return
         here = np.array(st.pos_ned_m, dtype=float)
-        target, where = (0.0, 0.0), "home"
         rally = self.mission.rally if self.mission is not None else ()
-        if rally:
-            pts = [self._rally_ne(r) for r in rally]
-            target = min(pts, key=lambda ne: math.hypot(ne[0] - here[0], ne[1] - here[1]))
-            where = f"rally point {pts.index(target) + 1}"
+        target, k = return_destination(here[:2], [self._rally_ne(r) for r in rally])  # as validation checked it
+        where = "home" if k is None else f"rally point {k}"
         p = self.landing_params
         base = self.plan or FlightPlan(takeoff_alt_m=max(-float(here[2]), 1.0))
         self.plan = replace(base, waypoints=(), land_ne_m=tuple(target), end="return",

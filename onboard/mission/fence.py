@@ -396,6 +396,34 @@ def _segments_meet(p1, p2, q1, q2) -> bool:
     return on(q1, q2, p1, d1) or on(q1, q2, p2, d2) or on(p1, p2, q1, d3) or on(p1, p2, q2, d4)
 
 
+#: a check that predicts where the vehicle stops allows this long (s) before braking begins: a control period,
+#: the link and the flight computer's response
+REACTION_S = 0.3
+#: after a breach the vehicle must be this far inside (m) before another breach is acted on (one event, one
+#: action, for a vehicle that stops on the line)
+REARM_M = 1.0
+
+
+def stop_point_ne(pos_ne: Sequence[float], vel_ne: Sequence[float], brake_m_s2: float) -> tuple[float, float]:
+    """Where a vehicle at ``pos_ne`` moving at ``vel_ne`` (m, m/s, north/east) stops if it begins braking at
+    ``brake_m_s2`` after :data:`REACTION_S`: the point a fence check with prediction tests."""
+    speed = math.hypot(vel_ne[0], vel_ne[1])
+    reach = REACTION_S + speed / (2.0 * brake_m_s2)
+    return (float(pos_ne[0]) + float(vel_ne[0]) * reach, float(pos_ne[1]) + float(vel_ne[1]) * reach)
+
+
+def return_destination(here_ne: Sequence[float],
+                       rally_ne: Sequence[Sequence[float]]) -> tuple[tuple[float, float], int | None]:
+    """Where a return from ``here_ne`` goes: the nearest (horizontally) of home (0, 0) and the rally points
+    (north/east m from home), as PX4 returns; ties go to home. ``(north, east)`` and the rally point's number
+    (1-based), or None for home. Validation, the flight core and ``onboard sitl`` all return by this rule."""
+    best, which = (0.0, 0.0), None
+    for k, r in enumerate(rally_ne, 1):
+        if math.dist(here_ne[:2], r[:2]) < math.dist(here_ne[:2], best):
+            best, which = (float(r[0]), float(r[1])), k
+    return best, which
+
+
 def polygon_problem(vertices_ne: Sequence[tuple[float, float]]) -> str | None:
     """Why a polygon (local vertices, m) cannot be a fence: a repeated vertex, no area, or crossing edges."""
     vs = [(float(n), float(e)) for n, e in vertices_ne]
@@ -446,10 +474,8 @@ def check_geofence(mission) -> None:
     for i, it in enumerate(mission.items, 1):
         returning = getattr(it.kind, "value", it.kind) == "return"
         if returning:  # straight to the nearest of home and the rally points
-            ne, to = (0.0, 0.0), "home"
-            for k, r in enumerate(rally, 1):
-                if math.dist(here, _ne(r.position)) < math.dist(here, ne):
-                    ne, to = _ne(r.position), f"rally point {k}"
+            ne, k = return_destination(here, [_ne(r.position) for r in rally])
+            to = "home" if k is None else f"rally point {k}"
         elif it.position is None:
             continue
         else:

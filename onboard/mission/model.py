@@ -26,7 +26,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
 from onboard.mission.errors import MissionError
-from onboard.mission.fence import Geofence, RallyPoint, convert_rally
+from onboard.mission.fence import Geofence, RallyPoint, convert_rally, return_destination
 from onboard.mission.geodesy import Home, global_to_local, local_to_global
 from onboard.mission.positions import (GLOBAL_DECIMALS, LOCAL_DECIMALS, GlobalPosition, LocalPosition,  # re-exported
                                        Position, _number)
@@ -527,17 +527,27 @@ class Mission:
                 else:
                     roi = None
             elif k == ItemKind.RETURN:
-                end, land_ne, precision = "return", (0.0, 0.0), True
+                end = "return"
+                land_ne, precision = self._return_end(here)
                 break
             elif k == ItemKind.LAND:
                 end, land_ne, precision = "land", self.local_ne_m(it), it.precision
                 break
         else:
             if end_action == "return":
-                land_ne, precision = (0.0, 0.0), True
+                land_ne, precision = self._return_end(here)
             else:
                 land_ne = here[:2]
         return LocalPlan(takeoff_alt, tuple(wps), tuple(land_ne), precision, end, tuple(payload))
+
+
+    def _return_end(self, here: Sequence[float]) -> tuple[tuple[float, float], bool]:
+        """Where a return from ``here`` lands (the nearest of home and the rally points,
+        :func:`onboard.mission.fence.return_destination`, the rule validation checks the return leg by), and
+        whether that is a precision landing (only at home, where the pad is)."""
+        rally = convert_rally(self.rally, "local", self.home)
+        ne, k = return_destination(here, [(r.position.north_m, r.position.east_m) for r in rally])
+        return ne, k is None
 
 
 def describe(item: MissionItem, number: int) -> str:

@@ -9,7 +9,8 @@ Each tick, armed and in the air, the estimated position is checked against the f
 least one inclusion fence when there are any, outside every exclusion fence), and against ``GF_MAX_HOR_DIST``
 (horizontal distance from home) and ``GF_MAX_VER_DIST`` (height above home) where they are not 0. With
 ``GF_PREDICT`` 1 the point checked is where the vehicle would stop (its velocity, braking at
-:data:`BRAKE_M_S2`, after :data:`REACTION_S`), so that it stops before the fence line rather than after.
+:data:`BRAKE_M_S2` after a reaction time: :func:`onboard.mission.fence.stop_point_ne`), so that it stops
+before the fence line rather than after.
 On a breach, once until the vehicle is back inside by :data:`REARM_M`, a STATUSTEXT (CRITICAL) says which
 fence and what is done, and ``GF_ACTION`` (PX4's numbers) is taken: 0 none (no message), 1 warning only,
 2 hold (AUTO.LOITER, the default), 3 return (AUTO.RTL), 5 land (AUTO.LAND). 4, PX4's flight termination, is
@@ -27,16 +28,15 @@ import math
 import numpy as np
 
 from onboard.mission import MissionError
-from onboard.mission.fence import (FENCE_COMMANDS, RALLY_COMMANDS, FenceItem, Geofence, convert_rally,
-                                   fence_from_mavlink, polygon_problem, rally_from_mavlink)
+from onboard.mission.fence import (FENCE_COMMANDS, REARM_M, RALLY_COMMANDS, FenceItem, Geofence, convert_rally,
+                                   fence_from_mavlink, polygon_problem, rally_from_mavlink, return_destination,
+                                   stop_point_ne)
 from onboard.sim.autopilot.common import GLOBAL_FRAMES, mavlink
 from onboard.sim.autopilot.modes import AUTO, LAND, LOITER, RTL
 
-#: the braking the stop-point prediction (GF_PREDICT) assumes (m/s^2), and the delay before it begins (s)
+#: the braking the stop-point prediction (GF_PREDICT) assumes (m/s^2); the delay before it, and how far inside a
+#: vehicle must be before the next breach counts, are the mission package's (onboard.mission.fence)
 BRAKE_M_S2 = 3.0
-REACTION_S = 0.3
-#: after a breach, the vehicle must be this far inside (m) before another breach is acted on
-REARM_M = 1.0
 GF_ACTION_NONE, GF_ACTION_WARN, GF_ACTION_HOLD, GF_ACTION_RTL, GF_ACTION_TERMINATE, GF_ACTION_LAND = range(6)
 _ACTION_TEXT = {GF_ACTION_WARN: "warning only", GF_ACTION_HOLD: "holding", GF_ACTION_RTL: "returning",
                 GF_ACTION_TERMINATE: "landing (termination is not simulated)", GF_ACTION_LAND: "landing"}
@@ -102,8 +102,7 @@ class GeofenceGuard:
         """(why the point checked breaches, or None; how far inside it is, m)."""
         p = pos.copy()
         if int(self.params["GF_PREDICT"]):
-            speed = float(np.hypot(vel[0], vel[1]))
-            p[:2] += vel[:2] * (REACTION_S + speed / (2.0 * BRAKE_M_S2))
+            p[:2] = stop_point_ne(pos, vel, BRAKE_M_S2)
         home = self.home_ned_m
         max_h, max_v = self.params["GF_MAX_HOR_DIST"], self.params["GF_MAX_VER_DIST"]
         margins = [math.inf]
@@ -154,9 +153,8 @@ class GeofenceGuard:
 
     # ------------------------------------------------------------------ where a return goes
     def _return_destination(self, pos_ne: np.ndarray) -> np.ndarray:
-        """The nearest (horizontally) of home and the rally points, north/east in m."""
-        best = self.home_ned_m[:2].copy()
-        for r in self.rally_ne_m:
-            if np.hypot(*(r - pos_ne)) < np.hypot(*(best - pos_ne)):
-                best = r.copy()
-        return best
+        """The nearest (horizontally) of home and the rally points, north/east in m (the origin's frame; home may
+        have moved from the origin by DO_SET_HOME): the mission package's rule, from home."""
+        home = self.home_ned_m[:2]
+        ne, _ = return_destination(pos_ne[:2] - home, [r - home for r in self.rally_ne_m])
+        return np.array(ne) + home
