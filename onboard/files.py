@@ -39,6 +39,11 @@ from typing import Any, BinaryIO, Iterator
 
 import yaml
 
+#: the process's umask, read once at import (reading it means setting it, which is not safe once threads run):
+#: a new file gets the permissions ``open`` would give it, not mkstemp's 0600
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
 #: the default limit for a text file an operator hands over (missions, camera, pad, parameters)
 MAX_TEXT_BYTES = 8 * 1024 * 1024
 
@@ -185,12 +190,7 @@ def atomic_writer(path: str | os.PathLike, *, overwrite: bool = True, backup: bo
             yield f
             f.flush()
             os.fsync(f.fileno())
-        if mode is None:
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)
-        else:
-            os.chmod(tmp, mode)
+        os.chmod(tmp, 0o666 & ~_UMASK if mode is None else mode)
         if backup and p.exists():
             os.replace(p, p.with_name(p.name + ".bak"))
         os.replace(tmp, p)
