@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any, Iterator
 
 import typer
@@ -16,6 +17,16 @@ def fail(message: str, code: int = 2) -> None:
     """Print a one-line reason on stderr and exit non-zero."""
     typer.echo(f"error: {message}", err=True)
     raise typer.Exit(code)
+
+
+def check_log_path(log: Path) -> None:
+    """One line (exit 2) for a log path that is not a regular file: the check of every command that reads a log."""
+    if log.is_dir():
+        fail(f"{log}: is a folder, not a log file")
+    if not log.exists():
+        fail(f"{log}: no such log file")
+    if not log.is_file():
+        fail(f"{log}: not a regular file (a device, FIFO or socket), not a log file")
 
 
 @contextmanager

@@ -11,7 +11,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from ftground.cli.common import fail, print_json
+from ftground.cli.common import check_log_path, fail, print_json
 
 app = typer.Typer(help="Flight logs (MCAP files written by `sim run --log` and `onboard run`): summaries, plots, "
                        "cut logs repaired, PX4 logs (ULog) imported, the Foxglove layout.", no_args_is_help=True)
@@ -22,12 +22,7 @@ app.add_typer(plot_app, name="plot")
 def _open(log: Path):
     from onboard.log import LogError
 
-    if log.is_dir():
-        fail(f"{log}: is a folder, not a log file")
-    if not log.exists():
-        fail(f"{log}: no such log file")
-    if not log.is_file():
-        fail(f"{log}: not a regular file (a device, FIFO or socket), not a log file")
+    check_log_path(log)
     return LogError
 
 

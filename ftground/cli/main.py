@@ -7,6 +7,7 @@ import typer
 from ftground.cli import analyze, calibrate, demo, log, mission, pad, sim, vehicle, vision
 from ftground.cli import campaign
 from ftground.cli import dashboard
+from ftground.cli import airframe, fdi
 
 app = typer.Typer(
     name="ftground",
@@ -25,6 +26,8 @@ app.add_typer(pad.app, name="pad")
 app.add_typer(vision.app, name="vision")
 app.add_typer(mission.app, name="mission")
 app.add_typer(calibrate.app, name="calibrate")
+app.add_typer(fdi.app, name="fdi")
+app.add_typer(airframe.app, name="airframe")
 app.command("status")(vehicle.status)
 app.command("land")(vehicle.land)
 app.command("abort")(vehicle.abort)

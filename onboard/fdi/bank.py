@@ -1,7 +1,8 @@
 """Fault detection and identification: a bank of observers (after Vey & Lunze 2016, the paper's Fig. 2).
 
-Hypothesis 0 is the nominal vehicle, hypothesis ``k`` (1..6) the vehicle with rotor
-``k`` producing no thrust. Every observer is fed the same motor and servo commands
+Hypothesis 0 is the nominal vehicle, hypothesis ``k`` (1..n) the vehicle with rotor
+``k`` producing no thrust; n is the airframe file's number of rotors (6 on the hexarotor; any layout
+of :func:`onboard.flight.airframe.load_multirotor` when the bank replays a flight log). Every observer is fed the same motor and servo commands
 and the same gyro samples. Each predicts the body's angular acceleration from a
 model of the rotors (first-order motor lag, rate-limited servos, the geometry of
 the airframe file) and of the rigid body, integrates it, and is pulled toward the
@@ -26,6 +27,10 @@ Decision (``FdiBank.step``):
   the right hypothesis starts from the right state and its modelled thrust decays
   from that moment, as the real motor's does.
 
+Rotor model: from the airframe's geometry (arm, azimuths, spins, ``yaw_moment_coeff_m``, inertia),
+or, when the file has a ``fitted`` section (``ftground airframe fit``), each rotor's fitted effect
+on the angular acceleration plus a constant bias; the gyroscopic term uses the file's inertia either way.
+
 The bank runs only while airborne above ``min_altitude_m`` (ground contact is not
 in the model). Rotor numbers are 1-based at the interface (CONVENTIONS.md).
 The numeric core is compiled with numba; the decisions are plain Python.
@@ -40,18 +45,25 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from onboard.flight.airframe import fitted_model
 from onboard.flight.geometry import N_ROTORS, rotor_axes_frd, rotor_wrench_frd
 from onboard.msgs import FdiStatus
 from onboard.params import ParamError, ParamSet
 
+#: hypotheses of the hexarotor's bank (nominal and one per rotor); other layouts have n + 1
 N_HYP = N_ROTORS + 1
 
 FdiConstants = namedtuple(
     "FdiConstants",
     "dt_s gain motor_alpha servo_step_rad servo_max_rad max_thrust_n inertia_kg_m2 rotor_pos_frd_m "
-    "azimuth_rad spin yaw_moment_coeff_m resid_alpha backdate_steps model_uncertainty",
+    "azimuth_rad spin yaw_moment_coeff_m resid_alpha backdate_steps model_uncertainty "
+    "use_effect effect_rad_s2_n effect_offset_rad_s2",
 )
-FdiConstants.__doc__ = "Model and filter constants of the observer bank, SI units."
+FdiConstants.__doc__ = """Model and filter constants of the observer bank, SI units.
+
+With ``use_effect`` the rotors act through the fitted ``effect_rad_s2_n`` (n, 3: rad/s^2 per N of
+thrust) plus ``effect_offset_rad_s2`` (3,) instead of the geometry (``ftground airframe fit``).
+"""
 
 FdiState = namedtuple(
     "FdiState",
@@ -60,8 +72,8 @@ FdiState = namedtuple(
 )
 FdiState.__doc__ = """Mutable arrays of the bank: per hypothesis (rows 0..6) the rate and thrust estimates.
 
-``omega_hat`` (7, 3) rad/s, ``thrust_hat`` (7, 6) N, ``tilt_hat`` (6,) rad, the commands
-of the previous step, the residuals (7,) rad/s, and a short history of the nominal
+``omega_hat`` (n + 1, 3) rad/s, ``thrust_hat`` (n + 1, n) N, ``tilt_hat`` (n,) rad (n rotors: 6 on the
+hexarotor), the commands of the previous step, the residuals (n + 1,) rad/s, and a short history of the nominal
 observer and its inputs (``hist_*``, ring buffers of ``backdate_steps + 1`` periods;
 ``hist_count`` is a 1-array counting periods) so that the failure hypotheses can be
 restarted a little in the past when the nominal residual starts to rise; ``model_doubt``
@@ -70,12 +82,20 @@ restarted a little in the past when the nominal residual starts to rise; ``model
 """
 
 
-def fdi_constants(airframe: ParamSet, fdi: ParamSet) -> FdiConstants:
-    dt = 1.0 / fdi["fdi_rate_hz"]
+def fdi_constants(airframe: ParamSet, fdi: ParamSet, rate_hz: float | None = None) -> FdiConstants:
+    """The bank's constants; ``rate_hz`` (Hz) replaces ``fdi_rate_hz`` (a flight log's own rate)."""
+    dt = 1.0 / (rate_hz if rate_hz is not None else fdi["fdi_rate_hz"])
     az = np.radians(np.array(airframe["rotor_azimuth_deg"]))
+    n = len(az)
     d = airframe["arm_length_m"]
-    pos = np.stack([d * np.cos(az), d * np.sin(az), np.full(N_ROTORS, -airframe["rotor_height_m"])], axis=1)
+    pos = np.stack([d * np.cos(az), d * np.sin(az), np.full(n, -airframe["rotor_height_m"])], axis=1)
     tau_r = fdi["residual_time_constant_s"]
+    fit = fitted_model(airframe)
+    if fit is None:
+        effect, offset = np.zeros((n, 3)), np.zeros(3)
+    else:  # per N of thrust; the bias holds at the hover thrust
+        effect = np.ascontiguousarray(fit.rate_effect_rad_s2 / airframe["max_thrust_n"])
+        offset = fit.rate_bias_rad_s2 - fit.hover_thrust * fit.rate_effect_rad_s2.sum(axis=0)
     return FdiConstants(
         dt_s=dt,
         gain=1.0 - math.exp(-fdi["observer_gain_1_s"] * dt),
@@ -91,14 +111,19 @@ def fdi_constants(airframe: ParamSet, fdi: ParamSet) -> FdiConstants:
         resid_alpha=1.0 if tau_r == 0.0 else dt / (dt + tau_r),
         backdate_steps=int(round(fdi["onset_backdate_s"] / dt)),
         model_uncertainty=fdi["model_uncertainty"],
+        use_effect=fit is not None,
+        effect_rad_s2_n=effect,
+        effect_offset_rad_s2=np.ascontiguousarray(offset, dtype=float),
     )
 
 
 def new_fdi_state(K: FdiConstants) -> FdiState:
     n = K.backdate_steps + 1
-    return FdiState(np.zeros((N_HYP, 3)), np.zeros((N_HYP, N_ROTORS)), np.zeros(N_ROTORS), np.zeros(N_ROTORS),
-                    np.zeros(N_ROTORS), np.zeros(N_HYP), np.zeros((n, 3)), np.zeros((n, N_ROTORS)),
-                    np.zeros((n, N_ROTORS)), np.zeros((n, 3)), np.zeros((n, N_ROTORS)), np.zeros(n),
+    r = len(K.azimuth_rad)
+    h = r + 1
+    return FdiState(np.zeros((h, 3)), np.zeros((h, r)), np.zeros(r), np.zeros(r),
+                    np.zeros(r), np.zeros(h), np.zeros((n, 3)), np.zeros((n, r)),
+                    np.zeros((n, r)), np.zeros((n, 3)), np.zeros((n, r)), np.zeros(n),
                     np.zeros(1, dtype=np.int64), np.zeros(1))
 
 
@@ -124,7 +149,7 @@ def _propagate(omega: np.ndarray, thrust: np.ndarray, failed: int, axes: np.ndar
                cmd: np.ndarray, K) -> tuple:
     """One period of one observer (``failed``: rotor index that gives nothing, -1 for none).
 
-    Updates ``omega`` (3) and ``thrust`` (6) in place; returns the innovation norm (rad/s)
+    Updates ``omega`` (3) and ``thrust`` (n) in place; returns the innovation norm (rad/s)
     and the norm of the predicted angular acceleration (rad/s^2).
     """
     J = K.inertia_kg_m2
@@ -134,8 +159,17 @@ def _propagate(omega: np.ndarray, thrust: np.ndarray, failed: int, axes: np.ndar
         before = thrust[i]
         thrust[i] += (target - before) * K.motor_alpha
         f_mid[i] = 0.5 * (before + thrust[i])
-    _, tau = rotor_wrench_frd(f_mid, axes, K.rotor_pos_frd_m, K.spin, K.yaw_moment_coeff_m)
     wx, wy, wz = gyro[0], gyro[1], gyro[2]
+    if K.use_effect:
+        tau = np.empty(3)
+        E = K.effect_rad_s2_n
+        for a in range(3):
+            s = K.effect_offset_rad_s2[a]
+            for i in range(f_mid.shape[0]):
+                s += E[i, a] * f_mid[i]
+            tau[a] = s * J[a]  # as a torque, so that the gyroscopic term below is the same for both models
+    else:
+        _, tau = rotor_wrench_frd(f_mid, axes, K.rotor_pos_frd_m, K.spin, K.yaw_moment_coeff_m)
     tau[0] -= wy * J[2] * wz - wz * J[1] * wy
     tau[1] -= wz * J[0] * wx - wx * J[2] * wz
     tau[2] -= wx * J[1] * wy - wy * J[0] * wx
@@ -209,7 +243,7 @@ def fdi_step(st, gyro: np.ndarray, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray,
 
 @dataclass
 class FdiDecision:
-    """What the bank has concluded so far (times in s on the vehicle clock, rotors 1..6)."""
+    """What the bank has concluded so far (times in s on the vehicle clock, rotors 1..n)."""
 
     detected_t_s: float | None = None
     identified_rotor: int | None = None
@@ -222,11 +256,13 @@ class FdiDecision:
 class FdiBank:
     """The observer bank and its decision logic; feed it one telemetry sample per FDI period."""
 
-    def __init__(self, airframe: ParamSet, fdi: ParamSet):
+    def __init__(self, airframe: ParamSet, fdi: ParamSet, rate_hz: float | None = None):
+        """``rate_hz`` (Hz): run at this rate instead of ``fdi_rate_hz`` (a flight log's rate, ``ftground fdi replay``)."""
         self.params = fdi
-        self.K = fdi_constants(airframe, fdi)
+        self.K = fdi_constants(airframe, fdi, rate_hz)
         self.st = new_fdi_state(self.K)
-        self.rate_hz = fdi["fdi_rate_hz"]
+        self.n = len(self.K.azimuth_rad)
+        self.rate_hz = rate_hz if rate_hz is not None else fdi["fdi_rate_hz"]
         self._threshold = fdi["detect_threshold_rad_s"]
         self._onset = fdi["onset_fraction"] * self._threshold
         self.active = False
@@ -318,4 +354,4 @@ class FdiBank:
         d = self.decision
         # identification is relative (identify_ratio), so the failure hypotheses carry no threshold: 0
         return FdiStatus(self.t_s, d.detected_t_s is not None, d.identified_rotor, d.handled_rotor,
-                         tuple(self.st.residual.tolist()), (self.threshold_rad_s,) + (0.0,) * N_ROTORS)
+                         tuple(self.st.residual.tolist()), (self.threshold_rad_s,) + (0.0,) * self.n)

@@ -23,17 +23,17 @@ WRENCH_ROWS = ("tau_x", "tau_y", "tau_z", "f_z")
 _A_ROWS = [0, 1, 2, 5]
 
 
-def rotor_index(number: int) -> int:
-    """Array index (0..5) of the rotor users call ``number`` (1..6)."""
-    if isinstance(number, bool) or not isinstance(number, (int, np.integer)) or not 1 <= number <= N_ROTORS:
-        raise ValueError(f"rotor number must be an integer 1..{N_ROTORS}, got {number!r}")
+def rotor_index(number: int, n: int = N_ROTORS) -> int:
+    """Array index (0..n-1) of the rotor users call ``number`` (1..n; the hexarotor's 1..6 by default)."""
+    if isinstance(number, bool) or not isinstance(number, (int, np.integer)) or not 1 <= number <= n:
+        raise ValueError(f"rotor number must be an integer 1..{n}, got {number!r}")
     return int(number) - 1
 
 
-def rotor_number(index: int) -> int:
-    """Rotor number (1..6) shown to users for array index ``index`` (0..5)."""
-    if not 0 <= index < N_ROTORS:
-        raise ValueError(f"rotor index must be 0..{N_ROTORS - 1}, got {index!r}")
+def rotor_number(index: int, n: int = N_ROTORS) -> int:
+    """Rotor number (1..n) shown to users for array index ``index`` (0..n-1; the hexarotor's by default)."""
+    if not 0 <= index < n:
+        raise ValueError(f"rotor index must be 0..{n - 1}, got {index!r}")
     return int(index) + 1
 
 

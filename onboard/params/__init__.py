@@ -19,7 +19,7 @@ message; the CLI prints that one line instead of a traceback.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -173,7 +173,8 @@ def _check_relations(path: Path, values: Mapping[str, Any], specs: Mapping[str, 
 def _check_value(path: Path, spec: ParamSpec, value: Any) -> Any:
     where = f"{path}: '{spec.key}'"
     expected = {"float": "a number", "int": "an integer", "bool": "true or false", "str": "a string",
-                "floats": f"a list of {spec.length} numbers", "ints": f"a list of {spec.length} integers"}
+                "floats": f"a list of {spec.length or 'one or more'} numbers",
+                "ints": f"a list of {spec.length or 'one or more'} integers"}
     wrong_type = ParamError(f"{where} must be {expected[spec.kind]} ({spec.unit}, allowed "
                             f"{spec.range_text()}), got {value!r}")
 
@@ -196,7 +197,7 @@ def _check_value(path: Path, spec: ParamSpec, value: Any) -> Any:
         if not isinstance(value, str) or (spec.choices is not None and value not in spec.choices):
             raise ParamError(f"{where} must be {spec.range_text()}, got {value!r}")
         return value
-    if not isinstance(value, (list, tuple)) or len(value) != spec.length:
+    if not isinstance(value, (list, tuple)) or not value or (spec.length is not None and len(value) != spec.length):
         raise wrong_type
     return tuple(number(v, spec.kind == "ints") for v in value)
 
@@ -247,8 +248,14 @@ def definitions(kind: str) -> dict[str, ParamSpec]:
     return _definition_cache[kind]
 
 
-def load(kind: str, path: str | Path | None = None) -> ParamSet:
-    """Load and validate a parameter file of ``kind``; ``None`` loads the shipped default."""
+def load(kind: str, path: str | Path | None = None, *, any_length: tuple[str, ...] = ()) -> ParamSet:
+    """Load and validate a parameter file of ``kind``; ``None`` loads the shipped default.
+
+    ``any_length`` names list parameters whose length the caller checks itself (an airframe of any
+    number of rotors, ``onboard.flight.airframe.load_multirotor``); their values and ranges are checked here.
+    """
     specs = definitions(kind)
+    if any_length:
+        specs = {k: (replace(s, length=None) if k in any_length else s) for k, s in specs.items()}
     file = Path(path) if path is not None else DEFINITIONS[kind]
     return _validate(file, kind, _read_yaml(file), specs)
