@@ -12,7 +12,12 @@ illumination gradient, noise, JPEG), one thread:
   in for the estimator's prediction) plus one Kalman estimator step — time, rate;
 - baseline: OpenCV's ArucoDetector with default parameters on the full frame;
 - pose error: |t_cam_pad - truth| / range, median per altitude (tracking);
-- false pads: frames of ground without a pad;
+- a nested pad of another design (``pads/mip36h12-nested/pad.yaml``: DICT_ARUCO_MIP_36H12, inner marker at 0.18 of
+  the outer's size over its data cells), read from its pad.yaml and printed by OpenCV's own
+  ``generateImageMarker`` (not by this project's generator), against the project's pad on the same
+  poses and degradations: search and tracking rates of each marker per height;
+- false pads: frames of ground without a pad (0.5 .. 50 m), searched, and tracked with a predicted
+  pad of the size it would have from 15 to 55 m;
 - estimators: a rendered descent from 12 m to 1 m with attitude oscillation and 60 ms
   processing latency, the paper's Algorithm 1 against the Kalman filter, RMS error.
 
@@ -29,17 +34,23 @@ import math
 import os
 import sys
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
 
-HEIGHTS = (0.2, 0.3, 0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 45.0)
+HEIGHTS = (0.2, 0.3, 0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 45.0, 50.0)
+#: heights of the comparison of the two nested pads (m)
+NESTED_HEIGHTS = (0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 10.0, 12.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0)
+#: a nested pad of another design, described only by its layout file (DICT_ARUCO_MIP_36H12, inner at 0.18)
+OTHER_PAD_FILE = Path(__file__).resolve().parent.parent / "pads" / "mip36h12-nested" / "pad.yaml"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=40, help="frames per altitude")
     ap.add_argument("--far-frames", type=int, default=100, help="frames per altitude from 30 m up")
+    ap.add_argument("--nested-frames", type=int, default=30, help="frames per height of the two-pad comparison")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     cv2.setNumThreads(1)
@@ -125,17 +136,24 @@ def main() -> None:
 
     # false pads: ground only (the pad is far outside the view)
     far = SimCamera(cam, pad, pad_pos_ne_m=(500.0, 500.0))
-    false_pads = 0
+    false_pads = false_tracked = 0
     n_empty = 100
     for k in range(n_empty):
-        h = float(rng.uniform(0.5, 40.0))
+        h = float(rng.uniform(0.5, 50.0))
         q = quat_from_euler(rng.normal(0, 0.1), rng.normal(0, 0.1), rng.uniform(-math.pi, math.pi))
         img = far.render((rng.uniform(-50, 50), rng.uniform(-50, 50), -h), q, (0, 0, 0), (0, 0, 0),
                          Degradation.random(rng), rng)
         det.reset()
         false_pads += det.detect(img, 0.0).found
+        # and tracked: a predicted pad of the size it would have at a random height (far ones read by picture)
+        side = pad.board_size_m * cam.K[0, 0] / float(rng.uniform(15.0, 55.0))
+        cx, cy = rng.uniform(side, cam.width - side), rng.uniform(side, cam.height - side)
+        det.reset()
+        false_tracked += det.detect(img, 0.0, predicted_box_px=(cx - side / 2, cy - side / 2, cx + side / 2,
+                                                                cy + side / 2)).found
 
     estimators = _estimator_comparison(sim, det, cam, rng)
+    nested = _nested_pads(cam, pad, args.nested_frames, args.seed)
 
     def tm(x):
         return round(float(np.median(x)), 3)
@@ -152,18 +170,103 @@ def main() -> None:
         "tracking_speedup_vs_baseline": round(float(np.median(t_base) / np.median(t_track)), 2),
         "outer_rate_track_35m": rate(35.0, "outer_rate_track"),
         "outer_rate_track_40m": rate(40.0, "outer_rate_track"),
+        "outer_rate_track_50m": rate(50.0, "outer_rate_track"),
         "outer_rate_search_35m": rate(35.0, "outer_rate_search"),
         "baseline_outer_rate_30m": rate(30.0, "baseline_outer_rate"),
         "inner_rate_track_0.3m": rate(0.3, "inner_rate_track"),
         "pose_error_pct_max_up_to_10m": max(per_alt[h]["pose_error_pct_median"] for h in HEIGHTS
                                             if h <= 10 and per_alt[h]["pose_error_pct_median"] is not None),
         "false_pads_in_empty_frames": f"{false_pads}/{n_empty}",
+        "false_pads_in_empty_frames_tracking": f"{false_tracked}/{n_empty}",
         "by_altitude_m": {str(h): v for h, v in per_alt.items()},
         "estimators": estimators,
-        "targets": {"tracking_step_ms": 2.0, "speedup": 5.0, "search_ms": 8.0, "outer_35m": 0.9, "outer_40m": 0.5,
-                    "pose_error_pct_up_to_10m": 0.5},
+        "other_pad_vs_project_pad": nested,
+        "targets": {"tracking_step_ms": 2.0, "speedup": 7.0, "search_ms": 8.0, "outer_35m": 0.9, "outer_40m": 0.9,
+                    "outer_50m": 0.5, "pose_error_pct_up_to_10m": 0.5, "other_pad_at_least_as_good": True},
     }
     print(json.dumps(out))
+
+
+def _opencv_printed(layout):
+    """``layout`` as another tool prints it: each marker from OpenCV's ``generateImageMarker`` pasted on a
+    white board at 0.2 mm a pixel, shrunk by area to what the renderer asks (the renderer calls ``texture``)."""
+    import cv2
+
+    from onboard.vision.pad import PadLayout, aruco_dictionary
+
+    px_per_m_hi = 5000.0
+    n_hi = int(round(layout.board_size_m * px_per_m_hi))
+    board = np.full((n_hi, n_hi), 255, np.uint8)
+    d = aruco_dictionary(layout.dictionary)
+    for m in layout.markers:  # outer first: the inner markers are printed over it
+        side = int(round(m.size_m * px_per_m_hi))
+        x0 = int(round((m.center_m[0] - m.size_m / 2 + layout.board_size_m / 2) * px_per_m_hi))
+        y0 = int(round((layout.board_size_m / 2 - m.center_m[1] - m.size_m / 2) * px_per_m_hi))
+        board[y0:y0 + side, x0:x0 + side] = cv2.aruco.generateImageMarker(d, m.marker_id, side)
+
+    class OpenCVPrinted(PadLayout):
+        def texture(self, px_per_m: float) -> np.ndarray:
+            n_px = max(8, int(round(self.board_size_m * px_per_m)))
+            return cv2.resize(board, (n_px, n_px), interpolation=cv2.INTER_AREA)
+
+    return OpenCVPrinted(layout.dictionary, layout.markers, layout.board_size_m)
+
+
+def _nested_pads(cam, project_pad, frames: int, seed: int) -> dict:
+    """The other design's pad (read from its pad.yaml, printed by OpenCV) against the project's, on the
+    same poses and degradations: search and tracking rates of each marker per height."""
+    from onboard.flight.rotations import quat_from_euler
+    from onboard.sim.camera import Degradation, SimCamera
+    from onboard.vision.detector import PadDetector
+    from onboard.vision.pad import PadLayout
+
+    other = PadLayout.load(OTHER_PAD_FILE)
+    pads = {"project": (project_pad, project_pad), "other": (other, _opencv_printed(other))}
+    out = {}
+    for name, (layout, printed) in pads.items():
+        sim, det = SimCamera(cam, printed), PadDetector(layout, cam)
+        rng = np.random.default_rng([seed, 18])  # the same draws for both pads
+        rows = {}
+        for h in NESTED_HEIGHTS:
+            acc = {"outer_view": 0, "inner_view": 0, "outer_search": 0, "inner_search": 0, "outer_track": 0,
+                   "inner_track": 0, "pad_search": 0, "pad_track": 0}
+            for _ in range(frames):
+                q = quat_from_euler(rng.normal(0, 0.1), rng.normal(0, 0.1), rng.uniform(-math.pi, math.pi))
+                off = rng.uniform(-0.15, 0.15, 2) * max(h, 1.0) * (0.4 if h < 1 else 1.0)
+                pos = np.array([off[0], off[1], -h - cam.t_b_c_m[2]])
+                img = sim.render(pos, q, rng.normal(0, 0.15, 3), rng.normal(0, min(0.5, 0.2 * h), 3),
+                                 Degradation.random(rng), rng)
+                tc, R = sim.pad_in_camera(pos, q)
+                views = {}
+                for role, half in (("outer", layout.outer.size_m / 2), ("inner", layout.inners[0].size_m / 2),
+                                   ("board", layout.board_size_m / 2)):
+                    px = cam.project((R @ np.array([[-half, half, 0], [half, half, 0], [half, -half, 0],
+                                                    [-half, -half, 0]]).T).T + tc)
+                    views[role] = (bool((px[:, 0] > 1).all() and (px[:, 0] < cam.width - 2).all()
+                                        and (px[:, 1] > 1).all() and (px[:, 1] < cam.height - 2).all()), px)
+                acc["outer_view"] += views["outer"][0]
+                acc["inner_view"] += views["inner"][0]
+                bp = views["board"][1]
+                det.reset()
+                r = det.detect(img, 0.0, expected_normal_cam=R[:, 2])
+                r2 = det.detect(img, 0.0, predicted_box_px=(bp[:, 0].min(), bp[:, 1].min(), bp[:, 0].max(),
+                                                            bp[:, 1].max()), expected_normal_cam=R[:, 2])
+                for mode, res in (("search", r), ("track", r2)):
+                    ids = [m.marker_id for m in res.markers]
+                    acc[f"outer_{mode}"] += views["outer"][0] and layout.outer.marker_id in ids
+                    acc[f"inner_{mode}"] += views["inner"][0] and layout.inners[0].marker_id in ids
+                    acc[f"pad_{mode}"] += res.found
+            ov, iv = acc["outer_view"], acc["inner_view"]
+            rows[str(h)] = {"frames": frames, "outer_in_view": ov, "inner_in_view": iv,
+                            **{k: round(acc[k] / ov, 3) if ov else None for k in ("outer_search", "outer_track")},
+                            **{k: round(acc[k] / iv, 3) if iv else None for k in ("inner_search", "inner_track")},
+                            **{k: round(acc[k] / frames, 3) for k in ("pad_search", "pad_track")}}
+            print(f"{name} pad {h:5.1f} m: {rows[str(h)]}", file=sys.stderr)
+        out[name] = rows
+    worse = [f"{h} m {k}" for h in out["project"] for k, v in out["project"][h].items()
+             if k.endswith(("_search", "_track")) and v is not None and (out["other"][h][k] or 0.0) < v]
+    return {"other_pad_file": str(OTHER_PAD_FILE.relative_to(OTHER_PAD_FILE.parents[2])), "heights_m": list(NESTED_HEIGHTS), "by_height_m": out,
+            "other_worse_at": worse, "other_at_least_as_good": not worse}
 
 
 def _estimator_comparison(sim, det, cam, rng) -> dict:

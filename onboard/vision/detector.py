@@ -13,6 +13,11 @@ Strategy (facts measured with OpenCV 5.1 are in ``shared/notes/vision-facts.md``
 - *tracking* (a predicted region, from the last detection or the estimator): only that
   region, upscaled when the pad is small so that a marker cell covers enough pixels
   to decode far away;
+- far away (tracking, outer cells under 7 px), a quad OpenCV found but could not read is compared
+  with the outer marker as printed, blurred by a few amounts (:meth:`PadDetector._far_outer`);
+- the outer marker's data cells an inner marker hides (:meth:`PadLayout.hidden_cells`) are left
+  out of its code (:func:`pad_dictionary`), so a pad whose inner marker lies over the outer's
+  data cells is read while the inner is too small to decode;
 - corners refined to sub-pixel; pose per marker with ``SOLVEPNP_IPPE_SQUARE``, the
   planar ambiguity resolved with the pad normal expected from the vehicle's attitude
   when given; the pad's pose from all corners seen together (``SOLVEPNP_IPPE``).
@@ -41,10 +46,13 @@ class DetectorConfig:
     """Tuning of the detector. Pixels are image pixels of the camera model."""
 
     cell_px: float = 12.0  # tracking rescales the region so that a cell of the largest marker is about this big
+    far_cell_px: float = 9.0  # ... or this big when the outer marker's cells are under far_below_cell_px (far away)
+    far_below_cell_px: float = 7.0
     max_upscale: float = 6.0
     min_downscale: float = 0.25
     roi_margin: float = 0.6  # tracking region: the predicted pad box grown by this fraction of its size per side
-    roi_min_px: int = 64
+    roi_min_px: int = 64  # least growth (px, both sides together) of a crop around a marker...
+    track_min_px: int = 24  # ... and of the tracking region around the predicted pad (a far pad: a small crop)
     track_frames: int = 5  # frames without a detection before falling back to a full search
     subpix_window_px: int = 5
 
@@ -64,28 +72,72 @@ class PadDetection:
         return self.pad is not None
 
 
+#: far-away reading of the outer marker by its picture (:meth:`PadDetector._far_outer`, for a tracked far
+#: pad: ``DetectorConfig.far_below_cell_px``): template pixels per cell; blurs tried (sigma, cells); least
+#: correlation; least lead over the marker's other orientations; growths of OpenCV's quad tried
+#: a marker seen with fewer pixels per cell than this is not taken: the outer marker, read against its
+#: picture when far (1.6 px per cell: 63 m for the default pad), and the inner ones, read bit by bit
+_MIN_CELL_PX_OUTER = 1.6
+_MIN_CELL_PX_INNER = 2.0
+_TEMPLATE_PX_PER_CELL = 6
+_TEMPLATE_BLUR_CELLS = (0.2, 0.4, 0.6, 0.8)
+_FAR_MIN_CORRELATION = 0.8
+_FAR_MIN_MARGIN = 0.15
+_FAR_GROWTH = (1.0, 1.08, 1.16)
+
+#: at most this many hidden cells are decoded around (2**k codes stand for the outer marker)
+MAX_HIDDEN_CELLS = 10
+
+
 def pad_dictionary(layout: PadLayout) -> tuple[cv2.aruco.Dictionary, list[int]]:
     """A dictionary of just the pad's markers, correcting as many bits as their distance allows (at most 2).
 
     With two codes instead of fifty, a blurred far-away marker can be corrected
     instead of rejected without the risk of reading another id (measured: the outer
-    marker found in 100 % of degraded frames at 35 m instead of 48 %). Returns the
-    dictionary and the layout ids in its order.
+    marker found in 100 % of degraded frames at 35 m instead of 48 %).
+
+    The outer marker's cells that an inner marker hides (:meth:`PadLayout.hidden_cells`)
+    are left out of its code: the outer marker stands in the dictionary once for every
+    value of those cells, so a frame where the inner marker is too small to decode but
+    still covers them reads as the outer marker; distances (and so the correction) are
+    counted on the cells both codes show. Returns the dictionary and, for each of its
+    codes, the layout id it stands for.
     """
     d = aruco_dictionary(layout.dictionary)
-    ids = [m.marker_id for m in layout.markers]
     n = d.markerSize
+    hidden = layout.hidden_cells()
+    if hidden.sum() > MAX_HIDDEN_CELLS:  # keep the most central ones
+        rr, cc = np.nonzero(hidden)
+        far = np.hypot(rr - (n - 1) / 2, cc - (n - 1) / 2)
+        keep = np.argsort(far, kind="stable")[:MAX_HIDDEN_CELLS]
+        hidden = np.zeros_like(hidden)
+        hidden[rr[keep], cc[keep]] = True
+    outer_id = layout.outer.marker_id
+    ids = [m.marker_id for m in layout.markers]
     bits = [cv2.aruco.Dictionary.getBitsFromByteList(d.bytesList[i:i + 1], n).astype(bool) for i in ids]
+    masks = [hidden if i == outer_id else np.zeros_like(hidden) for i in ids]
     dmin = n * n
     for a in range(len(bits)):
         for b in range(len(bits)):
             for r in range(4):
                 if a == b and r == 0:
                     continue
-                dist = int(np.count_nonzero(bits[a] != np.rot90(bits[b], r)))
+                shown = ~masks[a] & ~np.rot90(masks[b], r)
+                dist = int(np.count_nonzero((bits[a] != np.rot90(bits[b], r)) & shown))
                 dmin = min(dmin, dist)
     correction = int(max(0, min(2, (dmin - 1) // 2)))
-    return cv2.aruco.Dictionary(d.bytesList[ids], n, correction), ids
+    rows, order = [], []
+    cells = np.argwhere(hidden)
+    for i, b in zip(ids, bits):
+        variants = 2 ** len(cells) if i == outer_id else 1
+        for v in range(variants):
+            code = b.copy()
+            for k, (r, c) in enumerate(cells):
+                code[r, c] = bool((v >> k) & 1)
+            rows.append(d.bytesList[i] if variants == 1 else
+                        cv2.aruco.Dictionary.getByteListFromBits(code.astype(np.uint8))[0])
+            order.append(i)
+    return cv2.aruco.Dictionary(np.stack(rows), n, correction), order
 
 
 def _params(win_min: int, win_max: int, win_step: int, per_cell: int, min_perimeter: float) -> cv2.aruco.DetectorParameters:
@@ -124,6 +176,9 @@ class PadDetector:
         self._misses = 0
         self._crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
         self._grid_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._templates: np.ndarray | None = None
+        self._hides_cells = bool(layout.hidden_cells().any())
+        self._band_cache: dict[int, list[np.ndarray | None]] = {}
 
     def reset(self) -> None:
         """Forget the tracked region (the next frame is searched in full)."""
@@ -154,12 +209,16 @@ class PadDetector:
         if box is not None and self._misses == 0 and self.layout.outer.marker_id in self._last_quads:
             quads = self._track_nested(image, box)
         if box is not None and not quads:
-            quads = self._detect_region(image, box)
+            quads = self._detect_region(image, box, predicted_box_px is not None
+                                        or self.layout.outer.marker_id in self._last_quads)
         if not quads:
             mode = "search"
             quads = self._search(image)
         if quads and self.layout.outer.marker_id not in quads:
             quads.update(self._outer_behind_inner(image, quads))
+        elif self._hides_cells and len(quads) < len(self.layout.markers):
+            # the outer marker decodes over its hidden cells, so OpenCV left the inner one inside it unread
+            quads = self._inners_where_outer_says(image, quads)
         quads = self._consistent(quads)
         result = PadDetection(t_s, mode=mode)
         for mid, q in quads.items():
@@ -185,9 +244,10 @@ class PadDetector:
     def _consistent(self, quads: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
         """Drop decodes that cannot be the pad: too small to have been read, or an inner marker
         that is not where (and as big as) the outer marker says it must be."""
-        min_side = 2.0 * self.layout.cell_counts  # below 2 px per cell nothing decodes honestly
-        out = {mid: q for mid, q in quads.items() if self._side(q) >= min_side}
         outer = self.layout.outer
+        n = self.layout.cell_counts
+        out = {mid: q for mid, q in quads.items()
+               if self._side(q) >= (_MIN_CELL_PX_OUTER if mid == outer.marker_id else _MIN_CELL_PX_INNER) * n}
         if outer.marker_id in out:
             q_out = out[outer.marker_id]
             n = outer.size_m / 2.0
@@ -228,25 +288,37 @@ class PadDetector:
         corners, ids, _ = self._fine.detectMarkers(image)
         return self._keep(corners, ids)
 
-    def _crop(self, image: np.ndarray, box, margin: float) -> tuple[np.ndarray, int, int]:
+    def _crop(self, image: np.ndarray, box, margin: float, min_px: int | None = None) -> tuple[np.ndarray, int, int]:
         x0, y0, x1, y1 = box
         w, h = x1 - x0, y1 - y0
-        grow = max(margin * max(w, h), self.config.roi_min_px / 2)
+        grow = max(margin * max(w, h), (self.config.roi_min_px if min_px is None else min_px) / 2)
         xa, ya = int(max(0, math.floor(x0 - grow))), int(max(0, math.floor(y0 - grow)))
         xb, yb = int(min(image.shape[1], math.ceil(x1 + grow))), int(min(image.shape[0], math.ceil(y1 + grow)))
         return image[ya:yb, xa:xb], xa, ya
 
-    def _detect_region(self, image: np.ndarray, box) -> dict[int, np.ndarray]:
-        crop, xa, ya = self._crop(image, box, self.config.roi_margin)
+    def _far(self, box) -> bool:
+        """Whether a tracked box of the whole pad holds a far-away outer marker (cells under
+        ``far_below_cell_px``): it is searched in a tighter crop at ``far_cell_px``."""
+        side = max(box[2] - box[0], box[3] - box[1], 1.0) * self.layout.outer.size_m / self.layout.board_size_m
+        return side / self.layout.cell_counts < self.config.far_below_cell_px
+
+    def _detect_region(self, image: np.ndarray, box, whole_pad: bool = True) -> dict[int, np.ndarray]:
+        """Detect in the tracked ``box``; ``whole_pad``: the box is the pad's (a prediction, or last
+        frame's with the outer marker), not only an inner marker's."""
+        far = whole_pad and self._far(box)
+        crop, xa, ya = self._crop(image, box, self.config.roi_margin, self.config.track_min_px if far else None)
         if crop.shape[0] < 8 or crop.shape[1] < 8:
             return {}
         # the box holds the pad: rescale so that a cell of the outer marker is about cell_px
         side = max(box[2] - box[0], box[3] - box[1], 1.0) * self.layout.outer.size_m / self.layout.board_size_m
-        crop, scale = self._rescale(crop, side / self.layout.cell_counts)
+        crop, scale = self._rescale(crop, side / self.layout.cell_counts, far=far)
         inner = side * scale * self._inner_ratio
         smallest = inner if inner >= 12.0 else side * scale  # the inner marker only once it can decode
-        corners, ids = self._detect_sized(crop, smallest)
-        return self._keep(corners, ids, scale=scale, offset=(xa, ya))
+        corners, ids, rejected = self._detect_sized(crop, smallest)
+        found = self._keep(corners, ids, scale=scale, offset=(xa, ya))
+        if far and self.layout.outer.marker_id not in found:
+            found.update(self._far_outer(image, rejected, scale, (xa, ya), side))
+        return found
 
     def _detect_sized(self, crop: np.ndarray, smallest_side_px: float):
         """Detect in a tracked crop, ignoring quads much smaller than the smallest marker expected there.
@@ -257,12 +329,15 @@ class PadDetector:
         rate = 4.0 * 0.5 * smallest_side_px / max(crop.shape)
         self._track_params.minMarkerPerimeterRate = float(np.clip(rate, 0.01, 2.0))
         self._track.setDetectorParameters(self._track_params)
-        corners, ids, _ = self._track.detectMarkers(crop)
-        return corners, ids
+        corners, ids, rejected = self._track.detectMarkers(crop)
+        return corners, ids, rejected
 
-    def _rescale(self, crop: np.ndarray, cell_px: float) -> tuple[np.ndarray, float]:
+    def _rescale(self, crop: np.ndarray, cell_px: float, far: bool = False) -> tuple[np.ndarray, float]:
+        """The crop scaled so that a marker cell of ``cell_px`` becomes about ``config.cell_px`` (a far
+        pad: ``far_cell_px``, cheaper to search and read as well), and the scale."""
         c = self.config
-        scale = float(np.clip(c.cell_px / max(cell_px, 1e-3), c.min_downscale, c.max_upscale))
+        target = c.far_cell_px if far else c.cell_px
+        scale = float(np.clip(target / max(cell_px, 1e-3), c.min_downscale, c.max_upscale))
         if abs(scale - 1.0) < 0.05:
             return crop, 1.0
         interp = cv2.INTER_CUBIC if scale > 1.0 else cv2.INTER_AREA
@@ -279,7 +354,8 @@ class PadDetector:
         outer in one pass, then each inner marker in a small crop where the outer puts it."""
         outer = self.layout.outer
         H_last = self._pad_to_image(self._last_quads[outer.marker_id])
-        crop, xa, ya = self._crop(image, box, self.config.roi_margin)
+        far = self._far(box)
+        crop, xa, ya = self._crop(image, box, self.config.roi_margin, self.config.track_min_px if far else None)
         if crop.shape[0] < 8 or crop.shape[1] < 8:
             return {}
         work = crop.copy()
@@ -290,14 +366,24 @@ class PadDetector:
             c = q.mean(axis=0)
             cv2.fillConvexPoly(work, np.round(c + 1.2 * (q - c) - (xa, ya)).astype(np.int32), bright)
         side = max(box[2] - box[0], box[3] - box[1], 1.0) * outer.size_m / self.layout.board_size_m
-        work, scale = self._rescale(work, side / self.layout.cell_counts)
-        corners, ids = self._detect_sized(work, side * scale)
+        work, scale = self._rescale(work, side / self.layout.cell_counts, far=far)
+        corners, ids, rejected = self._detect_sized(work, side * scale)
         found = self._keep(corners, ids, scale=scale, offset=(xa, ya))
+        if far and outer.marker_id not in found:
+            found = self._far_outer(image, rejected, scale, (xa, ya), side)
         if outer.marker_id not in found:
             return {}
         out = {outer.marker_id: found[outer.marker_id]}
-        H = self._pad_to_image(out[outer.marker_id])
+        return self._inners_where_outer_says(image, out)
+
+    def _inners_where_outer_says(self, image: np.ndarray, quads: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
+        """``quads`` with each inner marker that was missing looked for in a small crop where the outer
+        marker puts it (when it is big enough to decode and wholly in view)."""
+        out = dict(quads)
+        H = self._pad_to_image(out[self.layout.outer.marker_id])
         for inner in self.layout.inners:
+            if inner.marker_id in out:
+                continue
             q = cv2.perspectiveTransform(inner.corners_pad_m()[:, :2].reshape(-1, 1, 2).astype(np.float32),
                                          H).reshape(4, 2)
             inner_side = self._side(q)
@@ -305,7 +391,7 @@ class PadDetector:
                 continue  # too small to decode, or not wholly in view
             sub, xb, yb = self._crop(image, (q[:, 0].min(), q[:, 1].min(), q[:, 0].max(), q[:, 1].max()), 0.5)
             sub, s2 = self._rescale(sub, inner_side / self.layout.cell_counts)
-            corners, ids = self._detect_sized(sub, inner_side * s2)
+            corners, ids, rejected = self._detect_sized(sub, inner_side * s2)
             got = self._keep(corners, ids, scale=s2, offset=(xb, yb))
             if inner.marker_id in got:
                 out[inner.marker_id] = got[inner.marker_id]
@@ -346,11 +432,80 @@ class PadDetector:
                                                                          interpolation=interp)
                 if scaled is work:
                     scale = 1.0
-                corners, ids = self._detect_sized(scaled, inner_side * ratio * scale)
+                corners, ids, rejected = self._detect_sized(scaled, inner_side * ratio * scale)
                 found = self._keep(corners, ids, scale=scale, offset=(xa, ya))
                 if outer.marker_id in found:
                     return {outer.marker_id: found[outer.marker_id]}
         return {}
+
+    # ------------------------------------------------------------------ far away: decode by the picture
+    def _outer_templates(self) -> np.ndarray:
+        """The outer marker as printed (inner markers included), blurred by a few amounts: the expected
+        mean of each of its cells, ``(n_blur, n, n)``, rows top to bottom, 0 black .. 1 white."""
+        if self._templates is None:
+            outer, n, k = self.layout.outer, self.layout.cell_counts, _TEMPLATE_PX_PER_CELL
+            tex = self.layout.texture(k * n / outer.size_m).astype(np.float32) / 255.0
+            scale = tex.shape[0] / self.layout.board_size_m
+            half = self.layout.board_size_m / 2
+            x0 = int(round((outer.center_m[0] - outer.size_m / 2 + half) * scale))
+            y0 = int(round((half - outer.center_m[1] - outer.size_m / 2) * scale))
+            big = cv2.copyMakeBorder(tex, k, k, k, k, cv2.BORDER_CONSTANT, value=1.0)
+            out = []
+            for sigma in _TEMPLATE_BLUR_CELLS:
+                blurred = cv2.GaussianBlur(big, (0, 0), sigma * k)[y0 + k:y0 + k + n * k, x0 + k:x0 + k + n * k]
+                out.append(self._cell_means(blurred))
+            self._templates = np.stack(out)
+        return self._templates
+
+    def _cell_means(self, patch: np.ndarray) -> np.ndarray:
+        n, k = self.layout.cell_counts, _TEMPLATE_PX_PER_CELL
+        return patch.reshape(n, k, n, k)[:, 1:k - 1, :, 1:k - 1].mean(axis=(1, 3))
+
+    def _far_outer(self, image: np.ndarray, rejected, scale: float, offset, side_px: float) -> dict[int, np.ndarray]:
+        """The outer marker among the quads OpenCV found but could not read, when it is far away.
+
+        At two or three pixels per cell, blur leaves the cells too grey for a bit-by-bit
+        reading while the quad is still found. Each quad of about the expected size is
+        sampled cell by cell and compared with the outer marker as printed (its inner
+        markers too), blurred by a few amounts, in its four orientations: a quad is
+        taken when one orientation explains the cells' brightness (correlation at least
+        :data:`_FAR_MIN_CORRELATION`) clearly better than the other three.
+        """
+        n, k = self.layout.cell_counts, _TEMPLATE_PX_PER_CELL
+        if not rejected:
+            return {}
+        templates = self._outer_templates().reshape(len(_TEMPLATE_BLUR_CELLS), -1)
+        tz = templates - templates.mean(axis=1, keepdims=True)
+        tz /= np.linalg.norm(tz, axis=1, keepdims=True)
+        N = n * k
+        dst = np.array([[-0.5, -0.5], [N - 0.5, -0.5], [N - 0.5, N - 0.5], [-0.5, N - 0.5]], np.float32)
+        best = (-1.0, None, -1.0)  # correlation, quad, next best orientation's correlation
+        for cand in rejected:
+            # pixel centres of the rescaled crop back to the image's; the candidate's contour runs
+            # inside the blurred border, so it is tried grown by a few amounts too
+            quad = (cand.reshape(4, 2).astype(np.float64) + 0.5) / scale - 0.5 + np.asarray(offset, dtype=np.float64)
+            s = self._side(quad)
+            # side_px is the box's: up to 1.4x the marker's side when the pad is turned 45 degrees
+            if not 0.45 * side_px < s < 1.3 * side_px or not self._fits(quad, image.shape):
+                continue
+            centre = quad.mean(axis=0)
+            for grow in _FAR_GROWTH:
+                q_grown = centre + grow * (quad - centre)
+                H = cv2.getPerspectiveTransform(dst, q_grown.astype(np.float32))
+                patch = cv2.warpPerspective(image, H, (N, N), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
+                cells = self._cell_means(patch.astype(np.float32))
+                cells = cells - cells.mean()
+                norm = float(np.linalg.norm(cells))
+                if norm == 0.0:
+                    continue
+                # the cells turned by r quarter turns are those of the quad's corners started at corner r
+                rho = [float((tz @ np.rot90(cells, r).ravel()).max() / norm) for r in range(4)]
+                r = int(np.argmax(rho))
+                if rho[r] > best[0]:
+                    best = (rho[r], np.roll(q_grown, -r, axis=0), max(rho[j] for j in range(4) if j != r))
+        if best[1] is None or best[0] < _FAR_MIN_CORRELATION or best[0] - best[2] < _FAR_MIN_MARGIN:
+            return {}
+        return {self.layout.outer.marker_id: best[1].astype(np.float32)}
 
     def _grid_points(self, mid: int) -> tuple[np.ndarray, np.ndarray]:
         """Cell-grid vertices of a marker that are real corners: (k, 2) in cell units and (k, 3) in the pad frame.
@@ -444,25 +599,31 @@ class PadDetector:
         offsets = np.linspace(-reach, reach, int(2 * reach * 3) + 1)
         lines = []
         h, w = image.shape
-        for a, b, normal in self._sides(q):  # outward: dark (border) to bright (outside)
-            t = np.linspace(0.15, 0.85, n_along)
-            base = a[None, :] + t[:, None] * (b - a)[None, :]
-            pts = base[:, None, :] + offsets[None, :, None] * normal[None, None, :]
-            if pts[..., 0].min() < 0 or pts[..., 1].min() < 0 or pts[..., 0].max() > w - 1 or pts[..., 1].max() > h - 1:
-                return None
-            prof = cv2.remap(image, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32),
-                             cv2.INTER_LINEAR).astype(np.float64)
-            lo, hi = prof[:, :2].mean(axis=1), prof[:, -2:].mean(axis=1)
-            mid = 0.5 * (lo + hi)
-            above = prof >= mid[:, None]
-            k = np.argmax(above, axis=1)  # first sample on the bright side
-            ok = (hi - lo > 20.0) & above.any(axis=1) & (k > 0)
-            rows = np.flatnonzero(ok)
-            kk = k[rows]
-            y0, y1 = prof[rows, kk - 1], prof[rows, kk]
-            frac = np.where(y1 != y0, (mid[rows] - y0) / np.where(y1 != y0, y1 - y0, 1.0), 0.5)
+        sides = self._sides(q)  # outward normals: dark (border) to bright (outside)
+        a = np.array([s_[0] for s_ in sides])
+        b = np.array([s_[1] for s_ in sides])
+        normal = np.array([s_[2] for s_ in sides])
+        t = np.linspace(0.15, 0.85, n_along)
+        base = a[:, None, :] + t[None, :, None] * (b - a)[:, None, :]  # (side, along, xy)
+        pts = base[:, :, None, :] + offsets[None, None, :, None] * normal[:, None, None, :]
+        if pts[..., 0].min() < 0 or pts[..., 1].min() < 0 or pts[..., 0].max() > w - 1 or pts[..., 1].max() > h - 1:
+            return None
+        m = len(offsets)
+        prof = cv2.remap(image, pts[..., 0].reshape(-1, m).astype(np.float32),
+                         pts[..., 1].reshape(-1, m).astype(np.float32),
+                         cv2.INTER_LINEAR).astype(np.float64).reshape(4, n_along, m)
+        lo, hi = prof[..., :2].mean(axis=-1), prof[..., -2:].mean(axis=-1)
+        mid = 0.5 * (lo + hi)
+        above = prof >= mid[..., None]
+        k = np.argmax(above, axis=-1)  # first sample on the bright side
+        ok = (hi - lo > 20.0) & above.any(axis=-1) & (k > 0)
+        for i in range(4):
+            rows = np.flatnonzero(ok[i])
+            kk = k[i, rows]
+            y0, y1 = prof[i, rows, kk - 1], prof[i, rows, kk]
+            frac = np.where(y1 != y0, (mid[i, rows] - y0) / np.where(y1 != y0, y1 - y0, 1.0), 0.5)
             x = offsets[kk - 1] + frac * (offsets[kk] - offsets[kk - 1])
-            edge = base[rows] + x[:, None] * normal[None, :]
+            edge = base[i, rows] + x[:, None] * normal[i][None, :]
             if len(edge) < 5:
                 return None
             e = np.array(edge, dtype=np.float32)
@@ -489,49 +650,62 @@ class PadDetector:
         marker's side this gives ``d`` (see :meth:`_refine`). None when no side has a
         white cell behind its border or nothing could be measured.
         """
-        cells = marker_cells(self.layout.dictionary, mid)
-        n = cells.shape[0]
+        n = self.layout.cell_counts
         q = quad.astype(np.float64)
         side = float(np.mean(np.linalg.norm(q - np.roll(q, -1, axis=0), axis=1)))
         cell = side / n
         if cell < 4.0:
             return None
         h, w = image.shape
-        # the data cells along each side, in the order the side runs (TL->TR, TR->BR, BR->BL, BL->TL)
-        behind = [cells[1, 1:n - 1], cells[1:n - 1, n - 2], cells[n - 2, 1:n - 1][::-1], cells[1:n - 1, 1][::-1]]
         offsets = np.linspace(-0.6, 1.7, int(2.3 * cell * 3) + 2) * cell  # along the inward normal
-        widths = []
+        chunks = []
         for i, (a, b, outward) in enumerate(self._sides(q)):
-            inward = -outward
-            ts = [t for k, white in enumerate(behind[i]) if white
-                  for t in np.linspace((k + 1.25) / n, (k + 1.75) / n, 4)]
-            if not ts:
+            t = self._band_samples(mid)[i]
+            if t is None:
                 continue
-            t = np.array(ts)
             base = a[None, :] + t[:, None] * (b - a)[None, :]
-            pts = base[:, None, :] + offsets[None, :, None] * inward[None, None, :]
+            pts = base[:, None, :] + offsets[None, :, None] * (-outward)[None, None, :]
             if pts[..., 0].min() < 0 or pts[..., 1].min() < 0 or pts[..., 0].max() > w - 1 or pts[..., 1].max() > h - 1:
                 continue
-            prof = cv2.remap(image, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32),
-                             cv2.INTER_LINEAR).astype(np.float64)
-            dark = prof.min(axis=1)
-            bright = 0.5 * (prof[:, :2].mean(axis=1) + prof[:, -2:].mean(axis=1))
-            level = 0.5 * (dark + bright)
-            below = prof < level[:, None]
-            m = prof.shape[1]
-            k0 = np.argmax(below, axis=1)
-            k1 = m - 1 - np.argmax(below[:, ::-1], axis=1)
-            ok = (bright - dark >= 20.0) & below.any(axis=1) & (k0 > 0) & (k1 < m - 1)
-            r = np.flatnonzero(ok)
-            if r.size == 0:
-                continue
-            a0, a1 = prof[r, k0[r] - 1], prof[r, k0[r]]
-            b0, b1 = prof[r, k1[r]], prof[r, k1[r] + 1]
-            x_in = offsets[k0[r] - 1] + (a0 - level[r]) / (a0 - a1) * (offsets[k0[r]] - offsets[k0[r] - 1])
-            x_out = offsets[k1[r]] + (level[r] - b0) / (b1 - b0) * (offsets[k1[r] + 1] - offsets[k1[r]])
-            wdt = x_out - x_in
-            widths.extend(wdt[(wdt > 0.4 * cell) & (wdt < 1.6 * cell)].tolist())
+            chunks.append(pts)
+        if not chunks:
+            return None
+        pts = np.concatenate(chunks)  # every profile is measured on its own: one remap for all sides
+        prof = cv2.remap(image, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32),
+                         cv2.INTER_LINEAR).astype(np.float64)
+        dark = prof.min(axis=1)
+        bright = 0.5 * (prof[:, :2].mean(axis=1) + prof[:, -2:].mean(axis=1))
+        level = 0.5 * (dark + bright)
+        below = prof < level[:, None]
+        m = prof.shape[1]
+        k0 = np.argmax(below, axis=1)
+        k1 = m - 1 - np.argmax(below[:, ::-1], axis=1)
+        ok = (bright - dark >= 20.0) & below.any(axis=1) & (k0 > 0) & (k1 < m - 1)
+        r = np.flatnonzero(ok)
+        if r.size == 0:
+            return None
+        a0, a1 = prof[r, k0[r] - 1], prof[r, k0[r]]
+        b0, b1 = prof[r, k1[r]], prof[r, k1[r] + 1]
+        x_in = offsets[k0[r] - 1] + (a0 - level[r]) / (a0 - a1) * (offsets[k0[r]] - offsets[k0[r] - 1])
+        x_out = offsets[k1[r]] + (level[r] - b0) / (b1 - b0) * (offsets[k1[r] + 1] - offsets[k1[r]])
+        wdt = x_out - x_in
+        widths = wdt[(wdt > 0.4 * cell) & (wdt < 1.6 * cell)]
         return float(np.median(widths)) if len(widths) >= 3 else None
+
+    def _band_samples(self, mid: int) -> list[np.ndarray | None]:
+        """Where along each side (fraction of it, per side TL->TR, TR->BR, BR->BL, BL->TL) a white data
+        cell lies behind the border: four places per such cell (None: no white cell on that side)."""
+        if mid not in self._band_cache:
+            cells = marker_cells(self.layout.dictionary, mid)
+            n = cells.shape[0]
+            behind = [cells[1, 1:n - 1], cells[1:n - 1, n - 2], cells[n - 2, 1:n - 1][::-1], cells[1:n - 1, 1][::-1]]
+            out = []
+            for row in behind:
+                ts = [t for k, white in enumerate(row) if white
+                      for t in np.linspace((k + 1.25) / n, (k + 1.75) / n, 4)]
+                out.append(np.array(ts) if ts else None)
+            self._band_cache[mid] = out
+        return self._band_cache[mid]
 
     @staticmethod
     def _fits(quad: np.ndarray, shape) -> bool:

@@ -145,6 +145,35 @@ class PadLayout:
             return None
         return bool(cells[r0:r1, c0:c1].all())
 
+    def hidden_cells(self, read_margin: float = 0.3, min_cover: float = 0.5) -> np.ndarray:
+        """The outer marker's data cells an inner marker hides: ``(m, m)`` bool over the data cells
+        (border excluded, rows top to bottom), True where an inner marker covers at least
+        ``min_cover`` of the part of the cell a reader samples (the cell less ``read_margin`` of
+        its side on each edge, OpenCV's ``perspectiveRemoveIgnoredMarginPerCell``).
+
+        Those cells show the inner marker, not the outer's bits, whenever the inner is
+        printed there; a far-away outer marker is decoded without them. The default pad
+        hides none (its inner marker covers a quarter of each central cell's read area).
+        """
+        outer = self.outer
+        n = self.cell_counts
+        cell = outer.size_m / n
+        left, top = outer.center_m[0] - outer.size_m / 2, outer.center_m[1] + outer.size_m / 2
+        hidden = np.zeros((n - 2, n - 2), bool)
+        for inner in self.inners:
+            h = inner.size_m / 2
+            ix = (inner.center_m[0] - h, inner.center_m[0] + h)
+            iy = (inner.center_m[1] - h, inner.center_m[1] + h)
+            for r in range(1, n - 1):
+                for c in range(1, n - 1):
+                    x0, x1 = left + (c + read_margin) * cell, left + (c + 1 - read_margin) * cell
+                    y1, y0 = top - (r + read_margin) * cell, top - (r + 1 - read_margin) * cell
+                    ox = max(0.0, min(x1, ix[1]) - max(x0, ix[0]))
+                    oy = max(0.0, min(y1, iy[1]) - max(y0, iy[0]))
+                    if ox * oy >= min_cover * (x1 - x0) * (y1 - y0):
+                        hidden[r - 1, c - 1] = True
+        return hidden
+
     # ------------------------------------------------------------------ accessors
     @property
     def outer(self) -> MarkerSpec:

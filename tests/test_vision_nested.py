@@ -1,0 +1,111 @@
+"""Vision: a nested pad of another design read from its pad.yaml alone, and the outer marker far away.
+
+The other design (scripts/bench_vision.py compares it with the project's pad at every height): a
+6x6-bit outer marker of DICT_ARUCO_MIP_36H12 with an inner marker of 0.18 of its size over its
+four central data cells. Once the inner marker is too small to decode it still darkens those
+cells; the detector reads the outer marker without them.
+"""
+
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from onboard.flight.rotations import quat_from_euler
+from onboard.sim.camera import Degradation, SimCamera
+from onboard.vision.camera import sr305_camera
+from onboard.vision.detector import PadDetector, pad_dictionary
+from onboard.vision.pad import PadLayout
+
+CAM = sr305_camera()
+OTHER_PAD_FILE = Path(__file__).resolve().parent.parent / "pads" / "mip36h12-nested" / "pad.yaml"
+
+
+@pytest.fixture(scope="module")
+def other() -> PadLayout:
+    return PadLayout.load(OTHER_PAD_FILE)
+
+
+def _frame(sim: SimCamera, h: float, rng, degradation):
+    q = quat_from_euler(rng.normal(0, 0.05), rng.normal(0, 0.05), rng.uniform(-math.pi, math.pi))
+    pos = np.array([*rng.uniform(-0.1, 0.1, 2) * h, -h - CAM.t_b_c_m[2]])
+    img = sim.render(pos, q, (0.02, -0.02, 0.0), (0.1, 0.0, 0.0), degradation, rng)
+    t, R = sim.pad_in_camera(pos, q)
+    b = sim.pad.board_size_m / 2
+    px = CAM.project((R @ np.array([[-b, b, 0], [b, b, 0], [b, -b, 0], [-b, -b, 0]]).T).T + t)
+    return img, t, R, (px[:, 0].min(), px[:, 1].min(), px[:, 0].max(), px[:, 1].max())
+
+
+def test_the_layout_says_which_outer_cells_the_inner_marker_hides(other):
+    hidden = other.hidden_cells()
+    assert hidden.shape == (6, 6) and hidden.sum() == 4 and hidden[2:4, 2:4].all()
+    assert not PadLayout().hidden_cells().any()  # the project's inner marker covers a quarter of each cell
+    # the project's dictionary is unchanged: one code per marker
+    d, order = pad_dictionary(PadLayout())
+    assert order == [16, 0] and d.bytesList.shape[0] == 2
+    d, order = pad_dictionary(other)
+    assert order.count(15) == 16 and order.count(0) == 1  # every value of the four hidden cells
+
+
+def test_outer_marker_reads_whatever_its_hidden_cells_show(other):
+    """Synthetic: the outer marker with its four central cells dark, as a small blurred inner marker
+    leaves them. Stock OpenCV cannot read it (4 wrong bits); the pad's detector does."""
+    d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_ARUCO_MIP_36H12)
+    marker = cv2.aruco.generateImageMarker(d, 15, 8 * 30)
+    marker[3 * 30:5 * 30, 3 * 30:5 * 30] = 0
+    img = np.full((CAM.height, CAM.width), 255, np.uint8)
+    img[240:480, 520:760] = marker
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    _, ids, _ = cv2.aruco.ArucoDetector(d).detectMarkers(img)
+    assert ids is None or 15 not in ids.ravel()
+    r = PadDetector(other, CAM).detect(img, 0.0)
+    assert [m.marker_id for m in r.markers] == [15]
+    np.testing.assert_allclose(np.array(r.markers[0].corners_px), [[520, 240], [760, 240], [760, 480], [520, 480]],
+                               atol=1.5)
+
+
+@pytest.mark.parametrize("h, mode", [(8.0, "search"), (8.0, "track"), (3.0, "search")])
+def test_other_pad_is_found_where_its_inner_marker_is_too_small(other, h, mode):
+    rng = np.random.default_rng(int(h * 10))
+    sim, det = SimCamera(CAM, other), PadDetector(other, CAM)
+    found = inner = 0
+    for _ in range(4):
+        img, t, R, box = _frame(sim, h, rng, Degradation.random(rng))
+        det.reset()
+        r = det.detect(img, 0.0, predicted_box_px=box if mode == "track" else None, expected_normal_cam=R[:, 2])
+        if 15 in [m.marker_id for m in r.markers]:
+            found += 1
+            assert np.linalg.norm(np.array(r.pad.t_cam_pad_m) - t) / np.linalg.norm(t) < 0.01
+        inner += 0 in [m.marker_id for m in r.markers]
+    assert found == 4  # before the layout told the detector about the hidden cells: about 1 in 2 at 8 m
+    assert inner >= 3 if h <= 3.0 else inner == 0  # at 8 m the inner marker is 15 px: too small to read
+
+
+def test_outer_marker_far_away_is_read_by_its_picture_and_ground_is_not():
+    pad = PadLayout()
+    rng = np.random.default_rng(50)
+    sim, det = SimCamera(CAM, pad), PadDetector(pad, CAM)
+    found = 0
+    for _ in range(6):
+        img, t, R, box = _frame(sim, 48.0, rng, Degradation.random(rng))
+        det.reset()
+        r = det.detect(img, 0.0, predicted_box_px=box, expected_normal_cam=R[:, 2])
+        if r.found:
+            found += 1
+            assert r.pad.marker_ids == (16,)
+            assert np.linalg.norm(np.array(r.pad.t_cam_pad_m) - t) / np.linalg.norm(t) < 0.06
+    assert found >= 3  # the benchmark measures the rate at 40 and 50 m
+    # tracked boxes on ground without a pad, of the size a far pad would have: nothing is taken
+    empty = SimCamera(CAM, pad, pad_pos_ne_m=(400.0, 400.0))
+    for _ in range(6):
+        img = empty.render((rng.uniform(-20, 20), rng.uniform(-20, 20), -rng.uniform(10, 50)),
+                           quat_from_euler(0.03, -0.03, rng.uniform(-3, 3)), degradation=Degradation.random(rng),
+                           rng=rng)
+        for _ in range(3):
+            side = pad.board_size_m * CAM.K[0, 0] / rng.uniform(20.0, 55.0)
+            cx, cy = rng.uniform(side, CAM.width - side), rng.uniform(side, CAM.height - side)
+            det.reset()
+            assert not det.detect(img, 0.0, predicted_box_px=(cx - side / 2, cy - side / 2, cx + side / 2,
+                                                              cy + side / 2)).found
