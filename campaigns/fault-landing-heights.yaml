@@ -4,6 +4,7 @@
 name: fault-landing-heights
 description: total loss of each rotor when descending through 0.5-8 m, winds 0-6 m/s, vision landing on the pad
 scenario: fault-landing
+camera_mode: model  # the measured camera model (onboard/params/camera_noise.yaml)
 seed: 150000
 repeats: 16
 fixed:

@@ -1,5 +1,6 @@
 # scripts/bench_fdi.py's fault flights as a campaign: fault-hover, a total loss of each rotor at 15 s,
 # 3 m/s mean wind with 30 % gusts, 10 seeds per rotor: detection and identification latency, drift.
+# bench_fdi.py flies each rotor as its own campaign of seed 1000 x rotor (its historical seeds).
 name: fdi
 description: total loss of each rotor in a hover at 15 s, 3 m/s wind
 scenario: fault-hover

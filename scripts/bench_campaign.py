@@ -3,18 +3,22 @@
 resume check (kill -9 of `ftground campaign run` half way, run again, count).
 
 - throughput: the same campaign of ``--flights`` flights (``--scenario``, cut at ``--duration-s`` simulated
-  seconds when given) on a local Dask cluster of 1 and then 2 workers; flights per hour from the wall time of
-  the flying (the cluster's start-up excluded, and reported);
+  seconds when given) in the fast camera mode (``camera_mode: model``) on a local Dask cluster of 1 and then 2
+  workers, and of ``--rendered-flights`` flights with every frame rendered (2 workers); flights per hour from
+  the wall time of the flying (the cluster's start-up excluded, and reported);
 - scaling efficiency: (flights/h with 2 workers) / (2 x flights/h with 1 worker);
 - per-flight overhead: (workers x wall time - the flights' own wall time) / flights, with 1 worker;
 - resume: `ftground campaign run` killed with -9 once half the flights are written, run again; flights lost
   (missing ids) and flown twice (ids written twice) must both be 0.
 
-Prints progress on stderr and one JSON object as its last line. Targets (issue 15): >= 5,000 fault-landing
-flights per hour on 2 cores in the fast camera mode (not implemented yet: the render mode is measured), >= 85 %
-scaling from 1 to 2 workers, resume with 0 lost and 0 duplicated.
+- profile (``--profile``): one fast-mode flight under cProfile, the functions that take the most time.
 
-    .venv/bin/python scripts/bench_campaign.py [--scenario fault-landing] [--flights 8] [--duration-s S]
+Prints progress on stderr and one JSON object as its last line. Targets (issue 15): >= 5,000 fault-landing
+flights per hour on 2 cores in the fast camera mode, >= 85 % scaling from 1 to 2 workers, resume with 0 lost
+and 0 duplicated.
+
+    .venv/bin/python scripts/bench_campaign.py [--scenario fault-landing] [--flights 8] [--rendered-flights 2]
+        [--duration-s S] [--profile]
 """
 
 from __future__ import annotations
@@ -33,13 +37,14 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from ftground.campaign import engine  # noqa: E402
-from ftground.campaign.spec import parse_spec  # noqa: E402
+from ftground.campaign.spec import parse_spec, replay_command  # noqa: E402
 from ftground.campaign.store import Store  # noqa: E402
 
 
-def _spec(args, name: str):
+def _spec(args, name: str, mode: str = "model", flights: int | None = None):
     fixed = {} if args.duration_s is None else {"duration_s": args.duration_s}
-    data = {"name": name, "scenario": args.scenario, "seed": 4242, "repeats": args.flights, "fixed": fixed}
+    data = {"name": name, "scenario": args.scenario, "seed": 4242, "repeats": flights or args.flights,
+            "fixed": fixed, "camera_mode": mode}
     if args.scenario == "fault-landing":
         data["random"] = {"fault_rotor": {"integers": [1, 6]}, "fault_below_m": {"uniform": [1.0, 6.0]},
                           "wind_m_s": {"uniform": [0.0, 6.0]}}
@@ -53,9 +58,9 @@ def _warm() -> None:
     run_scenario("hover", duration_s=0.5)
 
 
-def throughput(args, workers: int, tmp: Path) -> dict:
-    spec, _ = _spec(args, f"bench-{workers}")
-    store = Store(tmp / f"w{workers}")
+def throughput(args, workers: int, tmp: Path, mode: str = "model", flights: int | None = None) -> dict:
+    spec, _ = _spec(args, f"bench-{mode}-{workers}", mode, flights)
+    store = Store(tmp / f"{mode}-w{workers}")
     store.create_or_check(spec, "bench", "bench")
     marks = {}
 
@@ -66,14 +71,15 @@ def throughput(args, workers: int, tmp: Path) -> dict:
 
     t_start = time.perf_counter()
     prog = engine.run(spec, store, workers=workers, batch_rows=10 ** 6, batch_s=1e9, on_start=start,
-                      on_row=lambda r, p: print(f"{workers} workers: {p.done}/{p.total}", file=sys.stderr))
+                      on_row=lambda r, p: print(f"{mode}, {workers} workers: {p.done}/{p.total}", file=sys.stderr))
     wall = time.perf_counter() - marks["t0"]
     rows = store.rows()
     flight_wall = sum(r["wall_s"] for r in rows)
-    return {"workers": workers, "flights": len(rows), "wall_s": round(wall, 2),
+    return {"camera_mode": mode, "workers": workers, "flights": len(rows), "wall_s": round(wall, 2),
             "cluster_start_s": round(marks["t0"] - t_start, 2),
             "flights_per_hour": round(3600.0 * len(rows) / wall, 1),
             "flight_wall_s_mean": round(flight_wall / len(rows), 3),
+            "sim_s_mean": round(sum(r["sim_duration_s"] or 0.0 for r in rows) / len(rows), 1),
             "overhead_s_per_flight": round((workers * wall - flight_wall) / len(rows), 3),
             "outcomes": {o: sum(r["outcome"] == o for r in rows) for o in {r["outcome"] for r in rows}}}
 
@@ -106,10 +112,43 @@ def resume_check(args, tmp: Path) -> dict:
             "lost": len(set(range(spec.n_flights)) - set(ids)), "duplicated": len(ids) - len(set(ids))}
 
 
+def profile(args) -> dict:
+    """One fast-mode flight of the benchmark's campaign under cProfile: where its time goes."""
+    import cProfile
+    import pstats
+
+    from ftground.campaign.flight import run_kwargs
+    from onboard.sim.scenarios import run_scenario
+
+    _warm()
+    spec, _ = _spec(args, "bench-profile", "model", 1)
+    kw = run_kwargs(spec.flight(0))
+    prof = cProfile.Profile()
+    t0 = time.perf_counter()
+    prof.enable()
+    report = run_scenario(**kw)
+    prof.disable()
+    wall = time.perf_counter() - t0
+    st = pstats.Stats(prof)
+    total = sum(v[2] for v in st.stats.values())  # own time of every function
+
+    def top(key: int, n: int = 15) -> list:
+        items = sorted(st.stats.items(), key=lambda kv: kv[1][key], reverse=True)[:n]
+        return [{"function": f"{Path(f).name}:{line}({name})", "own_s": round(v[2], 3), "cumulative_s": round(v[3], 3),
+                 "calls": v[1]} for (f, line, name), v in items]
+
+    return {"flight": replay_command(spec.flight(0)),
+            "sim_s": report.sim_duration_s, "outcome": report.outcome.value, "wall_s": round(wall, 2),
+            "profiled_own_s": round(total, 2), "by_own_time": top(2), "by_cumulative_time": top(3)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="fault-landing")
-    ap.add_argument("--flights", type=int, default=8, help="flights per measurement (default 8)")
+    ap.add_argument("--flights", type=int, default=8, help="fast-mode flights per measurement (default 8)")
+    ap.add_argument("--rendered-flights", type=int, default=2,
+                    help="flights with every frame rendered, on 2 workers (default 2; 0: skip)")
+    ap.add_argument("--profile", action="store_true", help="profile one fast-mode flight (cProfile)")
     ap.add_argument("--duration-s", type=float, default=None, help="cut each flight at this sim time (s)")
     ap.add_argument("--no-resume", action="store_true", help="skip the kill -9 resume check")
     args = ap.parse_args()
@@ -118,26 +157,30 @@ def main() -> None:
         tmp = Path(d)
         one = throughput(args, 1, tmp)
         two = throughput(args, 2, tmp)
+        rendered = throughput(args, 2, tmp, "rendered", args.rendered_flights) if args.rendered_flights else None
         resume = None if args.no_resume else resume_check(args, tmp)
+    prof = profile(args) if args.profile else None
     eff = two["flights_per_hour"] / (2.0 * one["flights_per_hour"])
     out = {
         "benchmark": "campaign",
         "scenario": args.scenario,
         "duration_s": args.duration_s,
-        "camera_mode": "render",
+        "camera_mode": "model (one_worker, two_workers, resume); rendered (rendered_two_workers)",
         "cpu_count": os.cpu_count(),
         "load_average_at_start": [round(x, 2) for x in load],
         "load_average_at_end": [round(x, 2) for x in os.getloadavg()],
         "one_worker": one,
         "two_workers": two,
+        "rendered_two_workers": rendered,
+        "fast_mode_flights_per_hour_2_workers": two["flights_per_hour"],
         "scaling_efficiency_1_to_2": round(eff, 3),
         "per_flight_overhead_s": one["overhead_s_per_flight"],
         "resume": resume,
         "targets": {"fast_mode_flights_per_hour_2_cores": 5000, "scaling_efficiency": 0.85, "lost": 0,
                     "duplicated": 0},
-        "meets_targets": None if resume is None else bool(eff >= 0.85 and resume["lost"] == 0
-                                                          and resume["duplicated"] == 0),
-        "note": "the fast camera mode is not implemented; flights/h is of the render mode",
+        "meets_targets": None if resume is None else bool(two["flights_per_hour"] >= 5000 and eff >= 0.85
+                                                          and resume["lost"] == 0 and resume["duplicated"] == 0),
+        "profile": prof,
     }
     print(json.dumps(out))
 

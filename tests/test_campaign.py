@@ -93,7 +93,7 @@ BAD_SPECS = [
     ("name: x\nscenario: hover\nrandom: {wind_m_s: {uniform: [5, 1]}}\n", "above the high end"),
     ("name: x\nscenario: hover\nrepeats: 50\nrandom: {wind_m_s: {normal: [0, 3]}}\n", ": wind_m_s: "),  # < 0 m/s
     ("name: x\nscenario: hover\nrepeats: 0\n", "repeats must be"),
-    ("name: x\nscenario: hover\ncamera_mode: fast\n", "camera_mode must be one of render"),
+    ("name: x\nscenario: hover\ncamera_mode: fast\n", "camera_mode must be one of rendered, model"),
     ("name: x y\nscenario: hover\n", "name must be"),
     ("name: x\nscenario: hover\nfixed: {airframe: missing.yaml}\n", "airframe missing.yaml"),
     ("name: x\nscenario: hover\nfoo: 1\n", "unknown key 'foo'"),
@@ -379,3 +379,46 @@ def test_every_shipped_campaign_spec_validates(path):
         assert spec.n_flights >= 2000 and spec.grid["fault_rotor"] == [1, 2, 3, 4, 5, 6]
         assert min(spec.grid["fault_below_m"]) == 0.5 and max(spec.grid["fault_below_m"]) == 8.0
         assert spec.grid["wind_m_s"] == [0.0, 3.0, 6.0]
+
+
+@pytest.mark.slow  # about 9 s of CPU (18-42 s wall at load 15-20): over the default run's budget
+def test_a_campaign_through_a_real_dask_scheduler_over_tcp_in_this_process(tmp_path):
+    """The engine against a real Dask scheduler and two workers (threads of this process, talking TCP): every
+    flight once, flown by both workers; the cheap variant of the slow multi-process tests."""
+    from dask.distributed import LocalCluster
+
+    from ftground.campaign import engine
+
+    spec = parse_spec({"name": "tcp", "scenario": "hover", "seed": 9, "repeats": 2, "camera_mode": "model",
+                       "fixed": {"duration_s": 0.2}, "grid": {"wind_m_s": [0.0, 2.0]}})
+    store = Store(tmp_path / "out")
+    store.create_or_check(spec, "tcp", "test")
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, protocol="tcp://",
+                      dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        prog = engine.run(spec, store, scheduler=cluster.scheduler_address, batch_rows=2)
+    rows = store.rows()
+    assert prog.done == 4 and sorted(r["flight_id"] for r in rows) == list(range(4))
+    assert {r["outcome"] for r in rows} == {"timeout"} and all(r["error"] is None for r in rows)
+    assert all(r["camera_mode"] == "model" and "--camera-mode model --log" in r["replay"] for r in rows)
+    assert len({r["worker"] for r in rows}) == 2 and len(store.parts()) == 2
+
+
+@pytest.mark.slow  # 20-60 s on the shared machine: a model-mode fault landing in-process, then its replay
+def test_a_fast_mode_fault_landing_is_the_flight_its_replay_command_flies(tmp_path):
+    """camera_mode: model goes into the row, into the replay command (--camera-mode model), and the replay gives
+    the same landing."""
+    from ftground.campaign.flight import fly
+
+    spec = parse_spec({"name": "m", "scenario": "fault-landing", "seed": 31, "camera_mode": "model",
+                       "fixed": {"wind_m_s": 2.0, "fault_rotor": 4, "fault_below_m": 3.0}})
+    row = fly(spec.flight(0))
+    assert row["camera_mode"] == "model" and "--camera-mode model" in row["replay"]
+    assert row["outcome"] == "landed" and row["on_pad"] and row["vision_fraction"] > 0.3
+    args = row["replay"].split()[1:]
+    args[args.index("--log") + 1] = str(tmp_path / "replay.mcap")
+    proc = ftground(*args, "--json", cwd=tmp_path, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    rep = last_json(proc)
+    assert rep["landing_error_m"] == row["landing_error_m"] and rep["sim_duration_s"] == row["sim_duration_s"]
+    assert rep["landing"]["aborts"] == row["aborts"]

@@ -168,6 +168,28 @@ def run(spec: Spec, store: Store, *, workers: int | None = None, scheduler: str 
     return prog
 
 
+def fly_local(flights: list[dict[str, Any]], workers: int = 1,
+              on_row: Callable[[int, dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
+    """The rows of ``flights`` (resolved spec flights) flown on a local process pool, in the order given.
+
+    The benchmarks' path: the same flight and row as a campaign's, without a cluster or a folder."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from ftground.campaign.flight import fly
+
+    rows: list[dict[str, Any]] = []
+    pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
+    try:
+        for i, row in enumerate(pool.map(fly, flights) if pool else map(fly, flights)):
+            rows.append(row)
+            if on_row:
+                on_row(i, row)
+    finally:
+        if pool:
+            pool.shutdown(cancel_futures=True)
+    return rows
+
+
 def _close(client, local: bool) -> None:
     try:
         cluster = client.cluster if local else None

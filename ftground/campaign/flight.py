@@ -50,7 +50,8 @@ def run_kwargs(flight: dict[str, Any]) -> dict[str, Any]:
                 duration_s=flight.get("duration_s"), airframe=_airframe(flight.get("airframe")), sim=sim,
                 faults=faults, fdi_enabled=bool(flight.get("fdi", True)),
                 pad_offset_m=(float(flight.get("pad_offset_n_m") or 0.0), float(flight.get("pad_offset_e_m") or 0.0)),
-                camera_degradation=flight.get("camera_degradation", "mild"), blinding=blinding)
+                camera_degradation=flight.get("camera_degradation", "mild"), blinding=blinding,
+                camera_mode=flight.get("camera_mode", "rendered"))
 
 
 def _worker_name() -> str:
@@ -113,7 +114,9 @@ def report_columns(report, flight: dict[str, Any]) -> dict[str, Any]:
         "false_alarms": fdi.get("false_alarms"),
         "altitude_loss_m": report.altitude_loss_m,
         "drift_m": after.get("max_horizontal_drift_m"),
+        "heading_error_deg": after.get("max_heading_error_deg"),
         "max_position_error_after_fault_m": report.max_position_error_after_fault_m,
+        "waypoints_reached": report.waypoints_reached,
         "aborts": landing.get("aborts"),
         "restarts": landing.get("restarts"),
         "phases": json.dumps(landing.get("phases")) if landing.get("phases") is not None else None,

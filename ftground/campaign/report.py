@@ -19,8 +19,12 @@ from ftground.campaign.flight import PAD_TOLERANCE_M
 from ftground.campaign.store import Store, StoreError
 from onboard.files import write_atomic
 
-CAMERA_MODE_TEXT = {"render": "render (every camera frame rendered from the true pose and run through the pad "
-                              "detector: the fidelity reference)"}
+_RENDERED = ("rendered (every camera frame rendered from the true pose and run through the pad detector: the "
+             "fidelity reference)")
+CAMERA_MODE_TEXT = {"rendered": _RENDERED, "render": _RENDERED,
+                    "model": ("model (the measured camera model: the pad's corners projected from the true pose "
+                              "with the detector's measured corner noise and dropout, onboard/params/"
+                              "camera_noise.yaml; the same pose step and flight core)")}
 
 
 def _fmt(x, digits: int = 3) -> str:

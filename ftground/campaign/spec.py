@@ -4,6 +4,7 @@
 
     name: fault-landing-heights      # names the campaign (letters, digits, - and _)
     scenario: fault-landing          # see `ftground sim list`
+    camera_mode: model               # rendered (default: every frame rendered and detected) or model
     seed: 1000                       # flight i flies seed + i
     repeats: 2                       # flights per grid point (each its own seed)
     fixed:                           # every flight
@@ -45,12 +46,12 @@ from typing import Any
 import numpy as np
 
 from onboard.files import InputFileError, load_yaml, read_input_text
+from onboard.sim.camera_model import CAMERA_MODES, check_camera_mode
 
 #: a spec is a few KiB of YAML
 MAX_SPEC_BYTES = 1024 * 1024
 #: a campaign larger than this is a typo, not a plan
 MAX_FLIGHTS = 10_000_000
-CAMERA_MODES = ("render",)
 DISTRIBUTIONS = ("uniform", "normal", "choice", "integers")
 
 
@@ -180,7 +181,7 @@ def resolve(values: dict[str, Any], base_dir: str = ".") -> dict[str, Any]:
         raise SpecError(f"scenario {name!r} is not one of {', '.join(scenarios)}")
     scn = scenarios[name]
     out: dict[str, Any] = {"flight_id": int(v.get("flight_id", 0)), "seed": int(v.get("seed", 0)),
-                           "camera_mode": v.get("camera_mode", "render"), "scenario": name}
+                           "camera_mode": v.get("camera_mode", "rendered"), "scenario": name}
     out["duration_s"] = _num(v, "duration_s", None, lo=0.1, hi=1e5)
     out["wind_m_s"] = _num(v, "wind_m_s", None)
     out["gust_intensity"] = _num(v, "gust_intensity", None)
@@ -287,9 +288,11 @@ def parse_spec(data: Any, base_dir: str = ".") -> Spec:
     repeats = data.get("repeats", 1)
     if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
         raise SpecError(f"repeats must be a whole number >= 1, got {repeats!r}")
-    mode = data.get("camera_mode", "render")
-    if mode not in CAMERA_MODES:
-        raise SpecError(f"camera_mode must be one of {', '.join(CAMERA_MODES)}, got {mode!r}")
+    mode = data.get("camera_mode", "rendered")
+    try:
+        check_camera_mode(mode)
+    except ValueError as exc:
+        raise SpecError(str(exc).replace("camera mode", "camera_mode", 1)) from None
     fixed = _section(data, "fixed")
     grid = _section(data, "grid")
     rand = _section(data, "random")
@@ -431,5 +434,7 @@ def replay_command(flight: dict[str, Any], log: str | None = None) -> str:
         args += ["--airframe", flight["airframe"]]
     if not flight.get("fdi", True):
         args.append("--no-fdi")
+    if flight.get("camera_mode", "rendered") != "rendered":
+        args += ["--camera-mode", flight["camera_mode"]]
     args += ["--log", log or f"flight-{flight['flight_id']:06d}.mcap"]
     return shlex.join(args)

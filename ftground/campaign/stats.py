@@ -8,7 +8,10 @@ should too.
 - :func:`lowest_safe_height`: the lowest tested failure height from which, at that height and every tested
   height above it, the one-sided exact upper bound of P(unsafe) at ``confidence`` is at most ``risk``;
 - :func:`flights_needed`: how many flights without an unsafe one make that bound reach ``risk``;
-- :func:`summary`, :func:`ecdf`: median / p95 / max and the empirical distribution of a sample.
+- :func:`summary`, :func:`ecdf`: median / p95 / max and the empirical distribution of a sample;
+- :func:`compare_samples`, :func:`compare_rates`: whether two samples (two-sample Kolmogorov-Smirnov and
+  Mann-Whitney tests, and the median difference against a stated tolerance) or two success rates (Fisher's
+  exact test; McNemar's exact test where the flights are paired) differ.
 """
 
 from __future__ import annotations
@@ -97,3 +100,43 @@ def ecdf(values: Sequence[float | None]) -> tuple[np.ndarray, np.ndarray]:
     """(sorted values, fraction <= each): the empirical distribution function of the finite values."""
     a = np.sort(clean(values))
     return a, np.arange(1, a.size + 1) / max(1, a.size)
+
+
+def compare_samples(a: Iterable[float | None], b: Iterable[float | None], tolerance: float,
+                    alpha: float = 0.05) -> dict:
+    """Two samples: medians, their difference (b - a), the two-sample Kolmogorov-Smirnov and Mann-Whitney U
+    p-values (two-sided); ``same`` when neither test rejects at ``alpha`` and the median difference is within
+    ``tolerance``."""
+    x, y = clean(a), clean(b)
+    out = {"n": [int(x.size), int(y.size)], "median": [None, None], "median_difference": None,
+           "tolerance": tolerance, "ks_p": None, "mann_whitney_p": None, "same": None}
+    if x.size == 0 or y.size == 0:
+        return out
+    mx, my = float(np.median(x)), float(np.median(y))
+    ks = float(sps.ks_2samp(x, y).pvalue)
+    mw = float(sps.mannwhitneyu(x, y, alternative="two-sided").pvalue)
+    out.update(median=[round(mx, 5), round(my, 5)], median_difference=round(my - mx, 5), ks_p=round(ks, 4),
+               mann_whitney_p=round(mw, 4), same=bool(ks > alpha and mw > alpha and abs(my - mx) <= tolerance))
+    return out
+
+
+def compare_rates(a: Sequence[bool], b: Sequence[bool], paired: bool = False, alpha: float = 0.05) -> dict:
+    """Two success rates: Fisher's exact test (two-sided), and for ``paired`` flights (a[i] and b[i] the same
+    flight) McNemar's exact test on the discordant pairs; ``same`` when the tests do not reject at ``alpha``."""
+    ka, kb, na, nb = int(sum(map(bool, a))), int(sum(map(bool, b))), len(a), len(b)
+    out: dict = {"successes": [ka, kb], "n": [na, nb], "rate": [ka / na if na else None, kb / nb if nb else None]}
+    if na == 0 or nb == 0:
+        return {**out, "fisher_p": None, "same": None}
+    fisher = float(sps.fisher_exact([[ka, na - ka], [kb, nb - kb]]).pvalue)
+    out["fisher_p"] = round(fisher, 4)
+    same = fisher > alpha
+    if paired:
+        if na != nb:
+            raise ValueError(f"paired rates need as many flights on each side, got {na} and {nb}")
+        only_a = sum(bool(x) and not bool(y) for x, y in zip(a, b))
+        only_b = sum(bool(y) and not bool(x) for x, y in zip(a, b))
+        mcnemar = 1.0 if only_a + only_b == 0 else float(sps.binomtest(only_a, only_a + only_b, 0.5).pvalue)
+        out.update(discordant=[only_a, only_b], mcnemar_p=round(mcnemar, 4))
+        same = same and mcnemar > alpha
+    out["same"] = bool(same)
+    return out

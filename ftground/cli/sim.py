@@ -72,6 +72,9 @@ def run(
                                                   help="Blind the camera (over-exposed) once the vision height "
                                                   "drops below this many metres ..."),
     blind_s: float = typer.Option(2.0, "--blind-s", min=0.0, help="... for this many seconds."),
+    camera_mode: str = typer.Option("rendered", "--camera-mode", help="rendered: every camera frame rendered and "
+                                    "run through the pad detector; model: the measured camera model (the pad's "
+                                    "corners projected, with the detector's measured noise and dropout; fast)."),
     mission: Optional[Path] = typer.Option(None, "--mission", help="Fly this mission file (.plan, QGC WPL "
                                            "or YAML) instead of the scenario's own; a precision landing item lands "
                                            "on a pad at its position. Faults and options still apply."),
@@ -118,6 +121,12 @@ def run(
 
     if camera not in DEGRADATIONS:
         fail(f"--camera-degradation must be one of {', '.join(DEGRADATIONS)}, got '{camera}'")
+    from onboard.sim.camera_model import CAMERA_MODES, check_camera_mode
+
+    try:
+        check_camera_mode(camera_mode)
+    except ValueError:
+        fail(f"--camera-mode must be one of {', '.join(CAMERA_MODES)}, got '{camera_mode}'")
     offset = (0.0, 0.0)
     if pad_offset_m is not None:
         try:
@@ -174,7 +183,7 @@ def run(
                 report = run_scenario(flown, seed=seed, wind_m_s=wind_m_s, duration_s=duration_s,
                                       airframe=af, sim=sim_p, faults=faults, fdi_enabled=not no_fdi, bus=bus,
                                       pad_offset_m=offset, camera_degradation=camera, blinding=blinding,
-                                      progress=lambda t, d: bar.update(task, completed=t / d, t=t))
+                                      camera_mode=camera_mode, progress=lambda t, d: bar.update(task, completed=t / d, t=t))
         finally:
             if writer is not None:
                 writer.close()

@@ -41,6 +41,10 @@ class LockstepCamera:
         self.blinding = blinding
         self._blind_until: float | None = None
 
+    def pad_truth(self, t_s: float):
+        """Where the pad lies (the ``truth/pad`` message at ``t_s``)."""
+        return self.sim_camera.pad_truth(t_s)
+
     def _frame_degradation(self) -> Degradation:
         if self.degradation == "clean":
             return CLEAN

@@ -41,6 +41,7 @@ from onboard.msgs import FaultKind, FlightMode, FlightOutcome, FlightReport, Win
 from onboard.params import ParamError, ParamSet
 from onboard.sim.link import SimFlightLink
 from onboard.sim.vehicle import SimVehicle
+from onboard.sim.camera_model import check_camera_mode, model_camera
 from onboard.sim.lockstep_camera import Blinding, LockstepCamera
 from onboard.sim.wind import WindModel
 from onboard.vision.camera import sr305_camera
@@ -156,18 +157,34 @@ def _from_segment(pos: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 @dataclass
 class _Tracker:
-    """Accumulates the report's metrics from the truth at every runner tick."""
+    """Accumulates the report's metrics from the truth at every runner tick.
+
+    Every runner tick of a flight passes here, so it computes what :func:`_from_segment` and
+    ``np.linalg.norm`` would, with the same operations (the dot products on the same arrays; the
+    element-wise steps in floats, rounded alike) and the segment's own terms kept while the segment stays.
+    """
 
     max_tilt_rad: float = 0.0
     max_hold_error_m: float = 0.0
     max_cross_track_m: float = 0.0
     min_wp_dist_m: list[float] = field(default_factory=list)
+    _segment: tuple = ()  # (a, b as lists, a - b as an array and a list, |a - b|^2) of the last leg
 
     def hold(self, pos: np.ndarray, target: np.ndarray) -> None:
-        self.max_hold_error_m = max(self.max_hold_error_m, float(np.linalg.norm(pos - target)))
+        e = pos - target
+        self.max_hold_error_m = max(self.max_hold_error_m, math.sqrt(float(e @ e)))
 
     def leg(self, pos: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
-        self.max_cross_track_m = max(self.max_cross_track_m, float(np.linalg.norm(_from_segment(pos, a, b))))
+        la, lb = a.tolist(), b.tolist()
+        seg = self._segment
+        if not seg or seg[0] != la or seg[1] != lb:
+            ab = b - a
+            seg = self._segment = (la, lb, ab, ab.tolist(), float(ab @ ab))
+        _, _, ab, (abx, aby, abz), L2 = seg
+        s = 0.0 if L2 == 0.0 else min(1.0, max(0.0, float((pos - a) @ ab) / L2))
+        (px, py, pz), (ax, ay, az) = pos.tolist(), la
+        e = np.array((px - (ax + s * abx), py - (ay + s * aby), pz - (az + s * abz)))
+        self.max_cross_track_m = max(self.max_cross_track_m, math.sqrt(float(e @ e)))
 
 
 @dataclass
@@ -211,7 +228,7 @@ def run_scenario(scenario: str | Scenario, seed: int = 0, wind_m_s: float | None
                  model_airframe: ParamSet | None = None, landing: ParamSet | None = None,
                  pad_offset_m: tuple[float, float] = (0.0, 0.0), camera_degradation: str = "mild",
                  blinding: Blinding | None = None, bus: Bus | None = None,
-                 progress: Callable[[float, float], None] | None = None) -> FlightReport:
+                 progress: Callable[[float, float], None] | None = None, camera_mode: str = "rendered") -> FlightReport:
     """Fly ``scenario`` in lockstep and return its flight report.
 
     ``wind_m_s`` overrides the mean wind speed of the sim parameters; ``duration_s``
@@ -222,7 +239,8 @@ def run_scenario(scenario: str | Scenario, seed: int = 0, wind_m_s: float | None
     simulated ``airframe`` itself); give it a different one to study model errors.
     For a precision landing, ``pad_offset_m`` (north, east) moves the pad away from where
     the mission's last waypoint expects it, ``camera_degradation`` is clean, mild or
-    random, and ``blinding`` over-exposes the camera for a while during the descent. Every topic
+    random, and ``blinding`` over-exposes the camera for a while during the descent; ``camera_mode`` "model"
+    replaces rendering and detection by the measured camera model (:mod:`onboard.sim.camera_model`). Every topic
     goes to ``bus`` if given (attach a log writer to it). ``progress(t_s, duration_s)``
     is called about once per simulated second.
     """
@@ -238,7 +256,7 @@ def run_scenario(scenario: str | Scenario, seed: int = 0, wind_m_s: float | None
     flight = _Flight(scn, seed, wind_m_s, airframe or params_mod.load("airframe"),
                      controller or params_mod.load("controller"), sim or params_mod.load("sim"),
                      fdi or params_mod.load("fdi"), landing or params_mod.load("landing"), fdi_enabled, bus or Bus(),
-                     model_airframe, pad_offset_m, camera_degradation, blinding)
+                     model_airframe, pad_offset_m, camera_degradation, blinding, check_camera_mode(camera_mode))
     return flight.run(progress)
 
 
@@ -249,7 +267,7 @@ class _Flight:
     def __init__(self, scn: Scenario, seed: int, wind_m_s: float | None, airframe: ParamSet,
                  controller: ParamSet, sim: ParamSet, fdi: ParamSet, landing: ParamSet, fdi_enabled: bool, bus: Bus,
                  model_airframe: ParamSet | None, pad_offset_m: tuple[float, float], camera_degradation: str,
-                 blinding: Blinding | None):
+                 blinding: Blinding | None, camera_mode: str = "rendered"):
         if wind_m_s is not None:
             sim = sim.with_values(wind_speed_m_s=float(wind_m_s))
         self.scn, self.seed, self.sim, self.controller, self.bus = scn, seed, sim, controller, bus
@@ -278,9 +296,14 @@ class _Flight:
         self.vision: PadVision | None = None
         if scn.precision_landing:
             self.land_target = np.array([scn.land_ne_m[0] + pad_offset_m[0], scn.land_ne_m[1] + pad_offset_m[1]])
-            self.camera = LockstepCamera(camera, pad, tuple(self.land_target.tolist()),
-                                         np.random.default_rng(seeds[2]), camera_degradation, blinding)
-            self.vision = PadVision(pad, camera)
+            if camera_mode == "model":  # the measured camera model instead of rendering and detecting
+                self.camera, self.vision = model_camera(camera, pad, tuple(self.land_target.tolist()),
+                                                        np.random.default_rng(seeds[2]), camera_degradation, blinding)
+            else:
+                self.camera = LockstepCamera(camera, pad, tuple(self.land_target.tolist()),
+                                             np.random.default_rng(seeds[2]), camera_degradation, blinding)
+                self.vision = PadVision(pad, camera)
+        self.land_point = np.array([self.land_target[0], self.land_target[1], 0.0])  # on the ground (NED, m)
         self.frame_period_s = 1.0 / landing["camera_rate_hz"]
         self.latency_s = landing["processing_latency_s"]
         self.pending = list(scn.faults)
@@ -333,7 +356,7 @@ class _Flight:
             else:
                 tr.leg(pos, core.prev_target, leg.target)
         elif v.mode in (FlightMode.LAND, FlightMode.VELOCITY):
-            tr.leg(pos, core.prev_target, np.array([self.land_target[0], self.land_target[1], 0.0]))
+            tr.leg(pos, core.prev_target, self.land_point)
 
     def _frame(self, t: float, st) -> None:
         """A camera frame now: rendered from the truth, detected as the runner's vision thread would."""
@@ -354,7 +377,7 @@ class _Flight:
         next_frame_t = 0.0
         n_sub = v.block_steps // self.sub_steps
         if self.camera is not None and bus.wanted("truth/pad"):
-            bus.publish("truth/pad", self.camera.sim_camera.pad_truth(0.0))
+            bus.publish("truth/pad", self.camera.pad_truth(0.0))
         if scn.mission is not None:  # the runner's upload: the flight core takes the mission's fence and rally
             core.handle(UploadMission(scn.mission))
         core.fly(FlightPlan.of(scn), link.vehicle_state())

@@ -1,0 +1,338 @@
+"""The measured camera model: the fast camera mode of lockstep flights (``camera_mode='model'``).
+
+Instead of rendering a frame and running the detector on it, the pad's marker points are projected
+through the calibrated camera (:class:`onboard.vision.camera.CameraModel`) from the vehicle's true pose,
+and spoiled the way the detector was measured to spoil them on rendered frames
+(``scripts/measure_camera_model.py`` writes ``onboard/params/camera_noise.yaml``):
+
+- **dropout**: a marker wholly in view and large enough to decode is still missed with the measured
+  probability of missing it (the inner and the outer marker each), a function of range and view angle;
+- **corner noise**, as measured on each found marker's four refined corners and split in three: a shift
+  common to the marker (``shift_px``, standard deviation per coordinate), a growth of the marker along the
+  directions from its centre (median ``grow_bias_px``, standard deviation ``grow_px``: blur and exposure move
+  the edges), and independent noise per point (``sigma_px``); all Gaussian, functions of the marker, the
+  range and the view angle. The grid corners move with the marker's shift and growth (in proportion to their
+  distance from its centre) and get the same independent noise;
+- **latency**: the observation reaches the flight core ``processing_latency_s`` after the exposure, as in
+  the rendered mode (the lockstep flight adds it in both modes; the detector's measured compute time is
+  in the file for the record).
+
+The pose then comes from those points exactly as the detector's pose step makes it: every marker's four
+corners and, where a cell spans at least 6 px, its X-junction grid corners, ``SOLVEPNP_IPPE`` with the
+planar ambiguity resolved by the pad normal expected from the attitude estimate, polished with
+``solvePnPRefineLM`` (:meth:`ModelVision.pose`). Range: distance from the camera to the pad centre (m);
+view angle: between the pad's normal and the line of sight from the pad centre to the camera (degrees).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from onboard.files import InputFileError, load_yaml, read_input_text
+from onboard.flight.rotations import dcm_to_quat, quat_to_dcm
+from onboard.msgs import PadObservation, PadTruth
+from onboard.sim.lockstep_camera import DEGRADATIONS, Blinding
+from onboard.vision.camera import CameraModel
+from onboard.vision.pad import PadLayout, marker_cells
+
+CAMERA_MODES = ("rendered", "model")
+NOISE_FILE = Path(__file__).resolve().parent.parent / "params" / "camera_noise.yaml"
+MAX_NOISE_FILE_BYTES = 1024 * 1024
+ROLES = ("outer", "inner")
+#: a marker's corners must lie this far inside the image for the detector to refine them
+EDGE_MARGIN_PX = 2.0
+#: grid corners are used once a marker cell spans this many pixels (as the detector does)
+GRID_MIN_CELL_PX = 6.0
+_UP_NED = np.array([0.0, 0.0, -1.0])
+
+
+def check_camera_mode(mode: str) -> str:
+    """The one check of a camera mode (scenarios, campaign specs, `ftground sim run`)."""
+    if mode not in CAMERA_MODES:
+        raise ValueError(f"camera mode must be one of {', '.join(CAMERA_MODES)}, got {mode!r}")
+    return mode
+
+
+@dataclass(frozen=True)
+class NoiseTable:
+    """One degradation's measured tables on a range x view-angle grid of bins (piecewise constant)."""
+
+    range_edges_m: np.ndarray
+    angle_edges_deg: np.ndarray
+    p_found: dict[str, np.ndarray]  # role -> (ranges, angles)
+    sigma_px: dict[str, np.ndarray]  # role -> (ranges, angles): independent noise per point and coordinate
+    shift_px: dict[str, np.ndarray]  # ... the marker's common shift, per coordinate
+    grow_bias_px: dict[str, np.ndarray]  # ... the marker's median growth along its centre-to-corner directions
+    grow_px: dict[str, np.ndarray]  # ... and its spread
+
+    def _bin(self, range_m: float, angle_deg: float) -> tuple[int, int]:
+        i = int(np.clip(np.searchsorted(self.range_edges_m, range_m, side="right") - 1, 0,
+                        len(self.range_edges_m) - 2))
+        j = int(np.clip(np.searchsorted(self.angle_edges_deg, angle_deg, side="right") - 1, 0,
+                        len(self.angle_edges_deg) - 2))
+        return i, j
+
+    def found_probability(self, role: str, range_m: float, angle_deg: float) -> float:
+        return float(self.p_found[role][self._bin(range_m, angle_deg)])
+
+    def sigma(self, role: str, range_m: float, angle_deg: float) -> float:
+        return float(self.sigma_px[role][self._bin(range_m, angle_deg)])
+
+    def noise(self, role: str, range_m: float, angle_deg: float) -> tuple[float, float, float, float]:
+        """(sigma, shift, growth bias, growth spread) in px for a marker of ``role`` seen at this range and angle."""
+        b = self._bin(range_m, angle_deg)
+        return (float(self.sigma_px[role][b]), float(self.shift_px[role][b]), float(self.grow_bias_px[role][b]),
+                float(self.grow_px[role][b]))
+
+
+@dataclass(frozen=True)
+class CameraNoise:
+    """The measured camera model: a :class:`NoiseTable` per camera degradation, and where it came from."""
+
+    tables: dict[str, NoiseTable]
+    provenance: dict
+
+    def table(self, degradation: str) -> NoiseTable:
+        if degradation not in self.tables:
+            raise ValueError(f"the camera model has no measurement for degradation '{degradation}' "
+                             f"(measured: {', '.join(self.tables)})")
+        return self.tables[degradation]
+
+
+def _grid(raw, shape, where: str, lo: float, hi: float) -> np.ndarray:
+    a = np.asarray(raw, dtype=float)
+    if a.shape != shape or not np.all(np.isfinite(a)) or a.min() < lo or a.max() > hi:
+        raise ValueError(f"{where} must be a {shape[0]} x {shape[1]} table of numbers in [{lo:g}, {hi:g}]")
+    return a
+
+
+def parse_noise(data, where: str = "camera noise file") -> CameraNoise:
+    """A :class:`CameraNoise` from the file's mapping; ValueError (one line, naming the place) otherwise."""
+    if not isinstance(data, dict) or not isinstance(data.get("degradations"), dict):
+        raise ValueError(f"{where}: needs range_edges_m, angle_edges_deg and degradations")
+    try:
+        r = np.asarray(data.get("range_edges_m"), dtype=float)
+        a = np.asarray(data.get("angle_edges_deg"), dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: range_edges_m and angle_edges_deg must be lists of numbers") from None
+    for name, e in (("range_edges_m", r), ("angle_edges_deg", a)):
+        if e.ndim != 1 or e.size < 2 or not np.all(np.isfinite(e)) or not np.all(np.diff(e) > 0):
+            raise ValueError(f"{where}: {name} must be at least two increasing numbers")
+    shape = (r.size - 1, a.size - 1)
+    tables = {}
+    for deg, t in data["degradations"].items():
+        if deg not in DEGRADATIONS or not isinstance(t, dict):
+            raise ValueError(f"{where}: degradation '{deg}' is not one of {', '.join(DEGRADATIONS)}")
+        try:
+            p = {role: _grid(t["p_found"][role], shape, f"{where}: {deg}.p_found.{role}", 0.0, 1.0) for role in ROLES}
+            px = {key: {role: _grid(t[key][role], shape, f"{where}: {deg}.{key}.{role}", lo, 100.0) for role in ROLES}
+                  for key, lo in (("sigma_px", 0.0), ("shift_px", 0.0), ("grow_bias_px", -100.0), ("grow_px", 0.0))}
+        except (KeyError, TypeError):
+            raise ValueError(f"{where}: {deg} needs p_found, sigma_px, shift_px, grow_bias_px and grow_px for "
+                             f"{' and '.join(ROLES)}") from None
+        tables[deg] = NoiseTable(r, a, p, **px)
+    if not tables:
+        raise ValueError(f"{where}: no degradation measured")
+    return CameraNoise(tables, dict(data.get("provenance") or {}))
+
+
+_CACHE: dict[str, CameraNoise] = {}
+
+
+def load_noise(path: str | Path | None = None) -> CameraNoise:
+    """The measured camera model of ``path`` (default: the shipped ``onboard/params/camera_noise.yaml``)."""
+    p = Path(path) if path is not None else NOISE_FILE
+    key = str(p.resolve())
+    if key not in _CACHE:
+        try:
+            data = load_yaml(read_input_text(p, MAX_NOISE_FILE_BYTES, "camera noise file"), p, "camera noise file")
+        except InputFileError as exc:
+            raise ValueError(str(exc)) from None
+        _CACHE[key] = parse_noise(data, str(p))
+    return _CACHE[key]
+
+
+# ---------------------------------------------------------------------------------------------- geometry
+
+def pad_points(pad: PadLayout) -> dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """For each marker: its four corners (4, 3), its X-junction grid corners (k, 3) in the pad frame (m), and
+    their (column, row) cell coordinates (k, 2): the points the detector's pose step uses."""
+    out = {}
+    n = pad.cell_counts
+    for m in pad.markers:
+        cells = marker_cells(pad.dictionary, m.marker_id)
+        padded = np.ones((n + 2, n + 2), bool)
+        padded[1:-1, 1:-1] = cells
+        corners = m.corners_pad_m()
+        xyz, uv = [], []
+        for r in range(n + 1):
+            for c in range(n + 1):
+                q = padded[r:r + 2, c:c + 2]  # the cells around vertex (row r, column c)
+                if q[0, 0] == q[1, 1] and q[0, 1] == q[1, 0] and q[0, 0] != q[0, 1]:
+                    xyz.append(corners[0] + c / n * (corners[1] - corners[0]) + r / n * (corners[3] - corners[0]))
+                    uv.append((c, r))
+        out[m.marker_id] = (corners, np.array(xyz, dtype=float).reshape(-1, 3), np.array(uv, float).reshape(-1, 2))
+    return out
+
+
+def pad_in_camera(camera: CameraModel, pad_ne_m, rb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Truth: the pad origin in the camera frame (m) and ``R_cam_pad``, for a pad laid top to north (pad frame
+    east-north-up), as :class:`onboard.sim.camera.SimCamera` lays it, seen from rigid-body state ``rb``."""
+    R_nb = quat_to_dcm(rb[6:10])
+    p_cam = rb[0:3] + R_nb @ camera.t_b_c_m
+    R_nc = R_nb @ camera.R_b_c
+    origin = np.array([pad_ne_m[0], pad_ne_m[1], 0.0])
+    R_np = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+    return R_nc.T @ (origin - p_cam), R_nc.T @ R_np
+
+
+def view_geometry(t_cam_pad: np.ndarray, R_cam_pad: np.ndarray) -> tuple[float, float]:
+    """(range m, view angle deg): camera to pad centre, and the angle of that line from the pad's normal."""
+    rng = float(np.linalg.norm(t_cam_pad))
+    normal = R_cam_pad[:, 2]  # pad +z (toward the sky) in the camera frame
+    cosang = float(-(t_cam_pad @ normal)) / max(rng, 1e-9)
+    return rng, math.degrees(math.acos(max(-1.0, min(1.0, cosang))))
+
+
+@dataclass
+class ModelFrame:
+    """What the model camera 'captured': the true pad pose in the camera at the exposure."""
+
+    t_s: float
+    t_cam_pad: np.ndarray
+    R_cam_pad: np.ndarray
+
+
+@dataclass
+class ModelDetection:
+    """Shaped like the detector's result where the lockstep flight reads it (``.pad``)."""
+
+    pad: PadObservation | None
+
+
+class ModelCamera:
+    """The model camera: where the pad is in the camera frame, from the vehicle's true pose (with the
+    lockstep camera's blinding and its 'camera at the ground' rule)."""
+
+    def __init__(self, camera: CameraModel, pad: PadLayout, pad_ne_m, rng: np.random.Generator,
+                 degradation: str = "mild", blinding: Blinding | None = None):
+        if degradation not in DEGRADATIONS:
+            raise ValueError(f"camera degradation must be one of {', '.join(DEGRADATIONS)}, got '{degradation}'")
+        self.camera, self.pad, self.rng = camera, pad, rng
+        self.pad_ne_m = (float(pad_ne_m[0]), float(pad_ne_m[1]))
+        self.degradation = degradation
+        self.blinding = blinding
+        self._blind_until: float | None = None
+
+    def pad_truth(self, t_s: float) -> PadTruth:
+        return PadTruth(t_s, (self.pad_ne_m[0], self.pad_ne_m[1], 0.0), 0.0, self.pad.board_size_m)
+
+    def capture(self, t: float, rb: np.ndarray, landing: bool) -> ModelFrame | None:
+        if self.blinding is not None and self._blind_until is None and landing and -rb[2] < self.blinding.below_m:
+            self._blind_until = t + self.blinding.duration_s
+        if self._blind_until is not None and t < self._blind_until:
+            return None
+        R_nb = quat_to_dcm(rb[6:10])
+        if -(rb[2] + (R_nb @ self.camera.t_b_c_m)[2]) <= 0.01:
+            return None  # the camera is at the ground
+        t_cp, R_cp = pad_in_camera(self.camera, self.pad_ne_m, rb)
+        return ModelFrame(t, t_cp, R_cp)
+
+
+class ModelVision:
+    """The detector's measured behaviour on a :class:`ModelFrame`, and its pose step."""
+
+    def __init__(self, pad: PadLayout, camera: CameraModel, table: NoiseTable, rng: np.random.Generator):
+        self.pad, self.camera, self.table, self.rng = pad, camera, table, rng
+        self.points = pad_points(pad)
+        self._roles = {m.marker_id: m.role for m in pad.markers}
+        self._min_side_px = 2.0 * pad.cell_counts  # the detector's smallest marker it believes
+        self._found_last = False
+
+    def visible_markers(self, t_cam_pad: np.ndarray, R_cam_pad: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        """The markers wholly in the image and big enough to decode: id -> (image points, pad points), true."""
+        cam = self.camera
+        out = {}
+        for mid, (corners, grid, _) in self.points.items():
+            c_cam = corners @ R_cam_pad.T + t_cam_pad
+            if np.any(c_cam[:, 2] <= 0.01):
+                continue
+            px = cam.project(c_cam)
+            if (px[:, 0].min() < EDGE_MARGIN_PX or px[:, 1].min() < EDGE_MARGIN_PX
+                    or px[:, 0].max() > cam.width - 1 - EDGE_MARGIN_PX or px[:, 1].max() > cam.height - 1 - EDGE_MARGIN_PX):
+                continue
+            side = float(np.mean(np.linalg.norm(px - np.roll(px, -1, axis=0), axis=1)))
+            if side < self._min_side_px:
+                continue
+            pts, obj = px, corners
+            if side / self.pad.cell_counts >= GRID_MIN_CELL_PX and len(grid):
+                pts = np.concatenate([px, cam.project(grid @ R_cam_pad.T + t_cam_pad)])
+                obj = np.concatenate([corners, grid])
+            out[mid] = (pts, obj)
+        return out
+
+    def detect(self, frame: ModelFrame, t_s: float, q_ned_frd) -> ModelDetection:
+        rng_m, angle = view_geometry(frame.t_cam_pad, frame.R_cam_pad)
+        seen = self.visible_markers(frame.t_cam_pad, frame.R_cam_pad)
+        img, obj, ids = [], [], []
+        for mid, (pts, o) in seen.items():
+            role = self._roles[mid]
+            draw = self.rng.random()
+            if draw >= self.table.found_probability(role, rng_m, angle):
+                continue
+            img.append(self.spoil(pts, *self.table.noise(role, rng_m, angle)))
+            obj.append(o)
+            ids.append(mid)
+        if not ids:
+            self._found_last = False
+            return ModelDetection(None)
+        R_nb = quat_to_dcm(np.asarray(q_ned_frd, dtype=float))
+        normal_cam = (R_nb @ self.camera.R_b_c).T @ _UP_NED
+        obs = self.pose(np.concatenate(img), np.concatenate(obj), tuple(sorted(ids)), t_s, normal_cam,
+                        "track" if self._found_last else "search")
+        self._found_last = obs is not None
+        return ModelDetection(obs)
+
+    def spoil(self, pts: np.ndarray, sigma: float, shift: float, grow_bias: float, grow: float) -> np.ndarray:
+        """A marker's true image points (its four corners first) moved by the measured noise: one shift and one
+        growth for the marker, independent noise for each point."""
+        centre = pts[:4].mean(axis=0)
+        radius = float(np.mean(np.linalg.norm(pts[:4] - centre, axis=1)))
+        g = grow_bias + grow * self.rng.standard_normal()
+        d = self.rng.normal(0.0, shift, 2)
+        return pts + d + (g / max(radius, 1e-9)) * (pts - centre) + self.rng.normal(0.0, sigma, pts.shape)
+
+    def pose(self, img: np.ndarray, obj: np.ndarray, ids: tuple[int, ...], t_s: float,
+             normal_cam: np.ndarray | None, mode: str) -> PadObservation | None:
+        """The pad's pose from image points and their pad-frame points, as the detector's pose step makes it
+        (IPPE, the solution facing ``normal_cam``, then Levenberg-Marquardt); None behind the camera."""
+        cam = self.camera
+        _, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, img, cam.K, cam.dist, flags=cv2.SOLVEPNP_IPPE)
+        if normal_cam is None or len(rvecs) < 2:
+            k = int(np.argmin(np.ravel(errs))) if len(rvecs) > 1 else 0
+        else:
+            k = int(np.argmax([float(cv2.Rodrigues(r)[0][:, 2] @ normal_cam) for r in rvecs]))
+        rvec, tvec = rvecs[k], tvecs[k]
+        if len(obj) > 4:
+            rvec, tvec = cv2.solvePnPRefineLM(obj, img, cam.K, cam.dist, rvec.copy(), tvec.copy())
+        t = tvec.ravel()
+        if t[2] <= 0.0:
+            return None
+        R = cv2.Rodrigues(rvec)[0]
+        proj, _ = cv2.projectPoints(obj, rvec, tvec, cam.K, cam.dist)
+        err = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
+        return PadObservation(t_s, tuple(float(v) for v in t), tuple(dcm_to_quat(R).tolist()), ids,
+                              float(np.linalg.norm(t)), err, mode)
+
+
+def model_camera(camera: CameraModel, pad: PadLayout, pad_ne_m, rng: np.random.Generator, degradation: str = "mild",
+                 blinding: Blinding | None = None, noise: CameraNoise | None = None) -> tuple[ModelCamera, ModelVision]:
+    """The model camera and its vision for a lockstep flight (one random stream for both, like the rendered
+    camera's)."""
+    table = (noise or load_noise()).table(degradation)
+    return (ModelCamera(camera, pad, pad_ne_m, rng, degradation, blinding), ModelVision(pad, camera, table, rng))
