@@ -7,10 +7,14 @@ As the paper describes and DESIGN.md section 9 asks:
   works on an old frame while a newer one is there);
 - the vision thread detects the pad in the newest frame and hands the pad
   observation to the landing loop (stamped with the frame's exposure time);
-- the control thread, at the runner rate (on each telemetry update where the link's
-  capabilities say it has a telemetry clock), hands every FDI sample and every new vehicle
-  state of the link to the flight core (:class:`onboard.core.FlightCore`: FDI handling and
-  reconfiguration, mission, landing loop, events), which sends through the link;
+- the control thread wakes on whatever arrives (where the link's capabilities say it has a
+  telemetry clock: :meth:`~onboard.links.FlightLink.on_arrival`, else at the runner rate): it hands
+  each FDI sample to the flight core as it comes (250 Hz, not batched to the telemetry), each new
+  vehicle state (:class:`onboard.core.FlightCore`: FDI handling and reconfiguration, mission, landing
+  loop, events), and each pad observation at once (:meth:`FlightCore.landing_step`: the setpoint that
+  uses it is sent without waiting for the next telemetry); the core sends through the link. The
+  status says how far behind the vehicle clock the samples were taken and how long each stage from a
+  frame's exposure to the setpoint took (API.md);
 - operator commands (typed, :mod:`onboard.commands`, from the API in other threads) are
   queued and carried out by the control thread, so the flight logic has one thread.
 
@@ -38,6 +42,7 @@ the runner follows it.
 from __future__ import annotations
 
 import base64
+import collections
 import math
 import queue
 import threading
@@ -93,6 +98,11 @@ def _bounded(fn: Callable[[], Any], timeout_s: float, what: str) -> Any:
     return value
 
 
+def _dist(a: np.ndarray) -> dict:
+    """Median, p95 and count of ``a`` (ms), rounded to 0.01."""
+    return {"median": round(float(np.median(a)), 2), "p95": round(float(np.percentile(a, 95)), 2), "n": int(len(a))}
+
+
 class WorldTruth(Protocol):
     """What a simulated world behind the link knows and a real vehicle does not (None with hardware):
     the truth topics, a crash, the touchdown and the landing error, where the pad lies."""
@@ -138,11 +148,24 @@ class Runner:
         self.control_overruns = 0
         #: what the camera file says of its calibration ({"file", "verdict", "rms_px", "accepted"}), for status
         self.camera_calibration: dict | None = None
-        self.latency_s: list[float] = []  # frame exposure -> the setpoint that used it (wall-clock, s)
-        self._frame_wall: dict[float, float] = {}
+        self.latency_s: list[float] = []  # frame ready -> the setpoint that used it (wall-clock, s)
+        #: per frame whose observation a setpoint used: the stages (wall clock, s), see latency_stages_ms()
+        self.stages_s: collections.deque[tuple[float, float, float, float]] = collections.deque(maxlen=10_000)
+        self._stamps: dict[float, tuple[float | None, float, float]] = {}  # frame t_s -> exposure, ready, detected
+        self._stamp_lock = threading.Lock()
         self._last_camera_pub = -math.inf
-        self._last_obs_wall: float | None = None
         self._last_t = 0.0
+        # the control thread wakes on what arrives (the link's samples and states, observations, commands)
+        self._wake = threading.Event()
+        self._telemetry_seq = 0  # states the link said have come (written by the link's thread only)
+        self._obs_seq = 0  # observations handed to the core (written by the vision thread only)
+        self._obs_done = 0  # ... of which the landing loop has stepped on (control thread)
+        #: FDI samples: how far behind the vehicle clock each was when the bank took it (s)
+        self.fdi_lag_s: collections.deque[float] = collections.deque(maxlen=100_000)
+        self.fdi_taken = 0  # FDI samples through the bank ...
+        self.fdi_taken_between_ticks = 0  # ... of which on a wake of their own, between two telemetry ticks
+        self._fdi_known: dict[str, tuple[float, float]] = {}  # detection/identification -> (bank's t, vehicle now)
+        link.on_arrival(self._arrived)
         self.link_lost = False  # no telemetry for LINK_LOST_S: commands are refused until it comes back
         self.link_outages = 0  # times the link was lost
         self.last_outage_s: float | None = None  # how long the last outage lasted (s), once recovered
@@ -233,6 +256,7 @@ class Runner:
             raise CommandError("the runner's control loop is not running", 503)
         reply: queue.Queue = queue.Queue(maxsize=1)
         self._commands.put((cmd, reply))
+        self._wake.set()
         try:
             ok, value = reply.get(timeout=timeout_s)
         except queue.Empty:
@@ -260,12 +284,12 @@ class Runner:
                         return
                     self.core.event("camera", "the camera source ended")
                     return
+                ready = time.monotonic()
                 with self._frame_lock:
                     if self._newest is not None:
                         self.frames_skipped += 1
-                    self._newest = frame
+                    self._newest = (frame, ready)
                     self.frames_read += 1
-                    self._frame_wall[frame.t_s] = time.monotonic()
                     self._frame_lock.notify()
         self._guard(run)
 
@@ -275,18 +299,24 @@ class Runner:
                 with self._frame_lock:
                     while self._newest is None and not self._stop.is_set():
                         self._frame_lock.wait(0.5)
-                    frame, self._newest = self._newest, None
-                if frame is None:
+                    newest, self._newest = self._newest, None
+                if newest is None:
                     return
+                frame, ready = newest
                 det = self.vision.detect(frame.image, frame.t_s, self.link.vehicle_state().q_ned_frd)
+                detected = time.monotonic()
                 self.frames_processed += 1
-                # the observation reaches the estimator now: the real processing time is the latency
+                if det.pad is not None:
+                    with self._stamp_lock:
+                        self._stamps[frame.t_s] = (frame.exposure_wall_s, ready, detected)
+                        while len(self._stamps) > 64:
+                            del self._stamps[next(iter(self._stamps))]
+                # the observation reaches the estimator now (the real processing time is the latency), and the
+                # control thread steps the landing loop on it at once
                 self.core.observe(self.link.vehicle_state().t_s, det.pad)
                 if det.pad is not None:
-                    self._last_obs_wall = self._frame_wall.get(frame.t_s)
-                self._frame_wall.pop(frame.t_s, None)
-                if len(self._frame_wall) > 100:
-                    self._frame_wall.clear()
+                    self._obs_seq += 1
+                    self._wake.set()
                 self._publish_frame(frame, det)
         self._guard(run)
 
@@ -295,12 +325,24 @@ class Runner:
 
         def run() -> None:
             next_wall = time.monotonic()
+            seen = self._telemetry_seq
+            last_tick = -math.inf
             while not self._stop.is_set():
-                if clocked:  # run as the telemetry arrives, as a flight computer's stream drives it
-                    self.link.wait_telemetry(2.0 * self.period_s)
-                    self._control_tick()
+                if clocked:  # run as things arrive, as a flight computer's stream drives it
+                    self._wake.wait(self.period_s)
+                    self._wake.clear()
+                    now = time.monotonic()
+                    tele = self._telemetry_seq
+                    if tele != seen or now - last_tick >= self.period_s:  # a new state (or a silent link)
+                        seen, last_tick = tele, now
+                        self._control_tick()
+                    else:  # an FDI sample, an observation or a command: at once, not at the next state
+                        self._take_commands()
+                        self._consume_fdi(between_ticks=True)
+                    self._observation_step()
                     continue
                 self._control_tick()
+                self._observation_step()
                 next_wall += self.period_s
                 delay = next_wall - time.monotonic()
                 if delay > 0:
@@ -389,9 +431,73 @@ class Runner:
                 "transport_error": self.link.transport_error(), "outages": self.link_outages,
                 "last_outage_s": None if self.last_outage_s is None else round(self.last_outage_s, 3)}
 
-    def _control_tick(self) -> None:
+    def _arrived(self, kind: str) -> None:
+        """The link's ``on_arrival``: a state or an FDI sample has come (the link's thread): wake the control thread."""
+        if kind == "telemetry":
+            self._telemetry_seq += 1
+        self._wake.set()
+
+    def _consume_fdi(self, between_ticks: bool = False) -> None:
+        """Every FDI sample that has come, through the bank, oldest first; notes how far behind the vehicle clock
+        each was taken, how many were taken between two telemetry ticks (on a wake of their own), and the vehicle
+        clock when the bank concluded a detection and an identification."""
         core = self.core
-        self._link_check()
+        if core.bank is None:
+            return
+        samples = self.link.fdi_samples()
+        if not samples:
+            return
+        self.fdi_taken += len(samples)
+        if between_ticks:
+            self.fdi_taken_between_ticks += len(samples)
+        link, d, known = self.link, core.bank.decision, self._fdi_known
+        now = link.now()
+        for s in samples:
+            self.fdi_lag_s.append(max(0.0, now - s.t_s))
+            core.fdi(s)
+            for what, t in (("detection", d.detected_t_s), ("identification", d.identified_t_s)):
+                if t is not None and known.get(what, (None,))[0] != t:
+                    known[what] = (t, max(link.now(), t))
+
+    def _observation_step(self) -> None:
+        """An observation has come since the landing loop last stepped on one: step it now on the newest state (no
+        newer state yet: again at the next wake, an FDI period later on a 250 Hz link)."""
+        seq = self._obs_seq
+        core = self.core
+        if seq == self._obs_done or self.link_lost:
+            return
+        if not core.loop_armed:
+            self._obs_done = seq
+            return
+        was_active = core.loop.active and not core.loop.done
+        last_obs = core.loop.last_obs_t
+        picked = time.monotonic()
+        if core.landing_step(self.link.vehicle_state()):
+            self._obs_done = seq
+            self._note_command(was_active, last_obs, picked)
+
+    def _note_command(self, was_active: bool, last_obs: float | None, picked: float) -> None:
+        """After a landing-loop step begun at ``picked`` (wall clock): when it applied a new observation and flew on
+        it, the stages of that observation's frame (latency_stages_ms)."""
+        loop = self.core.loop
+        t_obs = loop.last_obs_t
+        if not was_active or t_obs is None or t_obs == last_obs:
+            return
+        sent = time.monotonic()
+        with self._stamp_lock:
+            stamp = self._stamps.pop(t_obs, None)
+        if stamp is None:
+            return
+        exposure, ready, detected = stamp
+        self.latency_s.append(sent - ready)
+        if len(self.latency_s) > 10_000:
+            del self.latency_s[:5000]
+        self.stages_s.append((math.nan if exposure is None else ready - exposure, detected - ready,
+                              picked - detected, sent - picked))
+
+    def _take_commands(self) -> None:
+        """The operator commands queued, carried out now (refused while the link is lost)."""
+        core = self.core
         while True:
             try:
                 cmd, reply = self._commands.get_nowait()
@@ -410,9 +516,13 @@ class Runner:
                 reply.put((False, CommandError(f"the link to the flight computer failed: {exc}", 503)))
                 if not down:
                     raise
-        if core.bank is not None:
-            for s in self.link.fdi_samples():
-                core.fdi(s)
+
+    def _control_tick(self) -> None:
+        """On a new vehicle state (or a silent link): the link's state, commands, FDI samples, the core's step."""
+        core = self.core
+        self._link_check()
+        self._take_commands()
+        self._consume_fdi()
         for kind, text in self.link.take_events():  # the flight computer's own reports
             core.event(kind, text)
         fc_fdi = self.link.fc_fdi_status() if core.bank is None else None
@@ -423,7 +533,8 @@ class Runner:
             return  # no new telemetry since the last tick (the flight computer's clock has not moved)
         self._last_t = st.t_s
         was_active = core.loop.active and not core.loop.done
-        obs_wall = self._last_obs_wall
+        last_obs = core.loop.last_obs_t
+        picked = time.monotonic()
         try:
             core.step(st, fc_fdi)
         except Exception as exc:  # a setpoint or command the core sent as the flight computer fell silent
@@ -433,11 +544,7 @@ class Runner:
             return
         if self._interrupted:
             self._after_interruption(st)
-        if was_active and obs_wall is not None and core.loop.last_obs_t is not None:
-            self.latency_s.append(time.monotonic() - obs_wall)
-            self._last_obs_wall = None
-            if len(self.latency_s) > 10_000:
-                del self.latency_s[:5000]
+        self._note_command(was_active, last_obs, picked)
         if self.truth is not None:
             crash = self.truth.crashed()
             if crash is not None:
@@ -482,6 +589,8 @@ class Runner:
             "threads": {th.name: th.is_alive() for th in self._threads},
             "frames": {"read": self.frames_read, "processed": self.frames_processed, "skipped": self.frames_skipped},
             "frame_to_command_ms": self.latency_summary_ms(),
+            "frame_stages_ms": self.latency_stages_ms(),
+            "fdi_sample_lag_ms": self.fdi_lag_summary_ms(),
             "control_overruns": self.control_overruns,
             "camera_calibration": self.camera_calibration,
         }
@@ -494,6 +603,54 @@ class Runner:
         a = np.array(lat) * 1000.0
         return {"median": round(float(np.median(a)), 2), "p95": round(float(np.percentile(a, 95)), 2), "n": len(a)}
 
+    def latency_stages_ms(self) -> dict | None:
+        """The frames whose observations setpoints flew on, stage by stage (wall clock, ms; median, p95, count):
+        ``exposure_to_ready`` (the camera: rendering, or encoding, the stream and decoding), ``detection`` (ready
+        to the pad found, the wait for the vision thread included), ``estimate`` (found to the control thread
+        taking it to the estimator), ``command`` (the estimator update, the controller step and the setpoint
+        written to the link), and ``total`` (exposure to the setpoint sent)."""
+        rows = list(self.stages_s)
+        if not rows:
+            return None
+        a = np.array(rows) * 1000.0
+        out = {}
+        for i, name in enumerate(("exposure_to_ready", "detection", "estimate", "command")):
+            col = a[:, i][np.isfinite(a[:, i])]
+            out[name] = None if not len(col) else _dist(col)
+        total = a.sum(axis=1)
+        total = total[np.isfinite(total)]
+        out["total"] = None if not len(total) else _dist(total)
+        out["n"] = len(a)
+        return out
+
+    def fdi_lag_summary_ms(self) -> dict | None:
+        """How far behind the vehicle clock the FDI samples were when the bank took them (ms; median, p95, max,
+        count): a sample is taken as it arrives, one that waits for the next telemetry is up to a period late."""
+        lag = list(self.fdi_lag_s)
+        if not lag:
+            return None
+        a = np.array(lag) * 1000.0
+        return {**_dist(a), "max": round(float(a.max()), 2)}
+
+    def fdi_realtime(self) -> dict:
+        """The runner's FDI against the first injected fault on the vehicle clock, as the bank *took* the samples:
+        ``detection_latency_s`` and ``identification_latency_s`` from the fault to the vehicle's time when the
+        bank concluded (the bank's own figures, on the samples' times, are in fdi_summary), the samples' lag, and how
+        many samples the bank took (``samples``), ``samples_between_ticks`` of them on a wake of their own between two
+        telemetry ticks (none when the samples wait for the telemetry)."""
+        core = self.core
+        t_f = core.injected[0].t_s if core.injected else None
+        d = core.bank.decision
+        out: dict[str, Any] = {}
+        for what, t in (("detection", d.detected_t_s), ("identification", d.identified_t_s)):
+            k = self._fdi_known.get(what)
+            out[f"{what}_latency_s"] = (round(k[1] - t_f, 6) if (t_f is not None and t is not None and k is not None
+                                                                 and k[0] == t) else None)
+        out["sample_lag_ms"] = self.fdi_lag_summary_ms()
+        out["samples"] = self.fdi_taken
+        out["samples_between_ticks"] = self.fdi_taken_between_ticks
+        return out
+
     def report(self) -> dict:
         """What happened so far: the core's figures (fault, FDI, landing), and the truth's in simulation."""
         core = self.core
@@ -505,7 +662,8 @@ class Runner:
             out["fault"] = fault
         fdi = core.fdi_summary()
         if fdi is not None:
-            out["fdi"] = fdi if core.bank is None else {**fdi, "handled_rotor": core.bank.decision.handled_rotor}
+            out["fdi"] = fdi if core.bank is None else {**fdi, "handled_rotor": core.bank.decision.handled_rotor,
+                                                        "realtime": self.fdi_realtime()}
         if self.truth is not None:
             out.update(self.truth.touchdown_summary())
         if core.loop.started_t is not None:

@@ -11,7 +11,19 @@ Two parts, on 127.0.0.1:
    interpreter with the runner, so this is a pessimistic figure.
 2. Landing, against a real `onboard run --sim` process: a mission that ends in a precision landing, with the simulated camera at 60 FPS; the
    runner's own frame-to-command latency (a frame ready from the camera to the velocity setpoint that
-   used its observation; target median <= 20 ms) and the CPU the runner process used (from /proc).
+   used its observation; target median <= 15 ms, p95 <= 30 ms), its stages (exposure to ready, detection,
+   estimate, command sent: the status's ``frame_stages_ms``, API.md) and the CPU the runner process used
+   (from /proc). ``landing-udp``: the same over the frame stream, `onboard fc-sim --pty` serving its camera as
+   JPEG over UDP to `onboard run --link uart:// --camera udp://`.
+3. FDI (``fdi``): ``--faults`` flights per link (the in-process simulated world, the UART link to the simulated
+   flight computer over a pseudo-terminal cable, `onboard sitl` over MAVLink (MAVSDK), all in this process),
+   each hovering at 4 m and losing one rotor: detection and identification latencies on the vehicle's clock,
+   from the fault to the moment the bank concluded (target median <= 40 ms), median and max; beside them the
+   bank's own identification latency (on the samples' times) and how far behind the vehicle clock the samples
+   were when the bank took them.
+
+One command reproduces every figure: ``nice -n 5 python scripts/bench_runtime.py`` (``--parts``, ``--fdi-links``
+and ``--faults`` for a part of it).
 """
 
 from __future__ import annotations
@@ -50,10 +62,11 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start_runner(tmp: Path, *extra: str) -> tuple[subprocess.Popen, VehicleClient]:
+def start_runner(tmp: Path, *extra: str, sim: bool = True) -> tuple[subprocess.Popen, VehicleClient]:
     port = free_port()
-    proc = subprocess.Popen([ONBOARD, "run", "--sim", "--api", f"127.0.0.1:{port}", "--state-dir", str(tmp),
-                             "--json", *extra], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen([ONBOARD, "run", *(["--sim"] if sim else []), "--api", f"127.0.0.1:{port}",
+                             "--state-dir", str(tmp), "--json", *extra], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
     url = f"http://127.0.0.1:{port}"
     t_end = time.monotonic() + 60
     while True:
@@ -175,8 +188,13 @@ def _stream(client, connect, published, n_clients: int, seconds: float, n_events
     }
 
 
-def landing_part(tmp: Path, fps: float, seconds: float) -> dict:
-    proc, client = start_runner(tmp, "--camera-fps", f"{fps:g}", "--pad-ne-m", "0,0")
+def landing_part(tmp: Path, fps: float, seconds: float, *link_args: str) -> dict:
+    """The landing against `onboard run --sim` with its simulated camera, or (``link_args``) over another link
+    and camera (stream_landing_part)."""
+    if link_args:
+        proc, client = start_runner(tmp, *link_args, sim=False)
+    else:
+        proc, client = start_runner(tmp, "--camera-fps", f"{fps:g}", "--pad-ne-m", "0,0")
     try:
         client.upload_mission(LAND_MISSION, "yaml")
         client.start_mission()
@@ -199,6 +217,8 @@ def landing_part(tmp: Path, fps: float, seconds: float) -> dict:
             "frames_skipped": f1["skipped"] - f0["skipped"],
             "runner_cpu_percent_of_one_core": round(100.0 * (c1 - c0) / (w1 - w0), 1),
             "frame_to_command_ms": lat,
+            "frame_stages_ms": s.get("frame_stages_ms"),
+            "fdi_sample_lag_ms": s.get("fdi_sample_lag_ms"),
             "control_overruns": s["control_overruns"],
             "landing_phase": (s.get("landing") or {}).get("phase"),
         }
@@ -208,27 +228,223 @@ def landing_part(tmp: Path, fps: float, seconds: float) -> dict:
     return result
 
 
+# ---------------------------------------------------------------------- FDI at the flight computer's rate (issue 18)
+HOVER_MISSION = """frame: local
+items:
+  - takeoff: {alt_m: 4}
+  - waypoint: {north_m: 0, east_m: 0, alt_m: 4, hold_s: 60}
+  - land: {north_m: 0, east_m: 0}
+"""
+
+
+def _wait(cond, timeout_s: float, what: str) -> None:
+    t_end = time.monotonic() + timeout_s
+    while not cond():
+        if time.monotonic() > t_end:
+            raise TimeoutError(f"{what}: not within {timeout_s:g} s")
+        time.sleep(0.01)
+
+
+def _fdi_flight(kind: str, i: int) -> dict:
+    """One flight over ``kind`` (sim, uart, mavlink): hover at 4 m, lose rotor 1 + i % 6, wait for the
+    reconfiguration. The latencies are read outside the runner: the vehicle's clock when the "failure detected" and
+    "identified" events were published (the runner's bank; over MAVLink the SITL's own, from its STATUSTEXT log),
+    minus the fault's time; the bank's own figures (on the samples' times) beside them."""
+    from onboard import params as params_mod
+    from onboard.bus import Bus
+    from onboard.commands import InjectFault, StartMission, UploadMission
+    from onboard.mission import parse_mission
+    from onboard.rt import Runner
+    from onboard.vision.camera_files import default_camera_path, load_camera
+
+    rotor = 1 + i % 6
+    bus = Bus()
+    seen: dict[str, float] = {}
+    clock = None
+    closers: list = []
+    ps = {k: params_mod.load(k) for k in ("airframe", "controller", "fdi", "landing")}
+
+    def heard(_t, e) -> None:
+        for key, pat in (("detection", "failure detected"), ("identification", "identified as failed")):
+            if pat in e.text and key not in seen:
+                seen[key] = clock()
+    bus.subscribe("events", heard)
+    world = None
+    try:
+        if kind == "sim":
+            from onboard.sim.realtime import build_sim_runner
+
+            world, runner = build_sim_runner(bus, camera_source="none", seed=i)
+            clock = lambda: world.vehicle.t_s  # noqa: E731
+            world.start()
+            closers.append(world.stop)
+        elif kind == "uart":
+            from onboard.links.uart import UartCompanionLink, open_port
+            from onboard.sim.uart_fc import PtyNullModem, UartFlightComputer
+
+            cable = PtyNullModem()
+            closers.append(cable.close)
+            fc = UartFlightComputer.simulated(open_port(cable.port_names[0], 921600, 0.05), i).start(realtime=True)
+            closers.insert(0, fc.close)
+            link = UartCompanionLink.open(cable.port_names[1])
+            closers.insert(0, link.close)
+            link.wait_for_telemetry(60.0)
+            clock = lambda: fc.vehicle.t_s  # noqa: E731
+            runner = Runner(link, load_camera(default_camera_path()), None, bus, airframe=ps["airframe"],
+                            controller=ps["controller"], fdi=ps["fdi"], landing=ps["landing"], allow_faults=True)
+        else:
+            from onboard.links.mavsdk_link import MavsdkLink
+            from onboard.sim.autopilot import build_sitl
+
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                s.bind(("127.0.0.1", 0))
+                port = s.getsockname()[1]
+            node = build_sitl(seed=i, mavlink_port=port, gcs_port=0)
+            world = node.world
+            node.start()
+            closers.append(node.stop)
+            link = MavsdkLink(f"udpin://127.0.0.1:{port}").connect()
+            closers.insert(0, link.close)
+            clock = lambda: world.vehicle.t_s  # noqa: E731
+            runner = Runner(link, load_camera(default_camera_path()), None, bus, airframe=ps["airframe"],
+                            controller=ps["controller"], fdi=ps["fdi"], landing=ps["landing"], allow_faults=True,
+                            fdi_enabled=False)
+        runner.start()
+        closers.insert(0, lambda: runner.stop(land_timeout_s=0.0))
+        _wait(lambda: runner.link.telemetry_age_s() < 0.5, 60.0, "telemetry")
+        runner.command(UploadMission(parse_mission(HOVER_MISSION, "yaml", "hover")))
+        runner.command(StartMission())
+        if world is not None:
+            world.speed = 4.0  # the climb in a quarter of the time; the fault at the real-time pace
+        _wait(lambda: runner.core.state == "waypoint" and -runner.link.vehicle_state().pos_ned_m[2] > 3.7, 60.0,
+              "the hover at 4 m")
+        if world is not None:
+            world.speed = 1.0
+        time.sleep(0.5)
+        if hasattr(runner, "fdi_lag_s"):
+            runner.fdi_lag_s.clear()  # the lag at the real-time pace only
+        time.sleep(1.0)
+        ev = runner.command(InjectFault(rotor))
+        t_f = ev["t_s"]
+        if kind == "mavlink":  # the SITL's own bank and its STATUSTEXTs, stamped on its clock
+            t_f = node.injected[0].t_s
+            _wait(lambda: node.bank.decision.handled_rotor is not None, 5.0, "the SITL's reconfiguration")
+            for t, _sev, text in list(node.events):
+                for key, pat in (("detection", "failure detected"), ("identification", "identified as failed")):
+                    if pat in text and key not in seen:
+                        seen[key] = t
+            d = node.bank.decision
+            bank = {"detection_latency_s": d.detected_t_s - t_f, "identification_latency_s": d.identified_t_s - t_f}
+            lag = None
+        else:
+            _wait(lambda: runner.core.bank.decision.handled_rotor is not None, 5.0, "the reconfiguration")
+            fdi = runner.core.fdi_summary()
+            bank = {k: fdi[k] for k in ("detection_latency_s", "identification_latency_s")}
+            lag = runner.fdi_lag_summary_ms() if hasattr(runner, "fdi_lag_summary_ms") else None
+        _wait(lambda: "identification" in seen, 2.0, "the identification event")
+        return {"rotor": rotor, "identified": (node.bank.decision if kind == "mavlink" else
+                                               runner.core.bank.decision).identified_rotor,
+                "detection_s": seen["detection"] - t_f, "identification_s": seen["identification"] - t_f,
+                "bank": bank, "sample_lag_ms": lag}
+    finally:
+        for close in closers:
+            try:
+                close()
+            except Exception as exc:  # noqa: BLE001 (one flight's teardown must not end the benchmark)
+                print(f"teardown: {exc}", file=sys.stderr)
+
+
+def _ms(values: list[float]) -> dict:
+    a = sorted(v * 1000.0 for v in values)
+    return {"median": round(statistics.median(a), 1), "max": round(a[-1], 1), "min": round(a[0], 1), "n": len(a)}
+
+
+def fdi_part(kind: str, n_faults: int) -> dict:
+    """``n_faults`` flights over ``kind``, one rotor failure each: the latencies' distribution (vehicle clock)."""
+    rows = []
+    for i in range(n_faults):
+        try:
+            rows.append(_fdi_flight(kind, i))
+        except (TimeoutError, RuntimeError, OSError) as exc:
+            print(f"fdi {kind} flight {i}: {exc}", file=sys.stderr)
+            continue
+        print(f"fdi {kind} {i}: {json.dumps(rows[-1])}", file=sys.stderr)
+    if not rows:
+        return {"flights": 0}
+    lags = [r["sample_lag_ms"]["median"] for r in rows if r["sample_lag_ms"]]
+    return {
+        "flights": len(rows), "misidentified": sum(r["identified"] != r["rotor"] for r in rows),
+        "detection_ms": _ms([r["detection_s"] for r in rows]),
+        "identification_ms": _ms([r["identification_s"] for r in rows]),
+        "bank_identification_ms": _ms([r["bank"]["identification_latency_s"] for r in rows]),
+        "sample_lag_median_ms": None if not lags else {"median": round(statistics.median(lags), 2),
+                                                         "max": round(max(lags), 2)},
+    }
+
+
+def stream_landing_part(tmp: Path, fps: float, seconds: float) -> dict:
+    """The landing's frame-to-command stages with the frame stream over UDP: `onboard fc-sim --pty` serves its
+    camera (JPEG over UDP, PROTOCOL.md) and `onboard run --link uart:// --camera udp://` lands by it."""
+    tmp.mkdir(parents=True, exist_ok=True)
+    fc = subprocess.Popen([ONBOARD, "fc-sim", "--pty", "--camera-port", "0", "--camera-fps", f"{fps:g}",
+                           "--pad-ne-m", "0,0"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    threading.Thread(target=lambda: [lines.append(x) for x in fc.stdout], daemon=True).start()
+    try:
+        _wait(lambda: any(x.startswith("fc-sim: UART flight computer") for x in lines), 120.0, "fc-sim")
+        device = next(x for x in lines if x.startswith("fc-sim: UART flight computer")).split()[-1]
+        stream = next(x for x in lines if x.startswith("fc-sim: camera frame stream on ")).split()[5]
+        return landing_part(tmp, fps, seconds, "--link", f"uart://{device}", "--camera", stream)
+    finally:
+        fc.send_signal(signal.SIGINT)
+        try:
+            fc.wait(30)
+        except subprocess.TimeoutExpired:
+            fc.kill()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--stream-s", type=float, default=10.0, help="seconds of counting the stream rate")
     ap.add_argument("--events", type=int, default=50, help="fault inject/clear pairs for the event latency")
     ap.add_argument("--landing-s", type=float, default=15.0, help="seconds of landing measured")
-    ap.add_argument("--fps", type=float, default=60.0, help="simulated camera frame rate")
+    ap.add_argument("--fps", type=float, default=60.0, help="simulated camera frame rate (frames/s)")
+    ap.add_argument("--stream-fps", type=float, default=30.0, help="frame rate of the UDP frame stream (frames/s)")
+    ap.add_argument("--faults", type=int, default=20, help="rotor failures injected per link, one flight each")
+    ap.add_argument("--fdi-links", default="sim,uart,mavlink", help="links the FDI latencies are measured over "
+                    "(comma-separated: sim, uart, mavlink)")
+    ap.add_argument("--parts", default="stream,landing,landing-udp,fdi",
+                    help="parts to run (comma-separated: stream, landing, landing-udp, fdi)")
     args = ap.parse_args()
+    parts = set(args.parts.split(","))
+    links = [k for k in args.fdi_links.split(",") if k]
+    if not parts <= {"stream", "landing", "landing-udp", "fdi"} or not set(links) <= {"sim", "uart", "mavlink"}:
+        ap.error(f"--parts {args.parts!r} / --fdi-links {args.fdi_links!r}: unknown names")
+    if args.faults < 1:
+        ap.error(f"--faults must be at least 1, got {args.faults}")
+    out: dict = {}
     with tempfile.TemporaryDirectory() as d:
-        stream = stream_part(10, args.stream_s, args.events)
-        print(f"stream: {json.dumps(stream)}", file=sys.stderr)
-        landing = landing_part(Path(d) / "landing", args.fps, args.landing_s)
-        print(f"landing: {json.dumps(landing)}", file=sys.stderr)
-    out = {
-        "event_to_client_ms": stream["event_to_client_ms"],
-        "stream_10_clients": {k: stream[k] for k in ("clients", "asked_rate_hz", "fdi_status_rate_hz",
-                                                     "vehicle_state_rate_hz")},
-        "frame_to_command_ms": landing["frame_to_command_ms"],
-        "runner_at_60fps": landing,
-        "cpu_count": os.cpu_count(),
-        "targets": {"event_to_client_p95_ms": 50, "stream_rate_hz_each_of_10": 50, "frame_to_command_median_ms": 20},
-    }
+        if "stream" in parts:
+            stream = stream_part(10, args.stream_s, args.events)
+            print(f"stream: {json.dumps(stream)}", file=sys.stderr)
+            out["event_to_client_ms"] = stream["event_to_client_ms"]
+            out["stream_10_clients"] = {k: stream[k] for k in ("clients", "asked_rate_hz", "fdi_status_rate_hz",
+                                                               "vehicle_state_rate_hz")}
+        if "landing" in parts:
+            landing = landing_part(Path(d) / "landing", args.fps, args.landing_s)
+            print(f"landing: {json.dumps(landing)}", file=sys.stderr)
+            out["frame_to_command_ms"] = landing["frame_to_command_ms"]
+            out["frame_stages_ms"] = landing["frame_stages_ms"]
+            out["runner_at_60fps"] = landing
+        if "landing-udp" in parts:
+            udp = stream_landing_part(Path(d) / "landing-udp", args.stream_fps, args.landing_s)
+            print(f"landing over the frame stream: {json.dumps(udp)}", file=sys.stderr)
+            out["frame_stream_udp"] = udp
+        if "fdi" in parts:
+            out["fdi_latency"] = {k: fdi_part(k, args.faults) for k in links}
+    out["cpu_count"] = os.cpu_count()
+    out["targets"] = {"event_to_client_p95_ms": 50, "stream_rate_hz_each_of_10": 50, "frame_to_command_median_ms": 15,
+                      "frame_to_command_p95_ms": 30, "fdi_identification_median_ms": 40}
     print(json.dumps(out))
 
 

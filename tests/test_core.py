@@ -162,3 +162,65 @@ def test_a_mission_with_a_fault_is_flown_the_same_twice():
     # the same seed, the same flight: every event at the same time, the same figures
     v2, core2, events2 = _mission_flight(seed=4)
     assert events2 == events and core2.fdi_summary() == fdi and np.array_equal(v2.ws.rb, v.ws.rb)
+
+
+def test_landing_step_on_an_observation_steps_the_loop_once_per_state():
+    """In real time the loop steps when an observation arrives; the telemetry step after it does not step it again at
+    the same vehicle time (the estimator would count a backward prediction), and a newer state steps it again."""
+    v, link, core, _ = _world()
+    st = link.vehicle_state()
+    assert core.landing_step(st) is False  # no landing loop armed: nothing to step
+    core.loop_armed = True
+    calls = []
+    core.loop.control = lambda t, *a: calls.append(t)
+    assert core.landing_step(st) is True and calls == [st.t_s]
+    assert core.landing_step(st) is False  # not newer than the loop's last step
+    core.step(st)
+    assert calls == [st.t_s] and core.loop.estimator.stats["bad_predict"] == 0
+    v.advance(v.ctrl_div)
+    st2 = link.vehicle_state()
+    core.step(st2)
+    assert calls == [st.t_s, st2.t_s]
+
+
+def test_the_realtime_runner_takes_each_fdi_sample_as_it_arrives():
+    """`onboard run --sim`'s world paced by the wall clock: the runner's bank takes each 250 Hz sample as the world
+    makes it (4 ms after its gyro time, the end of its control period), not at the next 20 ms telemetry tick (which
+    would leave the samples 12 ms behind on the median), and reports its latencies on the vehicle clock."""
+    import time
+
+    from onboard.sim.realtime import build_sim_runner
+
+    bus = Bus()
+    world, runner = build_sim_runner(bus, camera_source="none", seed=1)
+    world.start()
+    runner.start()
+    try:
+        t_end = time.monotonic() + 120.0
+        while world.ticks == 0 and time.monotonic() < t_end:  # the first step may compile the simulator
+            time.sleep(0.05)
+        runner.command(UploadMission(parse_mission(MISSION, "yaml", "test mission")))
+        runner.command(StartMission())
+        world.speed = 4.0  # the climb four times faster than real time
+        t_end = time.monotonic() + 60.0
+        while not (runner.core.state == "waypoint" and world.vehicle.t_s > 6.0) and time.monotonic() < t_end:
+            time.sleep(0.02)
+        world.speed = 1.0
+        time.sleep(0.3)
+        runner.fdi_lag_s.clear()
+        time.sleep(0.5)
+        runner.command(InjectFault(2))
+        t_end = time.monotonic() + 10.0
+        while runner.core.bank.decision.handled_rotor is None and time.monotonic() < t_end:
+            time.sleep(0.02)
+        report = runner.report()
+    finally:
+        runner.stop(land_timeout_s=0.0)
+        world.stop()
+    fdi = report["fdi"]
+    rt = fdi["realtime"]
+    print(f"sim runner FDI (vehicle clock): {rt}")
+    assert fdi["identified_rotor"] == 2 and fdi["handled_rotor"] == 2, fdi
+    assert rt["sample_lag_ms"]["n"] > 100 and 3.9 <= rt["sample_lag_ms"]["median"] < 10.0, rt
+    assert rt["samples_between_ticks"] > 0.1 * rt["samples"], rt  # on wakes of their own (waiting for the ticks: 0)
+    assert fdi["identification_latency_s"] + 0.004 - 1e-9 <= rt["identification_latency_s"] < 0.1, (fdi, rt)

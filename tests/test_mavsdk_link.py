@@ -144,6 +144,13 @@ def test_onboard_run_over_mavlink_lands_on_the_pad_by_the_frame_stream(tmp_path,
     else:
         assert truth["faults_injected"] == 1
         assert truth["fdi"]["identified_rotor"] == 3 and truth["fdi"]["handled_rotor"] == 3, truth
+        # the SITL's bank took each sample as the flight computer made it (vehicle clock): its STATUSTEXT went out
+        # at the end of the deciding sample's FDI period, not at the next 50 Hz loop tick
+        fdi = truth["fdi"]
+        print(f"MAVLink FDI (SITL, vehicle clock): {fdi}")
+        assert 0.0 < fdi["identification_latency_s"] < 0.1, fdi
+        assert fdi["reported_identification_latency_s"] - fdi["identification_latency_s"] == pytest.approx(
+            0.004, abs=1e-6), fdi
         assert report["fdi"] == {"source": "flight computer", "detected": True, "handled_rotor": 3}, report
 
 

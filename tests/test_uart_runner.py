@@ -40,6 +40,15 @@ def test_fault_landing_over_the_uart_link_with_the_companions_fdi(tmp_path):
     fdi = report["fdi"]
     assert fdi["identified_rotor"] == 3 and fdi["handled_rotor"] == 3 and report["false_alarms"] == 0, fdi
     assert 0.0 < fdi["detection_latency_s"] < 0.1, fdi
+    # ... taking each 250 Hz sample as it came: a sample is sent at the end of its 4 ms control period, so 4 ms
+    # (FC clock) is the floor of its lag; samples left for the 50 Hz POSITION_NED tick would wait 12 ms on the median
+    rt = fdi["realtime"]
+    print(f"UART FDI (vehicle clock): detection {rt['detection_latency_s']} s, identification "
+          f"{rt['identification_latency_s']} s after the fault; sample lag {rt['sample_lag_ms']} ms")
+    # (the lag is on the FC's clock, which a separate process keeps while a loaded machine starves the runner: it
+    # is printed, not bounded); samples that waited for the telemetry would all be taken at its ticks
+    assert rt["samples"] > 1000 and rt["samples_between_ticks"] > 0.1 * rt["samples"], rt
+    assert fdi["identification_latency_s"] <= rt["identification_latency_s"] < 0.5, (fdi, rt)
     # ... and the RECONFIGURE it sent is the state the FC flew in: the airframe's table, tilt within the wire's scale
     want = table_from_airframe(params.load("airframe"))[3]
     got = truth["failure_state"]

@@ -3,7 +3,8 @@ flight's own figures, with no thread and no clock of its own.
 
 It is stepped with what arrived: :meth:`FlightCore.step` with each new vehicle state (telemetry),
 :meth:`FlightCore.fdi` with each FDI sample (gyro and motor commands), :meth:`FlightCore.observe`
-with each processed camera frame, :meth:`FlightCore.handle` with each operator command. What it
+with each processed camera frame (in real time followed by :meth:`FlightCore.landing_step`, so that the
+setpoint that uses it goes out at once rather than at the next telemetry), :meth:`FlightCore.handle` with each operator command. What it
 sends goes through the flight link it was given (:class:`onboard.links.FlightLink`): set-points,
 take-off, land, the reconfiguration after an identification, fault injection.
 
@@ -230,11 +231,8 @@ class FlightCore:
         self.t_s = st.t_s
         if fc_fdi is not None:
             self.fc_fdi = fc_fdi
-        if self.loop_armed:
-            vel = np.array(st.vel_ned_m_s)
-            self.loop.predict(st.t_s, vel, np.array(st.q_ned_frd))
-            detected, handled = self.fdi_flags()
-            self.loop.control(st.t_s, vel, float(np.linalg.norm(st.omega_frd_rad_s)), detected, handled)
+        if self.loop_armed and (self._loop_t is None or st.t_s > self._loop_t):  # not stepped at it already
+            self._loop_step(st)
         self._mission_step(st)
         self.fence_guard.check(st)  # the mission's geofence (onboard.core.fence)
         if self.state == "landing" and not st.armed and (self.loop.done or (not self.loop.active and st.on_ground)):
@@ -243,9 +241,32 @@ class FlightCore:
         self._publish(st, "fc/vehicle_state")
         if self.link.capabilities.motor_commands and self.bus.wanted("fc/motor_commands"):
             self.bus.publish("fc/motor_commands", self.link.motor_commands())
+        self._publish_setpoint(st.t_s)
+
+    def landing_step(self, st: VehicleState) -> bool:
+        """A pad observation has arrived (real time): the landing loop steps now, on the newest vehicle state ``st``,
+        rather than at the next telemetry (:meth:`step` does not step it again at the same time). False, and
+        nothing done, when the loop is not armed or ``st`` is not newer than the loop's last step (the next
+        state, or the next telemetry, applies the observation)."""
+        if not self.loop_armed or (self._loop_t is not None and st.t_s <= self._loop_t):
+            return False
+        self.t_s = max(self.t_s, st.t_s)
+        self._loop_step(st)
+        self._publish_setpoint(st.t_s)
+        return True
+
+    def _loop_step(self, st: VehicleState) -> None:
+        """The landing loop on ``st``: predict the estimator, apply the observations due, one controller step."""
+        self._loop_t = st.t_s
+        vel = np.array(st.vel_ned_m_s)
+        self.loop.predict(st.t_s, vel, np.array(st.q_ned_frd))
+        detected, handled = self.fdi_flags()
+        self.loop.control(st.t_s, vel, float(np.linalg.norm(st.omega_frd_rad_s)), detected, handled)
+
+    def _publish_setpoint(self, t_s: float) -> None:
         sp = self.loop.last_setpoint_ned_m_s
         if self.loop.active and not self.loop.done and sp is not None:
-            self._publish(VelocitySetpoint(st.t_s, tuple(float(x) for x in sp), 0.0))
+            self._publish(VelocitySetpoint(t_s, tuple(float(x) for x in sp), 0.0))
 
     def land_where_it_is(self, st: VehicleState, why: str) -> bool:
         """Hold, then land where the vehicle is (the runner stopping); False when it is not flying."""
@@ -441,6 +462,7 @@ class FlightCore:
         self.event("mode", "precision landing (vision)")
 
     def _new_loop(self) -> LandingLoop:
+        self._loop_t: float | None = None  # the vehicle time the loop was last stepped at (a new loop: never)
         return LandingLoop(self.camera, self._inner_ids, self.landing_params, self.link, self.fc_limits, self.bus)
 
     def _require_airborne(self, st: VehicleState) -> None:

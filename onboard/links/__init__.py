@@ -11,7 +11,7 @@ Rotor numbers are 1-based (CONVENTIONS.md).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple, Protocol
+from typing import Callable, NamedTuple, Protocol
 
 import numpy as np
 
@@ -45,8 +45,9 @@ class LinkCapabilities:
     - ``fc_geofence``: the flight computer takes the mission's geofence and rally points
       (:meth:`FlightLink.upload_geofence`) and enforces the fence itself, besides the runner;
     - ``heading``: :meth:`FlightLink.goto` carries a heading (``yaw_rad``); a link without it ignores one;
-    - ``telemetry_clock``: :meth:`FlightLink.wait_telemetry` blocks until new state arrives, so the
-      control step runs on the flight computer's stream rather than on a timer;
+    - ``telemetry_clock``: :meth:`FlightLink.wait_telemetry` blocks until new state arrives, and
+      :meth:`FlightLink.on_arrival` says when a vehicle state or an FDI sample has come, so the control step
+      runs on the flight computer's stream rather than on a timer (each FDI sample as it arrives);
     - ``fault_kinds``: the fault kinds the link can inject.
     """
 
@@ -75,6 +76,10 @@ class FlightLink(Protocol):
     def fc_fdi_status(self) -> FdiStatus | None: ...
     def take_events(self) -> list[tuple[str, str]]: ...
     def wait_telemetry(self, timeout_s: float) -> bool: ...
+    # callback(kind) from the link's own thread as something arrives: "fdi" (an FDI sample, at the FDI rate)
+    # or "telemetry" (a new vehicle state); the runner's control thread wakes on it. Lockstep links never call it.
+    def on_arrival(self, callback: Callable[[str], None]) -> None: ...
+    def now(self) -> float: ...  # the vehicle clock (s) as of now: the time base of vehicle_state().t_s
     def telemetry_age_s(self) -> float: ...  # wall-clock seconds since telemetry last arrived (inf: never)
     def transport_error(self) -> str | None: ...  # why the port is down while the link reopens it (None: open)
     def mission_progress(self) -> tuple[int, int]: ...

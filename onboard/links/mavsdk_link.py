@@ -206,6 +206,7 @@ class MavsdkLink:
         self._t0 = time.monotonic()
         self._lock = threading.Lock()
         self._fresh = threading.Event()
+        self._listeners: list = []  # on_arrival()
         self._loop = asyncio.new_event_loop()
         self._loop.set_default_executor(_DaemonExecutor())
         self._closed = False
@@ -351,6 +352,8 @@ class MavsdkLink:
             self._t_s = self.now()
             self.samples += 1
         self._fresh.set()
+        for cb in self._listeners:
+            cb("telemetry")
 
     def _on_quat(self, q) -> None:
         with self._lock:
@@ -441,6 +444,10 @@ class MavsdkLink:
         got = self._fresh.wait(timeout_s)
         self._fresh.clear()
         return got
+
+    def on_arrival(self, callback) -> None:
+        """``callback("telemetry")`` with each position sample, in the link's loop thread (no FDI samples come)."""
+        self._listeners.append(callback)
 
     def _mode(self) -> FlightMode:
         if self._pending is not None:

@@ -213,6 +213,7 @@ class UartCompanionLink(_LinkEnd):
         self._att_rx_s: float | None = None  # monotonic arrival of the newest ATTITUDE
         self._imu_unpaired: ImuSample | None = None  # the IMU sample of the tick whose MOTOR_COMMANDS come next
         self._fresh = threading.Event()
+        self._listeners: list[Callable[[str], None]] = []  # on_arrival()
         self._device: tuple[str, int] | None = None  # what to reopen when the port fails (a link made by open())
         self._transport_error: str | None = None  # why the port is down while it is being reopened
         self.reopens = 0  # the port reopened after a failure
@@ -298,6 +299,8 @@ class UartCompanionLink(_LinkEnd):
                 self._att_rx_s = rx_s
             elif isinstance(msg, PositionNed):
                 self._fresh.set()
+                for cb in self._listeners:
+                    cb("telemetry")
             elif isinstance(msg, ImuSample):
                 self._imu_unpaired = msg
             elif isinstance(msg, MotorCommands):  # sent right after the IMU sample of the same control tick
@@ -307,6 +310,8 @@ class UartCompanionLink(_LinkEnd):
                     if len(self._fdi_queue) == self._fdi_queue.maxlen:
                         self.fdi_samples_dropped += 1
                     self._fdi_queue.append(_fdi_of(imu, msg, status, pos))
+                    for cb in self._listeners:
+                        cb("fdi")
         for callback in self._subscribers:
             try:
                 callback(msg)
@@ -372,6 +377,11 @@ class UartCompanionLink(_LinkEnd):
         got = self._fresh.wait(timeout_s)
         self._fresh.clear()
         return got
+
+    def on_arrival(self, callback: Callable[[str], None]) -> None:
+        """``callback("fdi")`` as each FDI sample is complete (its MOTOR_COMMANDS came, at 250 Hz),
+        ``callback("telemetry")`` with each POSITION_NED, in the reader thread."""
+        self._listeners.append(callback)
 
     def fdi_samples(self) -> list[FdiSample]:
         """The FDI bank's inputs since the last call, oldest first: one per control tick whose IMU_SAMPLE

@@ -36,11 +36,11 @@ class SimCameraSource:
                 return None
             # a late frame is not made up for: the next one is due a period from now
             self._next_wall = max(self._next_wall + self._period_s, time.monotonic())
-            t_s, rb = self.world.truth_snapshot()
+            t_s, rb, wall_s = self.world.truth_snapshot_wall()
             img = _render(self.sim_camera, rb, self.degradation, self.rng)
             if img is None:
                 continue  # the camera is at the ground: nothing to see
-            frame = Frame(img, t_s, self._index)
+            frame = Frame(img, t_s, self._index, wall_s)
             self._index += 1
             return frame
         return None

@@ -50,6 +50,13 @@ class SimFlightLink:
     def wait_telemetry(self, timeout_s: float) -> bool:
         return True  # lockstep: the state is always new when asked
 
+    def on_arrival(self, callback) -> None:
+        """Lockstep: nothing arrives on its own (the world hands the core each sample and state): never called."""
+
+    def now(self) -> float:
+        """The vehicle clock (s) now."""
+        return self.vehicle.t_s
+
     def telemetry_age_s(self) -> float:
         return 0.0  # lockstep: in the same process, never silent
 

@@ -1,8 +1,8 @@
 """The simulated world paced by the wall clock, behind the flight-link interface.
 
 :class:`PacedWorld` steps a :class:`SimVehicle` (with its flight-computer model and
-wind) in its own thread, one runner period at a time, sleeping to keep sim time
-with the wall clock. It stands where a real flight computer would: the onboard
+wind) in its own thread, one FDI period (4 ms) at a time, sleeping to keep sim time
+with the wall clock; the modes and the wind move each runner period, as in lockstep. It stands where a real flight computer would: the onboard
 runner reaches it only through :class:`RealtimeSimLink`, whose calls take the
 world's lock, and through the stream of FDI samples (gyro and commands at
 the FDI rate) that a real link would carry. The camera source reads the true
@@ -65,6 +65,7 @@ class PacedWorld:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._on_tick: list = []
+        self._on_sample: list = []
 
     # ------------------------------------------------------------------ running
     def start(self) -> None:
@@ -84,26 +85,44 @@ class PacedWorld:
         """Call ``callback(world)`` after every world period, on the world's thread (under its lock)."""
         self._on_tick.append(callback)
 
+    def on_sample(self, callback) -> None:
+        """Call ``callback(sample)`` with every FDI sample as the flight computer makes it (each FDI period), on the
+        world's thread (under its lock): a consumer that must not wait for the period's end (the SITL's own bank)."""
+        self._on_sample.append(callback)
+
     def _run(self) -> None:
+        """Each FDI period (4 ms at 250 Hz) on the wall clock: advance the vehicle by it and release its sample,
+        so that whoever reads the samples has each as the flight computer makes it; the modes and the wind each
+        world period, as the lockstep flight steps them. Between two FDI periods the lock is free: a command
+        (a reconfiguration among them) takes effect at the next FDI period, not at the next world period."""
         v = self.vehicle
         n_sub = v.block_steps // self.sub_steps
+        sub_period_s = self.sub_steps * v.dt_s
+        k = 0
         next_wall = time.monotonic()
         while not self._stop.is_set():
             with self.lock:
-                v.wind_ned_m_s[:] = self.wind.step()
-                for _ in range(n_sub):
-                    v.advance(self.sub_steps)
-                    if len(self.samples) == self.samples.maxlen:
-                        self.samples_dropped += 1
-                    self.samples.append(self._link.fdi_sample())
-                v.update_modes(self.period_s)
-                if self.crashed is None and v.rotor_strike:
-                    self.crashed = "rotor strike"
-                self.ticks += 1
+                if k == 0:
+                    v.wind_ned_m_s[:] = self.wind.step()
+                v.advance(self.sub_steps)
+                sample = self._link.fdi_sample()
+                if len(self.samples) == self.samples.maxlen:
+                    self.samples_dropped += 1
+                self.samples.append(sample)
+                k += 1
+                if k == n_sub:
+                    k = 0
+                    v.update_modes(self.period_s)
+                    if self.crashed is None and v.rotor_strike:
+                        self.crashed = "rotor strike"
+                    self.ticks += 1
                 self.tick_wall_s = time.monotonic()
-                for cb in self._on_tick:
-                    cb(self)
-            next_wall += self.period_s / self.speed
+                for cb in self._on_sample:
+                    cb(sample)
+                if k == 0:
+                    for cb in self._on_tick:
+                        cb(self)
+            next_wall += sub_period_s / self.speed
             delay = next_wall - time.monotonic()
             if delay > 0:
                 self._stop.wait(delay)
@@ -159,7 +178,23 @@ class RealtimeSimLink(SimFlightLink):
         super().__init__(world.vehicle)
         self.world = world
         self._fresh = threading.Event()
-        world.on_tick(lambda _w: self._fresh.set())
+        self._listeners: list = []
+        world.on_tick(self._ticked)
+        world.on_sample(self._sampled)
+
+    def _ticked(self, _world) -> None:
+        self._fresh.set()
+        for cb in self._listeners:
+            cb("telemetry")
+
+    def _sampled(self, _sample) -> None:
+        for cb in self._listeners:
+            cb("fdi")
+
+    def on_arrival(self, callback) -> None:
+        """``callback("fdi")`` with each FDI sample, ``callback("telemetry")`` each world period, on the world's
+        thread as they are made (:meth:`onboard.links.FlightLink.on_arrival`)."""
+        self._listeners.append(callback)
 
     def wait_telemetry(self, timeout_s: float) -> bool:
         """Block until the flight computer has sent new state (a world period has passed); False on timeout."""

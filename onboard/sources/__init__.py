@@ -20,6 +20,9 @@ class Frame(NamedTuple):
     image: np.ndarray  # grey, uint8, height x width
     t_s: float  # exposure time, vehicle clock
     index: int  # frame number from the source's start
+    #: time.monotonic() at the exposure, where the source knows it (the simulated camera, the frame stream): for
+    #: the runner's latency stages; None where it does not
+    exposure_wall_s: float | None = None
 
 
 class CameraSource(Protocol):

@@ -317,7 +317,7 @@ class FrameStreamSource:
                                    f"{self.size[0]}x{self.size[1]}: give the camera file of the streamed camera")
         st.frames += 1
         self.last_age_s = age_us * 1e-6
-        frame = Frame(img, arrival_s - self.last_age_s, self._index)
+        frame = Frame(img, arrival_s - self.last_age_s, self._index, now - self.last_age_s)
         self._index += 1
         return frame
 

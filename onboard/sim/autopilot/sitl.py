@@ -76,6 +76,7 @@ class MavlinkSitl(Transport, ModeMachine, CommandHandlers, ParameterProtocol, Mi
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
+        self.world.on_sample(self._fdi_sample)  # the bank on each sample as it is made (autopilot.fdi)
         if not self.world.running:
             self.world.start()
         for name, target in (("rx", self._rx_loop), ("autopilot", self._autopilot_loop)):
