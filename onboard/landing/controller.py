@@ -22,6 +22,14 @@ Phases (``onboard.msgs.LandingPhase``):
   ``min_restart_height_m`` there is no time for that: continue straight down slowly.
 
 Heights are of the centre of mass above the pad (-p_down of the estimate).
+
+Wind: every horizontal setpoint of the descent (align, descend, final, and the dead-reckoned end
+below the lowest height the inner marker is seen at) is compensated by :meth:`LandingController._compensated`:
+the velocity error the flight computer has not corrected yet is fed back ``wind_vel_feedback``
+times over (a gust shows in it before the vision sees the vehicle move), and the estimated gust
+acceleration (:mod:`onboard.landing.wind`) can be cancelled ahead of the flight computer's velocity
+loop (``wind_ff_gain``). Both are weighed by the steady disturbance the wind estimate sees (full
+from ``wind_full_accel_m_s2``), so that a calm landing is flown on vision alone.
 """
 
 from __future__ import annotations
@@ -48,6 +56,8 @@ class LandingInput:
     failure_detected: bool  # FDI: inconsistent with the nominal vehicle
     failure_handled: bool  # FDI: the allocation switched to the failure state
     rate_norm_rad_s: float  # body-rate magnitude (a steadiness check after a failure)
+    gust_m_s2: np.ndarray | None = None  # horizontal disturbance not yet trimmed by the FC (N, E), onboard.landing.wind
+    mean_disturbance_m_s2: np.ndarray | None = None  # the steady part of it (the wind's drag per unit mass)
 
 
 @dataclass(frozen=True)
@@ -108,6 +118,28 @@ class LandingController:
         vmax = self.p["max_speed_h_m_s"]
         return v * (vmax / n) if n > vmax else v
 
+    def wind_weight(self, x: LandingInput) -> float:
+        """How much of the wind compensation applies (0..1): the steady disturbance over ``wind_full_accel_m_s2``."""
+        if x.mean_disturbance_m_s2 is None:
+            return 0.0
+        full = self.p["wind_full_accel_m_s2"]
+        level = float(np.hypot(*x.mean_disturbance_m_s2))
+        return 1.0 if full <= 0.0 else min(1.0, level / full)
+
+    def _compensated(self, v_h: np.ndarray, x: LandingInput) -> np.ndarray:
+        """The horizontal setpoint ``v_h`` (N, E) with the wind compensation: the velocity error the flight
+        computer has not corrected yet, fed back, and the estimated gust acceleration, cancelled ahead of it."""
+        k = self.wind_weight(x)
+        if k <= 0.0:
+            return v_h
+        p = self.p
+        out = v_h + (k * p["wind_vel_feedback"]) * (v_h - x.vel_ned_m_s[:2])
+        if x.gust_m_s2 is not None:
+            out = out - (k * p["wind_ff_gain"] / p["fc_vel_gain_1_s"]) * x.gust_m_s2
+        n = float(np.hypot(out[0], out[1]))
+        vmax = p["max_speed_h_m_s"]
+        return out * (vmax / n) if n > vmax else out
+
     def _hold_z(self, height: float, target: float) -> float:
         """Down velocity that holds ``target`` height."""
         return float(np.clip(-self.p["gain_z_1_s"] * (target - height), -self.p["reacquire_speed_m_s"],
@@ -144,7 +176,7 @@ class LandingController:
         if self._straight_down:
             v = np.zeros(3)
             if have:
-                v[:2] = self._horizontal(x.rel_pos_ned_m)
+                v[:2] = self._compensated(self._horizontal(x.rel_pos_ned_m), x)
             v[2] = p["final_speed_m_s"]
             phase = LandingPhase.FINAL
             if height is not None and self._touched_down(height, x, dt):
@@ -171,7 +203,7 @@ class LandingController:
         if not have and height is not None and height < p["final_height_m"] and self.phase in (
                 LandingPhase.FINAL, LandingPhase.DESCEND, LandingPhase.HANDOVER):
             v = np.zeros(3)
-            v[:2] = self._horizontal(x.rel_pos_ned_m)
+            v[:2] = self._compensated(self._horizontal(x.rel_pos_ned_m), x)
             v[2] = p["final_speed_m_s"]
             if self.phase != LandingPhase.FINAL:
                 self._enter(LandingPhase.FINAL, t)
@@ -207,7 +239,7 @@ class LandingController:
         err = float(np.hypot(rel[0], rel[1]))
         radius = self.align_radius_m(height)
         v = np.zeros(3)
-        v[:2] = self._horizontal(rel)
+        v[:2] = self._compensated(self._horizontal(rel), x)
         if self.phase == LandingPhase.ALIGN:
             if self._hold_height_m is None:
                 self._hold_height_m = height

@@ -16,6 +16,7 @@ from collections import deque
 import numpy as np
 
 from onboard.landing.controller import LandingController, LandingInput, bounded
+from onboard.landing.wind import DisturbanceEstimator
 from onboard.msgs import LandingStatus, PadObservation
 from onboard.params import ParamSet
 from onboard.vision.camera import CameraModel
@@ -35,6 +36,7 @@ class LandingLoop:
         self.camera = camera
         self.estimator = KalmanEstimator()
         self.controller = LandingController(landing)
+        self.wind = DisturbanceEstimator(landing["disturbance_bandwidth_rad_s"], landing["disturbance_mean_time_s"])
         self.link, self.bus = link, bus
         self.fc_limits = fc_limits
         self._inner_ids = set(inner_ids)
@@ -60,7 +62,9 @@ class LandingLoop:
                 self._pending.append((arrival_t_s, obs))
 
     def predict(self, t: float, vel_ned_m_s: np.ndarray, q_ned_frd: np.ndarray) -> None:
+        """A new vehicle state of the flight computer: the estimator's prediction and the wind estimate."""
         self.estimator.predict(t, vel_ned_m_s, q_ned_frd)
+        self.wind.update(t, vel_ned_m_s, q_ned_frd)
 
     def control(self, t: float, vel_ned_m_s: np.ndarray, rate_norm_rad_s: float, fdi_detected: bool,
                 fdi_handled: bool) -> None:
@@ -78,7 +82,7 @@ class LandingLoop:
         if not self.active or self.done:
             return
         x = LandingInput(t, rel, math.inf if self.last_obs_t is None else t - self.last_obs_t, vel_ned_m_s,
-                         self.last_inner, fdi_detected, fdi_handled, rate_norm_rad_s)
+                         self.last_inner, fdi_detected, fdi_handled, rate_norm_rad_s, self.wind.gust, self.wind.mean)
         out = self.controller.step(x)
         self.last_phase = out.phase
         if out.disarm:

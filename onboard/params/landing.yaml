@@ -10,6 +10,18 @@ params:
     description: "Largest horizontal speed the landing controller commands."}
   gain_h_1_s: {value: 2.0, unit: 1/s, min: 0.05, max: 5.0,
     description: "Horizontal gain: commanded speed toward the pad per metre of horizontal error."}
+  wind_vel_feedback: {value: 1.0, unit: "1", min: 0.0, max: 3.0,
+    description: "Wind compensation: the horizontal velocity error the flight computer has not corrected yet (setpoint minus its velocity) is added to the setpoint this many times over (in effect a stiffer velocity loop), in full from a steady disturbance of wind_full_accel_m_s2."}
+  wind_ff_gain: {value: 0.0, unit: "1", min: 0.0, max: 3.0,
+    description: "Wind compensation: the estimated gust acceleration (onboard/landing/wind.py) is cancelled ahead of the flight computer's velocity loop with this share (setpoint minus gain times gust over fc_vel_gain_1_s)."}
+  fc_vel_gain_1_s: {value: 3.5, unit: 1/s, min: 0.1, max: 20.0,
+    description: "The flight computer's horizontal velocity gain (acceleration per m/s of velocity error; PX4 MPC_XY_VEL_P_ACC): how a setpoint change turns into acceleration, for the gust feed-forward."}
+  disturbance_bandwidth_rad_s: {value: 4.0, unit: rad/s, min: 0.1, max: 50.0,
+    description: "Low-pass bandwidth of the disturbance estimate (velocity change minus the tilt's thrust acceleration)."}
+  disturbance_mean_time_s: {value: 3.0, unit: s, min: 0.1, max: 60.0,
+    description: "Averaging time of the steady part of the disturbance (the wind's drag, which the flight computer's integrator trims)."}
+  wind_full_accel_m_s2: {value: 0.3, unit: m/s^2, min: 0.0, max: 10.0,
+    description: "Steady disturbance (drag per unit mass; about 0.3 m/s^2 in a 3 m/s wind for the F550) from which the wind compensation applies in full; below it in proportion, so that a calm landing is flown on vision alone. 0: always in full."}
   gain_z_1_s: {value: 1.0, unit: 1/s, min: 0.05, max: 5.0,
     description: "Vertical gain while holding a height (align, abort, re-acquire)."}
   align_radius_m: {value: 0.05, unit: m, min: 0.005, max: 2.0,
