@@ -18,6 +18,7 @@ from __future__ import annotations
 import asyncio
 import base64
 import binascii
+import contextlib
 import hmac
 import importlib.resources
 import ipaddress
@@ -58,6 +59,10 @@ from onboard.topics import EVENT_TOPICS
 log = logging.getLogger(__name__)
 
 MAX_RATE_HZ = 100.0
+#: frames of a periodic topic a telemetry client may be sent at once after a late tick (its rate's token bucket)
+RATE_BURST = 2.0
+#: event frames a telemetry client may fall behind by before it is disconnected (API.md "Telemetry stream")
+EVENT_BACKLOG = 10_000
 #: the largest request body (a mission file of the item limit is well under it)
 MAX_BODY_BYTES = 1024 * 1024
 #: seconds a client has for a request's headers, and again for its body, before it is answered 408 and closed
@@ -133,11 +138,13 @@ def _bad(status: int, detail: str) -> HTTPException:
     return HTTPException(status_code=status, detail=detail)
 
 
-def create_app(runner: Runner, token: str, *, public_read: bool = False, hostnames: Sequence[str] = ()) -> FastAPI:
+def create_app(runner: Runner, token: str, *, public_read: bool = False, hostnames: Sequence[str] = (),
+               event_backlog: int = EVENT_BACKLOG) -> FastAPI:
     """The API of ``runner``; every request needs ``token``, except reads when ``public_read``.
 
     ``hostnames``: names (besides IP addresses and ``localhost``) clients reach this server by; a
-    request whose Host header names anything else is refused (API.md "Authentication")."""
+    request whose Host header names anything else is refused (API.md "Authentication").
+    ``event_backlog``: the event frames a telemetry client may fall behind by before it is disconnected."""
     app = FastAPI(title="onboard API", version="1", docs_url=None, redoc_url=None, openapi_url=None,
                   description="The onboard runner of the fault-tolerant hexarotor (API.md). Units: CONVENTIONS.md. "
                   "Every request needs the runner's token (Authorization: Bearer), reads included unless the "
@@ -147,6 +154,7 @@ def create_app(runner: Runner, token: str, *, public_read: bool = False, hostnam
     app.add_middleware(ApiGuard, token=token, public_read=public_read, hostnames=hostnames)  # outermost: first
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_exception_handler(StarletteHTTPException, _http_error)
+    fanout = app.state.fanout = _Fanout(runner.bus, event_backlog)
 
     def run(cmd: Command | Callable[[], Command]) -> Any:
         try:
@@ -265,18 +273,24 @@ def create_app(runner: Runner, token: str, *, public_read: bool = False, hostnam
         if not (math.isfinite(rate_hz) and 0 < rate_hz <= MAX_RATE_HZ):
             await ws.close(code=1008, reason=f"rate_hz must be in (0, {MAX_RATE_HZ:g}]")
             return
-        wanted = None if not topics else {t.strip() for t in topics.split(",") if t.strip()}
-        stream = _Stream(asyncio.get_running_loop(), wanted)
-        runner.bus.subscribe_all(stream.on_message)
+        wanted = None if not topics else frozenset(t.strip() for t in topics.split(",") if t.strip())
+        client = _Client(asyncio.get_running_loop(), wanted, rate_hz, fanout.event_backlog)
+        fanout.attach(client)
+        watcher = asyncio.create_task(client.watch(ws))  # a client that leaves is noticed without a frame to it
         try:
-            for topic in runner.bus.topics():  # the latest of each asked topic first
-                if stream.wants(topic) and topic not in EVENT_TOPICS:
-                    stream.latest[topic] = runner.bus.latest(topic)
-            await stream.send_loop(ws, 1.0 / rate_hz)
+            await client.send_loop(ws, fanout)
         except (WebSocketDisconnect, RuntimeError, ConnectionError):
             pass
+        except asyncio.CancelledError:
+            if client.stopped is None:  # the server stopping
+                raise
+            asyncio.current_task().uncancel()
+            if client.lagging:  # it took no frames while its events piled up: dropped (nobody waited for it)
+                with contextlib.suppress(Exception):
+                    await asyncio.wait_for(ws.close(code=1013, reason=client.lagging), 1.0)
         finally:
-            runner.bus.unsubscribe(stream.on_message)
+            watcher.cancel()
+            fanout.detach(client)
 
     _add_docs(app, public_read)
     return app
@@ -580,52 +594,160 @@ class ApiGuard:
 
 # --------------------------------------------------------------------------- the stream
 
-class _Stream:
-    """One telemetry client: the newest message of each periodic topic, and every event, in order."""
+class _Frame:
+    """One message of the bus as the stream sends it: serialised once, by the first client that sends it
+    (on the event loop's thread), and that text goes to every client."""
 
-    def __init__(self, loop: asyncio.AbstractEventLoop, wanted: set[str] | None):
-        self.loop, self.wanted = loop, wanted
-        self.latest: dict[str, Any] = {}
-        self.events: deque[tuple[str, Any]] = deque(maxlen=10_000)
+    __slots__ = ("topic", "msg", "fanout", "_text")
+
+    def __init__(self, topic: str, msg: Any, fanout: "_Fanout"):
+        self.topic, self.msg, self.fanout, self._text = topic, msg, fanout, None
+
+    @property
+    def text(self) -> str:
+        if self._text is None:
+            self._text = json.dumps({"topic": self.topic, "msg": _jsonable(self.msg)}, allow_nan=False, default=str)
+            self.fanout.frames_encoded += 1
+        return self._text
+
+
+class _Fanout:
+    """The telemetry stream's one subscriber of the bus, while any client is connected (API.md "Telemetry
+    stream"): it keeps the newest frame of each periodic topic, which each client takes at its own rate, and
+    hands every event frame to each client that asked for its topic.
+
+    Each message is serialised once whatever the number of clients (:class:`_Frame`). Every client has its own
+    sending task, so a client that does not read holds up nobody: a periodic topic only ever waits as its
+    newest frame, and a client whose event frames pile up beyond ``event_backlog`` is disconnected (close
+    code 1013) rather than have events dropped.
+    """
+
+    def __init__(self, bus, event_backlog: int):
+        if event_backlog < 1:
+            raise ValueError(f"event_backlog must be >= 1 frame, got {event_backlog}")
+        self.bus, self.event_backlog = bus, event_backlog
+        self.latest: dict[str, _Frame] = {}
+        #: replaced, never changed in place: the runner's threads iterate a snapshot
+        self.clients: tuple[_Client, ...] = ()
+        self.frames_encoded = 0  # messages serialised (on the event loop's thread)
+
+    # attach and detach run on the event loop's thread
+    def attach(self, client: "_Client") -> None:
+        """Start streaming to ``client``: its first frames are the newest of every periodic topic it asked for."""
+        first = not self.clients
+        self.clients = (*self.clients, client)
+        if first:
+            self.bus.subscribe_all(self.on_message)
+            for topic in self.bus.topics():  # what came before (the runner's bus keeps the newest of each topic)
+                if topic not in EVENT_TOPICS and topic not in self.latest:  # else a newer one has just come
+                    self.latest[topic] = _Frame(topic, self.bus.latest(topic), self)
+
+    def detach(self, client: "_Client") -> None:
+        self.clients = tuple(c for c in self.clients if c is not client)
+        if not self.clients:
+            self.bus.unsubscribe(self.on_message)
+            self.latest = {}
+
+    def on_message(self, topic: str, msg: Any) -> None:  # on a runner thread, under the bus's lock
+        frame = _Frame(topic, msg, self)
+        if topic not in EVENT_TOPICS:
+            self.latest[topic] = frame  # one dict entry: atomic for the event loop's readers
+            return
+        for client in self.clients:  # a snapshot: attach and detach replace the list
+            if client.wants(topic):
+                client.push_event(frame)
+
+    def periodic(self, client: "_Client", now: float) -> list[_Frame]:
+        """The newest frame of each periodic topic ``client`` asked for that it has not been sent yet and that its
+        rate lets through now (``now``: time.monotonic(), s)."""
+        out = []
+        sent, credit, rate = client.sent, client.credit, client.rate_hz
+        for topic, frame in list(self.latest.items()):
+            if sent.get(topic) is frame or not client.wants(topic):
+                continue
+            c, t = credit.get(topic, (RATE_BURST, now))
+            c = min(RATE_BURST, c + (now - t) * rate)
+            if c >= 1.0:
+                sent[topic] = frame
+                out.append(frame)
+                c -= 1.0
+            credit[topic] = (c, now)
+        return out
+
+
+class _Client:
+    """One telemetry client: its topics, its period (s) for the periodic ones, and its event frames in order."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, wanted: frozenset[str] | None, rate_hz: float,
+                 event_backlog: int):
+        self.loop, self.wanted, self.rate_hz, self.event_backlog = loop, wanted, rate_hz, event_backlog
+        self.sent: dict[str, _Frame] = {}  # topic -> the frame last sent
+        #: topic -> (frames it may send, when that was counted): a token bucket filled at ``rate_hz`` up to RATE_BURST
+        self.credit: dict[str, tuple[float, float]] = {}
+        self.events: deque[_Frame] = deque()
+        self.lagging: str | None = None  # why the client is being dropped
+        self.stopped: str | None = None  # why its sending task was stopped: lagging, or gone
         self.wake = asyncio.Event()
-        self._lock = threading.Lock()
+        self.task: asyncio.Task | None = None
 
     def wants(self, topic: str) -> bool:
         return self.wanted is None or topic in self.wanted
 
-    def on_message(self, topic: str, msg: Any) -> None:  # on a runner thread
-        if not self.wants(topic):
+    def push_event(self, frame: _Frame) -> None:  # on a runner thread
+        if self.lagging:
             return
-        with self._lock:
-            if topic in EVENT_TOPICS:
-                self.events.append((topic, msg))
-            else:
-                self.latest[topic] = msg
-                return
+        if len(self.events) >= self.event_backlog:
+            self.lagging = f"the client fell {self.event_backlog} event frames behind: reconnect"
+            callback = self._drop
+        else:
+            self.events.append(frame)
+            callback = self.wake.set
         try:
-            self.loop.call_soon_threadsafe(self.wake.set)
+            self.loop.call_soon_threadsafe(callback)
         except RuntimeError:  # the event loop is closing
             pass
 
-    async def send_loop(self, ws: WebSocket, period_s: float) -> None:
+    def _drop(self) -> None:
+        self._stop("lagging")
+
+    def _stop(self, why: str) -> None:  # on the event loop: stop the sending task wherever it waits (a full socket)
+        if self.stopped is None:
+            self.stopped = why
+            if self.task is not None:
+                self.task.cancel()
+
+    async def watch(self, ws: WebSocket) -> None:
+        """Until the client closes the stream (it sends nothing else that matters), then stop the sending."""
+        with contextlib.suppress(Exception):
+            while (await ws.receive())["type"] != "websocket.disconnect":
+                pass
+        self._stop("gone")
+
+    async def send_loop(self, ws: WebSocket, fanout: _Fanout) -> None:
+        self.task = asyncio.current_task()
+        if self.stopped:  # fell behind or left before the task was known
+            self.task.cancel()
+        # the periodic topics are looked at twice a period: a topic published at the asked rate, a little early or
+        # late, goes out with every message (once a period it could lose one to the next whenever they straddle)
+        tick_s = 0.5 / self.rate_hz
         next_t = time.monotonic()
         while True:
-            timeout = max(0.0, next_t - time.monotonic())
-            try:
-                await asyncio.wait_for(self.wake.wait(), timeout)
-            except asyncio.TimeoutError:
-                pass
+            timeout = next_t - time.monotonic()
+            if timeout > 0.0 and not self.events:  # until the tick or an event
+                timer = self.loop.call_later(timeout, self.wake.set)
+                await self.wake.wait()
+                timer.cancel()
             self.wake.clear()
-            with self._lock:
-                events = list(self.events)
-                self.events.clear()
-                periodic = None
-                if time.monotonic() >= next_t:
-                    periodic, self.latest = self.latest, {}
-                    next_t = max(next_t + period_s, time.monotonic() - period_s)
-            for topic, msg in events + (list(periodic.items()) if periodic else []):
-                await ws.send_text(json.dumps({"topic": topic, "msg": _jsonable(msg)}, allow_nan=False,
-                                              default=str))
+            frames = []
+            events = self.events
+            while events:
+                frames.append(events.popleft())
+            now = time.monotonic()
+            if now >= next_t:
+                frames += fanout.periodic(self, now)
+                next_t = max(next_t + tick_s, now)
+            for frame in frames:
+                await ws.send_text(frame.text)
 
 
 def _jsonable(msg: Any) -> Any:
@@ -709,6 +831,7 @@ class _DeadlineH11(H11Protocol):
         self._deadline: asyncio.TimerHandle | None = None
         self._phase: str | None = None
         self._partial = False
+        self._upgraded = False  # the connection is a WebSocket's now: no more deadlines on it
         super().connection_made(transport)
         self._track()
 
@@ -730,6 +853,7 @@ class _DeadlineH11(H11Protocol):
                 self.send_400_response("Invalid HTTP request received.")
 
     def handle_websocket_upgrade(self, event: h11.Request) -> None:
+        self._upgraded = True
         self._disarm()  # the WebSocket protocol takes the connection over, with its own pings
         super().handle_websocket_upgrade(event)
 
@@ -738,7 +862,8 @@ class _DeadlineH11(H11Protocol):
         self._track()
 
     def _track(self) -> None:
-        if self.transport is None or self.transport.is_closing():
+        # after an upgrade h11 still reads the connection as idle: a header deadline then would close the stream
+        if self._upgraded or self.transport is None or self.transport.is_closing():
             self._disarm()
             return
         state = self.conn.their_state
@@ -792,6 +917,9 @@ class ApiServer:
         self._server = uvicorn.Server(uvicorn.Config(
             app, host=host, port=port, log_level="warning", http=protocol, ws_ping_interval=5.0, ws_ping_timeout=10.0,
             ws_max_size=64 * 1024,  # clients send nothing on the stream
+            # no permessage-deflate: it would compress every frame again for each client (its own deflate context),
+            # the stream's largest cost with ten clients; a frame goes out as it was serialised, once for all
+            ws_per_message_deflate=False,
             ssl_certfile=str(tls_cert) if tls_cert else None, ssl_keyfile=str(tls_key) if tls_key else None))
         self._server.install_signal_handlers = lambda: None  # the runner owns the signals
         self._thread = threading.Thread(target=self._server.run, name="onboard-api", daemon=True)

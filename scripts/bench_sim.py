@@ -1,16 +1,18 @@
 #!/usr/bin/env python3
 """Real-time factor of physics plus flight-controller model on one core (no camera, no logging).
 
-The figure the target applies to is without the FDI bank (issue 2: physics plus
-flight controller); the same flights with the bank at 250 Hz are reported beside it.
-
 Flies the `waypoints` scenario (take-off to 10 m, a 20 m square at 5 m/s, landing),
 with the hold after take-off stretched so that the flight lasts about 60 s of sim
-time, several times with different seeds after one warm-up flight (which loads or
-compiles the numba kernels). Prints progress on stderr and, as its last line, one
-JSON object. Target (issue 2): at least 200 times real time.
+time, several times with different seeds after one warm-up flight each way (which loads or
+compiles the numba kernels): without the FDI bank (physics plus flight controller; target
+at least 250 times real time, issue 18) and with the bank at 250 Hz, as campaigns fly
+(target at least 120 times). ``--profile`` also profiles one flight each way (cProfile) and
+reports where the time went: the compiled simulator kernel, the FDI bank, the flight core,
+the lockstep loop and the rest, as shares of the profiled time (the profiler inflates the
+Python parts against the compiled ones). Prints progress on stderr and, as its last line,
+one JSON object.
 
-    .venv/bin/python scripts/bench_sim.py [--runs 5]
+    nice -n 5 .venv/bin/python scripts/bench_sim.py [--runs 5] [--profile]
 """
 
 from __future__ import annotations
@@ -24,13 +26,17 @@ import statistics
 import sys
 import time
 
-TARGET = 200.0
+TARGET = 250.0
+TARGET_FDI = 120.0
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=5, help="timed flights (default 5)")
+    ap.add_argument("--runs", type=int, default=5, help="timed flights each way (default 5)")
+    ap.add_argument("--profile", action="store_true", help="also profile one flight each way (cProfile)")
     args = ap.parse_args()
+    if args.runs < 1:
+        ap.error(f"--runs must be at least 1, got {args.runs}")
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core
     t0 = time.perf_counter()
@@ -41,10 +47,17 @@ def main() -> None:
     run_scenario(scn, seed=0)  # and the FDI kernels
     warm_s = time.perf_counter() - t0
     print(f"warm-up (import, kernel load/compile, one flight): {warm_s:.1f} s", file=sys.stderr)
-    rtf, sim_s, wall_s, rtf_fdi = [], [], [], []
+    rtf, sim_s, wall_s, rtf_fdi, cpu_rtf, cpu_rtf_fdi = [], [], [], [], [], []
     for seed in range(1, args.runs + 1):
-        rtf_fdi.append(run_scenario(scn, seed=seed).realtime_factor)
+        c0 = time.thread_time()
+        r = run_scenario(scn, seed=seed)
+        cpu_rtf_fdi.append(r.sim_duration_s / (time.thread_time() - c0))
+        rtf_fdi.append(r.realtime_factor)
+        print(f"seed {seed} with the bank: {r.sim_duration_s:.1f} s sim in {r.wall_s * 1e3:.0f} ms = "
+              f"{r.realtime_factor:.0f}x", file=sys.stderr)
+        c0 = time.thread_time()
         r = run_scenario(scn, seed=seed, fdi_enabled=False)
+        cpu_rtf.append(r.sim_duration_s / (time.thread_time() - c0))
         if r.outcome.value != "landed":
             raise SystemExit(f"benchmark flight with seed {seed} did not land: {r.outcome.value}")
         rtf.append(r.realtime_factor)
@@ -53,6 +66,9 @@ def main() -> None:
         print(f"seed {seed}: {r.sim_duration_s:.1f} s sim in {r.wall_s * 1e3:.0f} ms = {r.realtime_factor:.0f}x",
               file=sys.stderr)
     median = statistics.median(rtf)
+    median_fdi = statistics.median(rtf_fdi)
+    profile = {"without_bank": _profile(run_scenario, scn, False), "with_bank": _profile(run_scenario, scn, True)} \
+        if args.profile else None
     print(json.dumps({
         "benchmark": "sim_realtime_factor",
         "scenario": "waypoints (hold after take-off 12 s)",
@@ -63,8 +79,18 @@ def main() -> None:
         "realtime_factor_min": round(min(rtf), 1),
         "realtime_factor_max": round(max(rtf), 1),
         "target": TARGET,
-        "with_fdi_realtime_factor_median": round(statistics.median(rtf_fdi), 1),
         "meets_target": median >= TARGET,
+        "with_fdi_realtime_factor_median": round(median_fdi, 1),
+        "with_fdi_realtime_factor_min": round(min(rtf_fdi), 1),
+        "with_fdi_realtime_factor_max": round(max(rtf_fdi), 1),
+        "with_fdi_target": TARGET_FDI,
+        "with_fdi_meets_target": median_fdi >= TARGET_FDI,
+        # sim time per CPU second of the flight (this thread's CPU time): steadier than the wall clock on a
+        # machine that other work loads
+        "cpu_realtime_factor_median": round(statistics.median(cpu_rtf), 1),
+        "with_fdi_cpu_realtime_factor_median": round(statistics.median(cpu_rtf_fdi), 1),
+        "profile_shares": profile,
+        "loadavg_1min": round(os.getloadavg()[0], 2),
         "physics_rate_hz": warm.extra["physics_rate_hz"],
         "control_rate_hz": warm.extra["control_rate_hz"],
         "warmup_s": round(warm_s, 2),
@@ -72,6 +98,33 @@ def main() -> None:
         "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
         "python": platform.python_version(),
     }))
+
+
+#: where a profiled function's time goes: the first group whose test its file and name pass
+_GROUPS = (
+    ("sim_kernel", lambda f, n: "advance_kernel" in n),
+    ("fdi_bank", lambda f, n: "/onboard/fdi/" in f),
+    ("flight_core", lambda f, n: "/onboard/core/" in f or "/onboard/landing/" in f),
+    ("lockstep_loop", lambda f, n: "/onboard/sim/" in f),
+)
+
+
+def _profile(run_scenario, scn, fdi: bool) -> dict:
+    """Shares (fractions of the profiled time) of one flight's own time by group (_GROUPS, else "other")."""
+    import cProfile
+    import pstats
+
+    prof = cProfile.Profile()
+    prof.enable()
+    run_scenario(scn, seed=1, fdi_enabled=fdi)
+    prof.disable()
+    shares: dict[str, float] = {}
+    total = 0.0
+    for (filename, _line, name), (_cc, _nc, tottime, _ct, _callers) in pstats.Stats(prof).stats.items():
+        group = next((g for g, test in _GROUPS if test(filename, name)), "other")
+        shares[group] = shares.get(group, 0.0) + tottime
+        total += tottime
+    return {g: round(t / total, 3) for g, t in sorted(shares.items(), key=lambda kv: -kv[1])}
 
 
 if __name__ == "__main__":

@@ -170,3 +170,44 @@ def test_a_vehicle_falling_on_its_side_strikes_a_rotor():
     ws = _airborne(C0, z=-2.0, q=q)
     _run(ws, C0, np.zeros(6), np.zeros(6), 1.0)
     assert ws.contact[dyn.C_ROTOR_STRIKE] == 1
+
+
+def _flown_vehicle(step_sizes, ticks=250):
+    """A vehicle that takes off and climbs for ``ticks`` runner ticks (more than one block of drawn noise), each
+    advanced in ``step_sizes`` physics steps."""
+    from onboard.sim.vehicle import SimVehicle
+
+    v = SimVehicle(AIRFRAME, params.load("controller"), SIM, np.random.default_rng(42))
+    v.takeoff(5.0)
+    v.wind_ned_m_s[:] = (1.0, -0.5, 0.0)
+    for _ in range(ticks):
+        for n in step_sizes:
+            v.advance(n)
+        v.update_modes(v.block_steps * v.dt_s)
+    return v
+
+
+def test_a_tick_split_in_control_periods_flies_the_same_bit_for_bit():
+    """The sensor noise is drawn ahead a block at a time and the kernel is called without the dispatcher's typing:
+    a tick in one call or in one call per control period (as with the FDI bank) is the same flight."""
+    whole = _flown_vehicle([SIM["physics_rate_hz"] // SIM["runner_rate_hz"]])
+    split = _flown_vehicle([2] * (SIM["physics_rate_hz"] // SIM["runner_rate_hz"] // 2))
+    assert whole.step_count == split.step_count and whole.ws.rb[2] < -1.0  # it flew
+    for a, b in zip((*whole.ws, *whole.fs, whole.imu), (*split.ws, *split.fs, split.imu)):
+        assert np.array_equal(a, b)
+
+
+def test_wind_gusts_follow_their_recurrence_with_one_draw_of_three_per_step():
+    """The gusts drawn a block at a time are the recurrence drawn three normals at a time, bit for bit."""
+    from onboard.sim.wind import WindModel
+
+    w = WindModel(4.0, 30.0, 0.4, 1.5, 0.02, np.random.default_rng(9))
+    rng = np.random.default_rng(9)
+    a = math.radians(30.0)
+    mean = np.array([-4.0 * math.cos(a), -4.0 * math.sin(a), 0.0])
+    sigma = 0.4 * 4.0 * np.array([1.0, 1.0, 0.5])
+    phi = math.exp(-0.02 / 1.5)
+    gust = sigma * rng.standard_normal(3)
+    for _ in range(1000):
+        gust = phi * gust + math.sqrt(1.0 - phi * phi) * sigma * rng.standard_normal(3)
+        assert np.array_equal(w.step(), mean + gust)

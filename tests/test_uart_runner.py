@@ -23,6 +23,9 @@ from onboard.flight.reconfig import table_from_airframe  # noqa: E402
 from onboard import params  # noqa: E402
 
 
+# about 40 s alone and over 140 s beside the rest of the default run on 2 cores (the paced flight computer and the
+# runner's 250 Hz wakes compete for the CPU): slow; the MAVLink fault landing by the frame stream stays in the default run
+@pytest.mark.slow
 def test_fault_landing_over_the_uart_link_with_the_companions_fdi(tmp_path):
     fc = FlightComputerProcess("fc-sim", "--pty", "--camera-port", "0", "--pad-ne-m", PAD_NE, "--json",
                                ready="fc-sim: UART flight computer")

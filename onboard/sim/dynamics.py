@@ -102,49 +102,50 @@ def new_world_state(C: SimConstants, pos_ned_m=(0.0, 0.0, None), yaw_rad: float 
 
 @njit(cache=True)
 def external_force_ned(rb: np.ndarray, R: np.ndarray, wind: np.ndarray, C) -> tuple:
-    """Drag and ground reaction in NED (N), and the ground's torque on the body (FRD, N m)."""
-    f = np.zeros(3)
-    tau = np.zeros(3)
+    """Drag and ground reaction in NED (N), and the ground's torque on the body (FRD, N m):
+    ``(fx, fy, fz, tx, ty, tz)`` as floats (the inner loop allocates nothing for them)."""
     ax = rb[3] - wind[0]
     ay = rb[4] - wind[1]
     az = rb[5] - wind[2]
     vh = math.sqrt(ax * ax + ay * ay)
-    f[0] = -C.drag_h * ax * vh
-    f[1] = -C.drag_h * ay * vh
-    f[2] = -C.drag_v * az * abs(az)
+    fx = -C.drag_h * ax * vh
+    fy = -C.drag_h * ay * vh
+    fz = -C.drag_v * az * abs(az)
+    tx = 0.0
+    ty = 0.0
+    tz = 0.0
     pen = rb[2] + C.gear_height_m
     if pen > 0.0:
         normal = C.ground_k * pen + C.ground_c * rb[5]
         if normal > 0.0:
-            f[2] -= normal
-            f[0] -= C.ground_friction * rb[3]
-            f[1] -= C.ground_friction * rb[4]
+            fz -= normal
+            fx -= C.ground_friction * rb[3]
+            fy -= C.ground_friction * rb[4]
             # the gear levels the vehicle: restoring torque toward body z = NED z, and damping
             k_level = normal * C.gear_radius_m
-            gx, gy, gz = R[2, 0], R[2, 1], R[2, 2]  # NED down in body axes
-            tau[0] -= k_level * gy
-            tau[1] += k_level * gx
-            tau[0] -= 0.15 * k_level * rb[10]
-            tau[1] -= 0.15 * k_level * rb[11]
-            tau[2] -= 0.15 * k_level * rb[12]
-            _ = gz
-    return f, tau
+            gx, gy = R[2, 0], R[2, 1]  # NED down in body axes (x, y)
+            tx -= k_level * gy
+            ty += k_level * gx
+            tx -= 0.15 * k_level * rb[10]
+            ty -= 0.15 * k_level * rb[11]
+            tz -= 0.15 * k_level * rb[12]
+    return fx, fy, fz, tx, ty, tz
 
 
 @njit(cache=True)
-def rigid_body_derivative(rb: np.ndarray, thrust: np.ndarray, axes: np.ndarray, wind: np.ndarray, C) -> np.ndarray:
-    """Time derivative of ``rb`` under rotor thrusts (along ``axes``), gravity, drag and ground contact."""
+def _derivative(rb: np.ndarray, fb: np.ndarray, tb: np.ndarray, wind: np.ndarray, C, d: np.ndarray) -> None:
+    """Time derivative of ``rb`` into ``d`` under the rotors' body force ``fb`` and torque ``tb`` (FRD), gravity,
+    drag and ground contact."""
     q = rb[6:10]
     R = quat_to_dcm(q)
-    fb, tb = rotor_wrench_frd(thrust, axes, C.rotor_pos_frd_m, C.spin, C.yaw_moment_coeff_m)
-    fe, te = external_force_ned(rb, R, wind, C)
-    d = np.empty(RB_SIZE)
+    fe0, fe1, fe2, te0, te1, te2 = external_force_ned(rb, R, wind, C)
     m = C.mass_kg
     d[0] = rb[3]
     d[1] = rb[4]
     d[2] = rb[5]
-    for i in range(3):
-        d[3 + i] = (R[i, 0] * fb[0] + R[i, 1] * fb[1] + R[i, 2] * fb[2] + fe[i]) / m
+    d[3] = (R[0, 0] * fb[0] + R[0, 1] * fb[1] + R[0, 2] * fb[2] + fe0) / m
+    d[4] = (R[1, 0] * fb[0] + R[1, 1] * fb[1] + R[1, 2] * fb[2] + fe1) / m
+    d[5] = (R[2, 0] * fb[0] + R[2, 1] * fb[1] + R[2, 2] * fb[2] + fe2) / m
     d[5] += C.gravity_m_s2
     wx, wy, wz = rb[10], rb[11], rb[12]
     d[6] = 0.5 * (-q[1] * wx - q[2] * wy - q[3] * wz)
@@ -152,12 +153,20 @@ def rigid_body_derivative(rb: np.ndarray, thrust: np.ndarray, axes: np.ndarray, 
     d[8] = 0.5 * (q[0] * wy - q[1] * wz + q[3] * wx)
     d[9] = 0.5 * (q[0] * wz + q[1] * wy - q[2] * wx)
     J = C.inertia_kg_m2
-    tx = tb[0] + te[0] - (wy * J[2] * wz - wz * J[1] * wy)
-    ty = tb[1] + te[1] - (wz * J[0] * wx - wx * J[2] * wz)
-    tz = tb[2] + te[2] - (wx * J[1] * wy - wy * J[0] * wx)
+    tx = tb[0] + te0 - (wy * J[2] * wz - wz * J[1] * wy)
+    ty = tb[1] + te1 - (wz * J[0] * wx - wx * J[2] * wz)
+    tz = tb[2] + te2 - (wx * J[1] * wy - wy * J[0] * wx)
     d[10] = tx / J[0]
     d[11] = ty / J[1]
     d[12] = tz / J[2]
+
+
+@njit(cache=True)
+def rigid_body_derivative(rb: np.ndarray, thrust: np.ndarray, axes: np.ndarray, wind: np.ndarray, C) -> np.ndarray:
+    """Time derivative of ``rb`` under rotor thrusts (along ``axes``), gravity, drag and ground contact."""
+    fb, tb = rotor_wrench_frd(thrust, axes, C.rotor_pos_frd_m, C.spin, C.yaw_moment_coeff_m)
+    d = np.empty(RB_SIZE)
+    _derivative(rb, fb, tb, wind, C, d)
     return d
 
 
@@ -167,16 +176,20 @@ def specific_force_frd(rb: np.ndarray, thrust: np.ndarray, tilt: np.ndarray, win
     R = quat_to_dcm(rb[6:10])
     fb, _ = rotor_wrench_frd(thrust, rotor_axes_frd(C.azimuth_rad, tilt), C.rotor_pos_frd_m, C.spin,
                              C.yaw_moment_coeff_m)
-    fe, _ = external_force_ned(rb, R, wind, C)
+    fe0, fe1, fe2, _, _, _ = external_force_ned(rb, R, wind, C)
     out = np.empty(3)
     for i in range(3):
-        out[i] = (fb[i] + R[0, i] * fe[0] + R[1, i] * fe[1] + R[2, i] * fe[2]) / C.mass_kg
+        out[i] = (fb[i] + R[0, i] * fe0 + R[1, i] * fe1 + R[2, i] * fe2) / C.mass_kg
     return out
 
 
 @njit(cache=True)
 def physics_step(ws, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray, wind: np.ndarray, t_s: float, C) -> None:
-    """Advance the world by one physics step ``C.dt_s``; ``t_s`` is the time at the step's end."""
+    """Advance the world by one physics step ``C.dt_s``; ``t_s`` is the time at the step's end.
+
+    The rotors' wrench is computed once: thrusts and axes are held over the step, so the four
+    Runge-Kutta stages share it (the same numbers as computing it in each stage).
+    """
     thrust, tilt = ws.thrust_n, ws.tilt_rad
     for i in range(thrust.shape[0]):
         target = min(max(thrust_cmd[i], 0.0), C.max_thrust_n) * ws.thrust_factor[i]
@@ -189,23 +202,36 @@ def physics_step(ws, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray, wind: np.ndar
             step = -C.servo_step_rad
         tilt[i] += step
     rb = ws.rb
-    v_before = rb[3:6].copy()  # a touchdown is judged by the speed at which the gear meets the ground
+    # a touchdown is judged by the speed at which the gear meets the ground
+    vx0, vy0, vz0 = rb[3], rb[4], rb[5]
     h = C.dt_s
-    axes = rotor_axes_frd(C.azimuth_rad, tilt)
-    k1 = rigid_body_derivative(rb, thrust, axes, wind, C)
-    k2 = rigid_body_derivative(rb + 0.5 * h * k1, thrust, axes, wind, C)
-    k3 = rigid_body_derivative(rb + 0.5 * h * k2, thrust, axes, wind, C)
-    k4 = rigid_body_derivative(rb + h * k3, thrust, axes, wind, C)
+    hh = 0.5 * h
+    fb, tb = rotor_wrench_frd(thrust, rotor_axes_frd(C.azimuth_rad, tilt), C.rotor_pos_frd_m, C.spin,
+                              C.yaw_moment_coeff_m)
+    k = np.empty((4, RB_SIZE))
+    y = np.empty(RB_SIZE)
+    k1, k2, k3, k4 = k[0], k[1], k[2], k[3]
+    _derivative(rb, fb, tb, wind, C, k1)
+    for i in range(RB_SIZE):
+        y[i] = rb[i] + hh * k1[i]
+    _derivative(y, fb, tb, wind, C, k2)
+    for i in range(RB_SIZE):
+        y[i] = rb[i] + hh * k2[i]
+    _derivative(y, fb, tb, wind, C, k3)
+    for i in range(RB_SIZE):
+        y[i] = rb[i] + h * k3[i]
+    _derivative(y, fb, tb, wind, C, k4)
     for i in range(RB_SIZE):
         rb[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     n = math.sqrt(rb[6] * rb[6] + rb[7] * rb[7] + rb[8] * rb[8] + rb[9] * rb[9])
     for i in range(6, 10):
         rb[i] /= n
-    _contact_bookkeeping(ws, v_before, t_s, C)
+    _contact_bookkeeping(ws, vx0, vy0, vz0, t_s, C)
 
 
 @njit(cache=True)
-def _contact_bookkeeping(ws, v_before: np.ndarray, t_s: float, C) -> None:
+def _contact_bookkeeping(ws, vx0: float, vy0: float, vz0: float, t_s: float, C) -> None:
+    """Ground contact after a step: ``vx0, vy0, vz0`` the velocity (NED, m/s) at the step's start."""
     rb, c = ws.rb, ws.contact
     pen = rb[2] + C.gear_height_m
     if pen < -0.05:
@@ -214,8 +240,8 @@ def _contact_bookkeeping(ws, v_before: np.ndarray, t_s: float, C) -> None:
         if c[C_IN_CONTACT] == 0.0 and c[C_AIRBORNE_SEEN] == 1.0:
             if c[C_TOUCHDOWNS] == 0.0:
                 R = quat_to_dcm(rb[6:10])
-                c[C_TD_VZ] = v_before[2]
-                c[C_TD_VH] = math.sqrt(v_before[0] * v_before[0] + v_before[1] * v_before[1])
+                c[C_TD_VZ] = vz0
+                c[C_TD_VH] = math.sqrt(vx0 * vx0 + vy0 * vy0)
                 c[C_TD_TILT] = math.acos(min(1.0, max(-1.0, R[2, 2])))
                 c[C_TD_X] = rb[0]
                 c[C_TD_Y] = rb[1]

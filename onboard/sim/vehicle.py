@@ -16,6 +16,7 @@ import math
 from collections import namedtuple
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numba import njit
 
@@ -31,6 +32,7 @@ SensorConstants = namedtuple("SensorConstants", "gyro_noise accel_noise att_nois
 SensorConstants.__doc__ = "Noise standard deviations (per sample) and this flight's sensor biases, SI units."
 
 _NOISE_COLS = 12  # gyro 3, accel 3, aiding attitude 3, GNSS 3
+_NOISE_BLOCK = 1000  # rows of sensor noise drawn at a time (4 s of control ticks at 250 Hz)
 
 
 @njit(cache=True)
@@ -65,6 +67,23 @@ def advance_kernel(ws, C, fs, sp, alloc, K, S, wind, noise, n_steps, ctrl_div, g
     for i in range(3):
         imu_out[i] = gyro[i]
         imu_out[3 + i] = accel[i]
+
+
+def compiled_entry(kernel, args: tuple):
+    """The compiled ``kernel`` for the numba types of ``args``, to be called with arguments of those same types.
+
+    Calling a numba dispatcher types every argument on every call; for the vehicle's named tuples
+    (83 fields, 37 arrays) that cost about as much as the kernel's own work for a 4 ms FDI period
+    (about 1 us per field here: the dispatcher's fingerprint of a named tuple spells out every field). The
+    vehicle's arguments keep their types for its whole life (the same named tuples of the same arrays,
+    fresh noise of one shape, Python ints), so it resolves the compiled function once
+    (``Dispatcher.get_overload``) and calls it directly: the same machine code, without the typing.
+    Call it after ``kernel`` has run once with ``args`` (so that it is compiled for them).
+    """
+    try:
+        return kernel.get_overload(tuple(numba.typeof(a) for a in args))
+    except (AttributeError, KeyError):  # another numba that keys its overloads otherwise: the dispatcher still works
+        return kernel
 
 
 def check_rates(where: str, physics_hz: int, **rates_hz: int) -> None:
@@ -128,6 +147,11 @@ class SimVehicle:
         self.alloc = fc.FcAllocation(*(a.copy() for a in self._allocation_of(self.failure_state)))
         self.imu = np.zeros(6)
         self.step_count = 0
+        # advance_kernel resolved for this vehicle's argument types on the first advance, and the objects it was for
+        self._kernel = None
+        self._kernel_state: tuple = ()
+        self._noise = np.empty((0, _NOISE_COLS))  # sensor noise drawn ahead, one row per control tick
+        self._noise_next = 0
         self.wind_ned_m_s = np.zeros(3)
         self.mode = FlightMode.DISARMED
         self._mode_t_s = 0.0
@@ -150,10 +174,23 @@ class SimVehicle:
         """Advance ``n_steps`` physics steps (a whole number of control periods) without the mode logic."""
         if n_steps % self.ctrl_div or self.step_count % self.ctrl_div:
             raise ValueError(f"advance in whole control periods ({self.ctrl_div} physics steps), got {n_steps}")
-        # one call or several: the same stream of numbers, so splitting a tick changes nothing
-        noise = self.rng.standard_normal((n_steps // self.ctrl_div, _NOISE_COLS))
-        advance_kernel(self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s,
-                       noise, n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu)
+        # one call or several: the same stream of numbers, so splitting a tick changes nothing; the rows are
+        # drawn a block at a time (the same stream as drawing each call's rows when it comes)
+        rows = n_steps // self.ctrl_div
+        i = self._noise_next
+        if i + rows > self._noise.shape[0]:
+            self._noise = np.concatenate((self._noise[i:], self.rng.standard_normal((max(rows, _NOISE_BLOCK),
+                                                                                       _NOISE_COLS))))
+            i = 0
+        noise = self._noise[i:i + rows]
+        self._noise_next = i + rows
+        state = (self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s, self.imu)
+        args = (*state[:8], noise, n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu)
+        if self._kernel is not None and all(a is b for a, b in zip(state, self._kernel_state)):
+            self._kernel(*args)
+        else:  # through the dispatcher (first call, or an array replaced): it loads or compiles the kernel
+            advance_kernel(*args)
+            self._kernel, self._kernel_state = compiled_entry(advance_kernel, args), state
         self.step_count += n_steps
 
     # ------------------------------------------------------------------ faults and reconfiguration

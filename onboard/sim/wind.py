@@ -8,6 +8,9 @@ import numpy as np
 
 from onboard.params import ParamSet
 
+#: normals drawn at a time (steps of gusts)
+_BLOCK = 256
+
 
 class WindModel:
     """Wind velocity in NED (m/s) sampled at a fixed interval ``dt_s``.
@@ -27,7 +30,13 @@ class WindModel:
         self.sigma_m_s = gust_intensity * speed_m_s * np.array([1.0, 1.0, 0.5])
         self.phi = math.exp(-dt_s / gust_time_constant_s)
         self.rng = rng
-        self.gust_ned_m_s = self.sigma_m_s * rng.standard_normal(3)
+        # each step in floats, with the same operations in the same order as on the arrays above;
+        # the normals are drawn a block at a time (the same stream as three per step)
+        self._drive_sigma = (math.sqrt(1.0 - self.phi * self.phi) * self.sigma_m_s).tolist()
+        self._mean = self.mean_ned_m_s.tolist()
+        self._gust = (self.sigma_m_s * rng.standard_normal(3)).tolist()
+        self._normals: list[list[float]] = []
+        self._next = 0
 
     @classmethod
     def from_params(cls, sim: ParamSet, dt_s: float, rng: np.random.Generator,
@@ -37,6 +46,19 @@ class WindModel:
 
     def step(self) -> np.ndarray:
         """Advance one interval; returns the wind velocity (NED, m/s)."""
-        drive = math.sqrt(1.0 - self.phi * self.phi)
-        self.gust_ned_m_s = self.phi * self.gust_ned_m_s + drive * self.sigma_m_s * self.rng.standard_normal(3)
-        return self.mean_ned_m_s + self.gust_ned_m_s
+        if self._next == len(self._normals):
+            self._normals = self.rng.standard_normal((_BLOCK, 3)).tolist()
+            self._next = 0
+        nx, ny, nz = self._normals[self._next]
+        self._next += 1
+        phi = self.phi
+        gx, gy, gz = self._gust
+        dx, dy, dz = self._drive_sigma
+        self._gust = g = [phi * gx + dx * nx, phi * gy + dy * ny, phi * gz + dz * nz]
+        mx, my, mz = self._mean
+        return np.array((mx + g[0], my + g[1], mz + g[2]))
+
+    @property
+    def gust_ned_m_s(self) -> np.ndarray:
+        """The gust now (NED, m/s): the wind less its mean."""
+        return np.array(self._gust)
