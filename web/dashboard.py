@@ -19,6 +19,16 @@ come.
 The page is served on ``host:port`` only (127.0.0.1 by default). viser's share
 button is hidden and its share tunnel is refused even when a page asks for it.
 Display frame: east-north-up (``web.frames``).
+
+The view follows the flight (``web.view``): the camera frames the whole mission with the vehicle in
+it (the default), chases the vehicle or looks down on it, or is left to the operator; far away the
+vehicle is drawn as a marker that keeps a minimum size on screen, and the labels are placed so that
+none overlaps another (the others are hidden until there is room). The operator plans a mission on
+the ground (``web.planner``): a click on the ground adds a waypoint, its gizmo drags it (position
+and height); the plan is checked as ``ftground mission validate`` checks a file, uploaded to the
+vehicle, or saved as a QGroundControl ``.plan``. With a :class:`web.replay.Replay` instead of a
+vehicle the same page replays a finished flight on a timeline (play, pause, speed, scrub; the
+events jump to their time); the vehicle's controls are then left out.
 """
 
 from __future__ import annotations
@@ -33,14 +43,20 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
+from onboard import mission as mm
+from onboard import params as params_mod
 from onboard.client import VehicleClient, VehicleError
 from onboard.commands import CommandError, InjectFault
 from onboard.flight.geometry import N_ROTORS, RotorGeometry, rotor_axes, rotor_number
+from onboard.flight.rotations import quat_to_dcm
 from onboard.msgs import CameraFrame, FaultKind, LandingPhase, VehicleState
 from onboard.vision.camera import CameraModel
 from onboard.vision.pad import PadLayout
-from web.frames import ned_to_zup, wxyz_of_matrix, wxyz_pad_zup, wxyz_z_to, wxyz_zup_frd
+from web.frames import R_ZUP_NED, ned_to_zup, wxyz_of_matrix, wxyz_pad_zup, wxyz_z_to, wxyz_zup_frd
+from web.planner import DEFAULT_ALT_M, GroundPlan, parse_home
+from web.replay import Replay
 from web.state import ROTOR_COLOURS, DashboardState, Notice, RotorState, camera_image
+from web.view import CameraPose, Label, ViewMode, camera_pose, declutter, heading_zup, marker_scale
 
 log = logging.getLogger(__name__)
 
@@ -49,6 +65,17 @@ TOPICS = ("fc/vehicle_state", "truth/vehicle_state", "fc/allocation_status", "tr
           "landing/status", "vision/pad", "camera/frame", "truth/pad", "mission/waypoints", "events", "faults")
 #: residual series colours: nominal, rotors 1..6, threshold
 _RES_COLOURS = ("#111111", "#e6194b", "#3cb44b", "#f58231", "#4363d8", "#911eb4", "#42d4f4", "#ff0000")
+#: colour of the vehicle's far marker (nothing else in the scene is this teal)
+MARKER_COLOUR = (0, 200, 200)
+#: colour of the planned mission (waypoints, path)
+PLAN_COLOUR = (250, 130, 0)
+#: the view modes in the order of the panel's buttons
+VIEW_BUTTONS = {"Mission": ViewMode.MISSION, "Chase": ViewMode.CHASE, "Top-down": ViewMode.TOP,
+                "Free": ViewMode.FREE}
+#: replay speeds offered (x real time)
+REPLAY_SPEEDS = ("0.5x", "1x", "2x", "5x", "10x", "20x")
+#: most events listed as buttons that jump the replay to their time
+MAX_EVENT_BUTTONS = 40
 _MISSION_FORMATS = {".plan": "plan", ".waypoints": "wpl", ".wpl": "wpl", ".txt": "wpl", ".yaml": "yaml",
                     ".yml": "yaml"}
 
@@ -77,17 +104,27 @@ class Dashboard:
     status text are, with at most ``chart_points`` points a series; ``scene_hz`` how often
     the 3D scene is, where the vehicle is moved only by ``scene_step_m`` / ``scene_step_rad``
     or more.
+
+    ``replay`` (with ``client`` None) replays a finished flight instead of showing a vehicle;
+    ``home`` ("LAT,LON,ALT") fills the panel's home for saving the plan as a .plan;
+    ``trail_s`` is how much of the flown path (s) the trail shows.
     """
 
-    def __init__(self, client: VehicleClient, *, geometry: RotorGeometry, camera: CameraModel,
+    def __init__(self, client: VehicleClient | None, *, geometry: RotorGeometry, camera: CameraModel,
                  pad: PadLayout | None = None, host: str = "127.0.0.1", port: int = 8080,
                  rate_hz: float = 50.0, redraw_hz: float = 10.0, window_s: float = 30.0,
                  gear_height_m: float = 0.2, rotor_height_m: float = 0.05, chart_hz: float = 4.0,
                  chart_points: int = 600, scene_hz: float = 5.0, scene_step_m: float = 0.05,
-                 scene_step_rad: float = 0.035):
+                 scene_step_rad: float = 0.035, replay: Replay | None = None, home: str | None = None,
+                 trail_s: float = 30.0):
         if min(redraw_hz, chart_hz, scene_hz) <= 0 or chart_points < 2:
             raise ValueError("redraw_hz, chart_hz and scene_hz must be > 0 and chart_points >= 2")
+        if (client is None) == (replay is None):
+            raise ValueError("a dashboard shows either a vehicle (client) or a replay, one of them")
         self.client = client
+        self.replay = replay
+        self.trail_s = float(trail_s)
+        self._home_text = home or ""
         self.geometry = geometry
         self.camera = camera
         self.pad = pad or PadLayout()
@@ -101,10 +138,21 @@ class Dashboard:
         self._next_chart = self._next_scene = 0.0
         self._pose_drawn: tuple[np.ndarray, np.ndarray] | None = None
         self._pad_est_drawn: np.ndarray | None = None
-        self.state = DashboardState(window_s=window_s)
+        self.state = replay.state if replay is not None else DashboardState(window_s=window_s)
         self.lock = threading.Lock()
+        self.plan = GroundPlan()
+        self.view_mode = ViewMode.MISSION
+        self._sent_pose: dict[int, CameraPose] = {}  # per page: the camera last sent
+        self._labels_shown: dict[str, bool] = {}
+        self._marker_size = -1.0
+        self._playing = False
+        self._speed = 1.0
+        self._play_t: float | None = None
+        self._timeline_drawn = -1.0
+        self._mission_end = params_mod.load("landing")["mission_end"]
         self._stop = threading.Event()
         self._status: dict | None = None
+        self._link_notices: list = []  # the "Link lost" notifications on the pages now
         self._threads: list[threading.Thread] = []
         self._gear_height_m = gear_height_m
         self._rotor_height_m = rotor_height_m
@@ -114,6 +162,7 @@ class Dashboard:
                                         dark_mode=False)
         self.server.initial_camera.position = (-6.0, -8.0, 6.0)
         self.server.initial_camera.look_at = (0.0, 0.0, 1.0)
+        self._model_size_m = 2.0 * 1.45 * geometry.arm_length_m  # across the rotor discs
         self._build_scene()
         self._build_gui()
 
@@ -127,8 +176,10 @@ class Dashboard:
         sc.configure_environment_map(None)
         sc.add_grid("/ground", width=40.0, height=40.0, cell_size=1.0, section_size=5.0, plane="xy",
                     plane_color=(235, 240, 230), plane_opacity=0.6, shadow_opacity=0.0)
-        sc.add_label("/ground/north", "N", position=tuple(ned_to_zup([5.0, 0.0, 0.0])))
-        sc.add_label("/ground/east", "E", position=tuple(ned_to_zup([0.0, 5.0, 0.0])))
+        # every label, by key: (handle, priority); web.view.declutter decides which are shown
+        self._labels: dict[str, tuple[Any, int]] = {}
+        for key, text, ned in (("north", "N", [5.0, 0.0, 0.0]), ("east", "E", [0.0, 5.0, 0.0])):
+            self._labels[key] = (sc.add_label(f"/ground/{key}", text, position=tuple(ned_to_zup(ned))), 0)
         sc.add_frame("/ground/takeoff", axes_length=0.3, axes_radius=0.01)
 
         board = self.pad.board_size_m
@@ -138,6 +189,7 @@ class Dashboard:
         self._pad_est = sc.add_icosphere("/pad_estimate", radius=0.06, color=(250, 120, 0), visible=False)
         self._pad_est_label = sc.add_label("/pad_estimate/label", "pad (vision)", position=(0.0, 0.0, 0.15),
                                            visible=False)
+        self._labels["pad"] = (self._pad_est_label, 3)
 
         # the vehicle, drawn in its own FRD frame
         self._vehicle = sc.add_frame("/vehicle", show_axes=False, position=(0.0, 0.0, self._gear_height_m))
@@ -155,7 +207,9 @@ class Dashboard:
             node = sc.add_frame(f"/vehicle/rotor{rotor_number(i)}", show_axes=False, position=tuple(pos[i]))
             disc = sc.add_cylinder(f"/vehicle/rotor{rotor_number(i)}/disc", radius=prop_r, height=0.015,
                                    color=ROTOR_COLOURS[RotorState.NORMAL], opacity=0.85)
-            sc.add_label(f"/vehicle/rotor{rotor_number(i)}/number", str(rotor_number(i)), position=(0.0, 0.0, -0.06))
+            label = sc.add_label(f"/vehicle/rotor{rotor_number(i)}/number", str(rotor_number(i)),
+                                 position=(0.0, 0.0, -0.06))
+            self._labels[f"rotor{rotor_number(i)}"] = (label, 2)
             self._rotor_nodes.append(node)
             self._rotor_discs.append(disc)
         self._rotor_drawn: list | None = None
@@ -166,6 +220,20 @@ class Dashboard:
         sc.add_camera_frustum("/vehicle/camera", fov=float(fov_v), aspect=cam.width / cam.height, scale=0.25,
                               thickness=0.008, color=(30, 90, 200), wxyz=wxyz_of_matrix(cam.R_b_c),
                               position=tuple(cam.t_b_c_m))
+
+        # far away the vehicle is this marker (a flat arrow along its heading), scaled to stay visible
+        self._marker = sc.add_frame("/marker", show_axes=False, visible=False)
+        arrow = np.array([[1.0, 0.0, 0.0], [-0.6, 0.55, 0.0], [-0.25, 0.0, 0.0], [-0.6, -0.55, 0.0]])
+        sc.add_mesh_simple("/marker/arrow", arrow, np.array([[0, 1, 2], [0, 2, 3]]), color=MARKER_COLOUR,
+                           material="toon3", side="double", cast_shadow=False, receive_shadow=False)
+
+        # the mission planned on the ground: a gizmo per waypoint, the path, the land point
+        self._plan_gizmos: list = []
+        self._plan_path = sc.add_line_segments("/plan/path", np.zeros((1, 2, 3)), PLAN_COLOUR, thickness=0.02,
+                                               visible=False)
+        self._plan_land = sc.add_cylinder("/plan/land", radius=0.45, height=0.01, color=PLAN_COLOUR,
+                                          opacity=0.5, visible=False)
+        self._plan_drawn = -1
 
         self._trail = sc.add_line_segments("/trail", np.zeros((1, 2, 3)), (30, 100, 220), thickness=0.03,
                                            visible=False)
@@ -192,10 +260,35 @@ class Dashboard:
     # ------------------------------------------------------------------ the panel
     def _build_gui(self) -> None:
         gui = self.server.gui
-        self._status_md = gui.add_markdown("**Vehicle**: connecting...")
+        self._status_md = gui.add_markdown("**Vehicle**: connecting..." if self.replay is None else "**Replay**")
         legend = " ".join(f"<span style='color:rgb{c}'>&#9679;</span> {s.value}" for s, c in ROTOR_COLOURS.items())
         gui.add_html(f"<div style='font-size:0.8em'>rotors: {legend}</div>")
+        self._view_buttons = gui.add_button_group("View", tuple(VIEW_BUTTONS),
+                                                  hint="Mission: the whole mission and the vehicle; Chase: behind "
+                                                       "the vehicle; Top-down: above it, north up; Free: your own")
+        self._view_buttons.on_click(self._on_view)
+        if self.replay is not None:
+            self._build_timeline(gui)
+        else:
+            self._build_controls(gui)
+        self._build_planner(gui)
+        self._build_charts(gui)
 
+    def _build_timeline(self, gui) -> None:
+        r = self.replay
+        with gui.add_folder("Replay"):
+            gui.add_markdown(f"`{Path(r.path).name}`: {r.t1_s - r.t0_s:.1f} s of flight, {len(r)} messages")
+            self._play = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
+            self._play.on_click(self._on_play)
+            self._speed_dd = gui.add_dropdown("Speed", REPLAY_SPEEDS, initial_value="1x",
+                                              hint="Replay speed, times real time")
+            self._speed_dd.on_update(lambda _e: self._set_speed(self._speed_dd.value))
+            step = 0.1 if r.t1_s - r.t0_s <= 3600 else 1.0
+            self._timeline = gui.add_slider("Time (s)", min=round(r.t0_s, 1), max=round(r.t1_s, 1) + 0.1, step=step,
+                                            initial_value=round(r.t0_s, 1), hint="Vehicle time of the flight (s)")
+            self._timeline.on_update(self._on_scrub)
+
+    def _build_controls(self, gui) -> None:
         with gui.add_folder("Mission"):
             self._upload = gui.add_upload_button("Upload mission file", icon=viser.Icon.UPLOAD,
                                                  hint="A QGroundControl .plan, a MAVLink .waypoints/.txt list "
@@ -216,6 +309,32 @@ class Dashboard:
             self._clear = gui.add_button("Clear faults")
             self._clear.on_click(self._on_clear)
 
+    def _build_planner(self, gui) -> None:
+        with gui.add_folder("Plan on the ground"):
+            self._plan_click = gui.add_checkbox("Click to add waypoints", initial_value=False,
+                                                hint="While on, a click on the ground adds a waypoint there; "
+                                                     "drag its gizmo to move it (position and height)")
+            self._plan_click.on_update(self._on_plan_click_mode)
+            self._plan_alt = gui.add_number("New waypoint altitude (m)", initial_value=DEFAULT_ALT_M, min=0.0,
+                                            max=1000.0, step=0.5, hint="m above the take-off point")
+            self._plan_sel = gui.add_dropdown("Waypoint", ("none",), hint="The waypoint the buttons below act on")
+            self._plan_height = gui.add_number("Its altitude (m)", initial_value=DEFAULT_ALT_M, min=0.0, max=1000.0,
+                                               step=0.5, hint="m above the take-off point")
+            self._plan_height.on_update(self._on_plan_height)
+            edit = gui.add_button_group("Edit", ("Delete", "Land on pad", "Clear"))
+            edit.on_click(self._on_plan_edit)
+            self._plan_edit = edit
+            self._plan_md = gui.add_markdown("_no waypoint yet: tick the box above and click on the ground_")
+            self._plan_upload = gui.add_button("Upload plan to the vehicle", icon=viser.Icon.UPLOAD,
+                                               disabled=self.client is None)
+            self._plan_upload.on_click(self._on_plan_upload)
+            self._plan_home = gui.add_text("Home (lat, lon, alt)", initial_value=self._home_text,
+                                           hint="Where the take-off point is on the globe, for the .plan: "
+                                                "latitude and longitude in degrees, altitude in m above sea level")
+            self._plan_save = gui.add_button("Save as .plan (QGroundControl)", icon=viser.Icon.DOWNLOAD)
+            self._plan_save.on_click(self._on_plan_save)
+
+    def _build_charts(self, gui) -> None:
         with gui.add_folder("FDI residuals"):
             series = [uplot.Series(label="t (s)")]
             series.append(uplot.Series(label="nominal", stroke=_RES_COLOURS[0], width=2))
@@ -241,6 +360,10 @@ class Dashboard:
         with gui.add_folder("Events"):
             self._events_md = gui.add_markdown("_none yet_")
             self._events_drawn: tuple = ()
+            if self.replay is not None:  # every event of the log, a click jumps the timeline to it
+                for t, kind, text in self.replay.events[:MAX_EVENT_BUTTONS]:
+                    b = gui.add_button(f"{t:.1f} s  {kind}: {text[:48]}")
+                    b.on_click(lambda _e, t=t: self._jump(t))
         self._charts_drawn = (-1, -1, -1)
 
     @staticmethod
@@ -299,10 +422,243 @@ class Dashboard:
         if self._call(event, "Clear faults", self.client.clear_fault, None) is not None:
             self._tell(event.client, "Faults cleared", "Every injected fault was removed.", "blue")
 
+    # ------------------------------------------------------------------ the view
+    def _on_view(self, event: viser.GuiEvent) -> None:
+        self.view_mode = VIEW_BUTTONS[self._view_buttons.value]
+        self._sent_pose.clear()  # send the new mode's camera at the next scene update
+        self._next_scene = 0.0
+
+    # ------------------------------------------------------------------ the replay timeline
+    def _on_play(self, event: viser.GuiEvent) -> None:
+        with self.lock:
+            if not self._playing and self.replay.at_end:
+                self._seek(self.replay.t0_s)
+            self._playing = not self._playing
+        self._play.label = "Pause" if self._playing else "Play"
+        self._play.icon = viser.Icon.PLAYER_PAUSE if self._playing else viser.Icon.PLAYER_PLAY
+
+    def _set_speed(self, text: str) -> None:
+        self._speed = float(text.rstrip("x"))
+
+    def _on_scrub(self, event: viser.GuiEvent) -> None:
+        if event.client is None:  # the dashboard moving the slider along while playing
+            return
+        with self.lock:
+            self._seek(float(self._timeline.value))
+
+    def _jump(self, t_s: float) -> None:
+        """Move the replay to ``t_s`` (an event's time), a little before it so that it is seen happening."""
+        with self.lock:
+            self._seek(t_s - 0.5)
+        self._timeline.value = round(self.replay.t_s, 1)
+        self._timeline_drawn = self.replay.t_s
+
+    def _seek(self, t_s: float) -> None:
+        """Replay to ``t_s`` (hold the lock); a step back rebuilds the state: everything is drawn again."""
+        r = self.replay
+        if r.seek(t_s):
+            self.state = r.state
+            self.state.pop_notices()  # raised once already, or skipped over: not again
+            self._forget_drawn()
+        self._play_t = r.t_s
+        self._next_chart = self._next_scene = 0.0
+
+    def _forget_drawn(self) -> None:
+        self._charts_drawn = (-1, -1, -1)
+        self._camera_drawn = -1
+        self._events_drawn = ()
+        self._trail_drawn = self._wp_drawn = -1
+        self._pose_drawn = self._pad_est_drawn = self._rotor_drawn = None
+
+    def _replay_loop(self) -> None:
+        last = time.monotonic()
+        while not self._stop.is_set():
+            now = time.monotonic()
+            dt, last = now - last, now
+            if self._playing:
+                with self.lock:
+                    r = self.replay
+                    self._seek((self._play_t if self._play_t is not None else r.t_s) + dt * self._speed)
+                    done = r.at_end
+                if done:
+                    self._playing = False
+                    self._play.label, self._play.icon = "Play", viser.Icon.PLAYER_PLAY
+            self._stop.wait(0.05)
+
+    # ------------------------------------------------------------------ planning on the ground
+    def _on_plan_click_mode(self, event: viser.GuiEvent) -> None:
+        sc = self.server.scene
+        if self._plan_click.value:
+            sc.on_click()(self._on_ground_click)
+        else:
+            sc.remove_click_callback(self._on_ground_click)
+
+    def _on_ground_click(self, event) -> None:
+        """A click in the scene: where its ray meets the ground (z = 0) becomes a new waypoint."""
+        o, d = np.asarray(event.ray_origin, float), np.asarray(event.ray_direction, float)
+        if not d[2] < -1e-6:
+            return  # the sky: no ground there
+        g = o - (o[2] / d[2]) * d
+        with self.lock:
+            k = self.plan.add(north_m=float(g[1]), east_m=float(g[0]), alt_m=float(self._plan_alt.value))
+        self._draw_plan(select=k)
+
+    def _selected(self) -> int | None:
+        v = self._plan_sel.value
+        return int(v) - 1 if v.isdigit() and int(v) - 1 < len(self.plan.waypoints) else None
+
+    def _on_plan_height(self, event: viser.GuiEvent) -> None:
+        k = self._selected()
+        if event.client is None or k is None:
+            return
+        w = self.plan.waypoints[k]
+        with self.lock:
+            self.plan.move(k, w.north_m, w.east_m, float(self._plan_height.value))
+        self._draw_plan(select=k)
+
+    def _on_plan_edit(self, event: viser.GuiEvent) -> None:
+        which = self._plan_edit.value
+        k = self._selected()
+        with self.lock:
+            if which == "Delete" and k is not None:
+                self.plan.delete(k)
+                k = min(k, len(self.plan.waypoints) - 1) if self.plan.waypoints else None
+            elif which == "Land on pad":
+                ne, where = self._pad_ne()
+                self.plan.set_land(*ne)
+                self._tell(event.client, "Land point set", f"Precision landing at {where}: {ne[0]:.1f} m north, "
+                                                           f"{ne[1]:.1f} m east of the take-off point.", "blue")
+            elif which == "Clear":
+                self.plan.clear()
+                k = None
+        self._draw_plan(select=k)
+
+    def _pad_ne(self) -> tuple[tuple[float, float], str]:
+        """Where the pad is (north, east m): the simulator's truth, vision's estimate, the vehicle mission's
+        land point, or the take-off point (hold the lock)."""
+        s = self.state
+        if s.pad_truth is not None:
+            return (float(s.pad_truth.pos_ned_m[0]), float(s.pad_truth.pos_ned_m[1])), "the pad"
+        est = s.pad_estimate_ned()
+        if est is not None:
+            return (float(est[0]), float(est[1])), "the pad as vision sees it"
+        if s.land_ne_m is not None:
+            return s.land_ne_m, "the vehicle mission's land point"
+        return (0.0, 0.0), "the take-off point (no pad seen yet)"
+
+    def _on_gizmo(self, k: int, event) -> None:
+        p = np.asarray(event.target.position, float)
+        with self.lock:
+            if k >= len(self.plan.waypoints):
+                return
+            self.plan.move(k, float(p[1]), float(p[0]), float(p[2]))
+            self._draw_plan_path()
+        if event.phase == "start":
+            self._plan_sel.value = str(k + 1)
+        if event.phase == "end":
+            self._draw_plan(select=k, gizmos=False)
+
+    def _draw_plan_path(self) -> None:
+        plan = self.plan
+        if not plan.waypoints:
+            self._plan_path.visible = self._plan_land.visible = False
+            return
+        pts = [np.array([0.0, 0.0, 0.0]), np.array([0.0, 0.0, plan.waypoints[0].alt_m])]
+        pts += [np.array([w.east_m, w.north_m, w.alt_m]) for w in plan.waypoints]
+        if plan.land_ne_m is not None:
+            n, e = plan.land_ne_m
+            pts.append(np.array([e, n, 0.0]))
+            self._plan_land.position = (e, n, 0.006)
+        self._plan_land.visible = plan.land_ne_m is not None
+        p = np.array(pts)
+        self._plan_path.points = np.stack([p[:-1], p[1:]], axis=1).astype(np.float32)
+        self._plan_path.colors = np.broadcast_to(np.array(PLAN_COLOUR, np.uint8), (len(p) - 1, 2, 3)).copy()
+        self._plan_path.visible = True
+
+    def _draw_plan(self, select: int | None = None, gizmos: bool = True) -> None:
+        """Redraw the planned mission (its gizmos unless ``gizmos`` is False: one is being dragged) and check it."""
+        sc = self.server.scene
+        with self.lock:
+            plan = self.plan
+            wps = list(plan.waypoints)
+            check = plan.check(self._mission_end) if wps else None
+            self._draw_plan_path()
+            if gizmos:
+                for g in self._plan_gizmos:
+                    g.remove()
+                self._plan_gizmos = []
+                for key in [k for k in self._labels if k.startswith("plan")]:
+                    del self._labels[key]
+                    self._labels_shown.pop(key, None)
+                for k, w in enumerate(wps):
+                    g = sc.add_transform_controls(f"/plan/wp{k + 1}", scale=90.0, fixed=True, disable_rotations=True,
+                                                  line_width=3.0, depth_test=False,
+                                                  position=(w.east_m, w.north_m, w.alt_m))
+                    sc.add_icosphere(f"/plan/wp{k + 1}/dot", radius=0.18, color=PLAN_COLOUR, subdivisions=1,
+                                     cast_shadow=False, receive_shadow=False)
+                    label = sc.add_label(f"/plan/wp{k + 1}/label", f"P{k + 1}", position=(0.0, 0.0, 0.35))
+                    self._labels[f"plan{k + 1}"] = (label, 5)
+                    g.on_update(lambda e, k=k: self._on_gizmo(k, e))
+                    self._plan_gizmos.append(g)
+        options = tuple(str(k + 1) for k in range(len(wps))) or ("none",)
+        self._plan_sel.options = options
+        if select is not None and 0 <= select < len(wps):
+            self._plan_sel.value = str(select + 1)
+            self._plan_height.value = round(wps[select].alt_m, 2)
+        self._plan_md.content = self._plan_text(wps, plan.land_ne_m, check)
+        self._next_scene = 0.0  # the mission view frames the new plan
+
+    @staticmethod
+    def _plan_text(wps, land, check) -> str:
+        if not wps:
+            return "_no waypoint yet: tick the box above and click on the ground_"
+        lines = [f"- **P{k + 1}**: N {w.north_m:+.1f} m, E {w.east_m:+.1f} m, alt {w.alt_m:.1f} m"
+                 for k, w in enumerate(wps)]
+        lines.append(f"- land: N {land[0]:+.1f} m, E {land[1]:+.1f} m (on the pad)" if land is not None
+                     else "- no land point (the mission ends as landing.mission_end says)")
+        if check.valid:
+            lines.append("\n**valid**" + (f"; ends: {check.end}" if check.end else ""))
+        else:
+            lines.append(f"\n**invalid**: {check.error}")
+        lines += [f"- note: {n}" for n in check.notes]
+        return "\n".join(lines)
+
+    def _checked_plan(self, event: viser.GuiEvent, what: str) -> bool:
+        with self.lock:
+            check = self.plan.check(self._mission_end) if self.plan.waypoints else None
+        if check is None or not check.valid:
+            why = check.error if check is not None else "the plan has no waypoint: click on the ground to add one"
+            self._tell(event.client, f"{what} refused", why, "red")
+            return False
+        return True
+
+    def _on_plan_upload(self, event: viser.GuiEvent) -> None:
+        if self.client is None or not self._checked_plan(event, "Plan upload"):
+            return
+        with self.lock:
+            text, n = self.plan.yaml_text(), len(self.plan.waypoints)
+        answer = self._call(event, "Plan upload", self.client.upload_mission, text, "yaml")
+        if answer is not None:
+            self._tell(event.client, "Plan uploaded", f"{n} waypoint(s) sent to the vehicle; Start flies it.", "green")
+
+    def _on_plan_save(self, event: viser.GuiEvent) -> None:
+        if not self._checked_plan(event, "Saving the plan"):
+            return
+        try:
+            home = parse_home(self._plan_home.value)
+        except mm.MissionError as exc:
+            self._tell(event.client, "Saving the plan refused", str(exc), "red")
+            return
+        with self.lock:
+            text = self.plan.plan_text(home)
+        if event.client is not None:
+            event.client.send_file_download("mission.plan", text.encode("utf-8"), save_immediately=True)
+
     # ------------------------------------------------------------------ threads
     def start(self) -> None:
-        for target, name in ((self._telemetry_loop, "telemetry"), (self._status_loop, "status"),
-                             (self._redraw_loop, "redraw")):
+        loops = (((self._telemetry_loop, "telemetry"), (self._status_loop, "status")) if self.replay is None
+                 else ((self._replay_loop, "replay"),))
+        for target, name in loops + ((self._redraw_loop, "redraw"),):
             t = threading.Thread(target=target, name=f"dashboard-{name}", daemon=True)
             t.start()
             self._threads.append(t)
@@ -383,10 +739,12 @@ class Dashboard:
                 fc = s.fc_state
                 rotors = (s.rotor_states(), s.rotor_tilts_rad())
                 trail_version = (s.run, s.trail_version)
-                trail = s.trail_ned() if trail_version != self._trail_drawn else None
+                trail = s.trail_ned(self.trail_s) if trail_version != self._trail_drawn else None
                 wp_version = (s.run, s.waypoints_version)
                 wp = (s.waypoints_ned_m, s.land_ne_m, wp_version) if wp_version != self._wp_drawn else None
                 pad_truth, pad_est = s.pad_truth, s.pad_estimate_ned()
+                frame_pts = self._framed_points_ned()
+            replay_t = self.replay.t_s if self.replay is not None else None
         for n in notices:
             self._raise(n)
         if charts_due:
@@ -398,6 +756,9 @@ class Dashboard:
                 self._events_md.content = "\n".join(f"- `{t:7.1f} s` **{k}**: {txt}" for t, k, txt in reversed(events))
                 self._events_drawn = events
             self._status_md.content = status_md
+            if replay_t is not None and abs(replay_t - self._timeline_drawn) >= 0.05:
+                self._timeline.value = round(min(max(replay_t, self._timeline.min), self._timeline.max), 1)
+                self._timeline_drawn = replay_t
         if scene_due:
             if fc is not None:
                 self._move_vehicle(fc)
@@ -421,7 +782,123 @@ class Dashboard:
                 if self._pad_est_drawn is None or np.linalg.norm(p - self._pad_est_drawn) >= self.scene_step_m:
                     self._pad_est.position = tuple(p)
                     self._pad_est_drawn = p
-                self._pad_est.visible = self._pad_est_label.visible = True
+                self._pad_est.visible = True
+            self._update_view(fc, frame_pts, pad_est is not None)
+
+    def _framed_points_ned(self) -> np.ndarray:
+        """What the mission view holds (NED, m; hold the lock): the take-off point, the vehicle mission's waypoints
+        and land point, the pad, the planned waypoints and land point, the trail's extent."""
+        s = self.state
+        pts = [np.zeros((1, 3))]
+        if s.waypoints_ned_m is not None and len(s.waypoints_ned_m):
+            pts.append(np.asarray(s.waypoints_ned_m, float).reshape(-1, 3))
+        if s.land_ne_m is not None:
+            pts.append(np.array([[s.land_ne_m[0], s.land_ne_m[1], 0.0]]))
+        if s.pad_truth is not None:
+            pts.append(np.asarray(s.pad_truth.pos_ned_m, float).reshape(1, 3))
+        for w in self.plan.waypoints:
+            pts.append(np.array([[w.north_m, w.east_m, -w.alt_m]]))
+        if self.plan.land_ne_m is not None:
+            pts.append(np.array([[self.plan.land_ne_m[0], self.plan.land_ne_m[1], 0.0]]))
+        trail = s.trail_ned(self.trail_s)
+        if len(trail):
+            pts.append(np.vstack([trail.min(axis=0), trail.max(axis=0)]))
+        return np.vstack(pts)
+
+    def _page_camera(self, client: viser.ClientHandle) -> tuple[float, float, float] | None:
+        """(vertical fov rad, width px, height px) of a page's camera; None before the page reported it."""
+        try:
+            cam = client.camera
+            h = int(cam.image_height)
+            w = int(cam.image_width)
+            fov = float(cam.fov)
+        except (AssertionError, AttributeError):
+            return None
+        if h <= 0 or w <= 0 or not fov > 0:
+            return None
+        return fov, float(w), float(h)
+
+    def _update_view(self, fc: VehicleState | None, frame_pts_ned: np.ndarray, pad_seen: bool) -> None:
+        """Move every page's camera as the view mode says; size the far marker and place the labels for the first
+        page's camera (labels and marker are one scene for all pages)."""
+        if fc is not None:
+            vehicle = ned_to_zup(fc.pos_ned_m)
+            R = R_ZUP_NED @ quat_to_dcm(np.asarray(fc.q_ned_frd, float))  # body FRD -> display
+            nose = R @ np.array([1.0, 0.0, 0.0])
+            yaw = float(np.arctan2(nose[0], nose[1]))
+        else:
+            vehicle, R, yaw = None, None, 0.0
+        ref: tuple[CameraPose, float, float, float] | None = None
+        for cid, c in list(self.server.get_clients().items()):
+            cam_info = self._page_camera(c)
+            if cam_info is None:
+                continue
+            fov, w, h = cam_info
+            pose = camera_pose(self.view_mode, vehicle, yaw, ned_to_zup(frame_pts_ned), fov, w / h)
+            if pose is not None and pose.differs(self._sent_pose.get(cid)):
+                with c.atomic():
+                    c.camera.up_direction = (0.0, 0.0, 1.0)
+                    c.camera.position = tuple(pose.position)
+                    c.camera.look_at = tuple(pose.look_at)
+                self._sent_pose[cid] = pose
+            if pose is None:
+                pose = CameraPose(np.asarray(c.camera.position, float), np.asarray(c.camera.look_at, float))
+            if ref is None:
+                ref = (pose, fov, w, h)
+        for cid in [k for k in self._sent_pose if k not in self.server.get_clients()]:
+            del self._sent_pose[cid]
+        if ref is None:
+            return
+        pose, fov, w, h = ref
+        # the far marker: shown where the true-scale model would be under ~20 px across
+        size = marker_scale(pose.distance_to(vehicle), fov, h, self._model_size_m) if vehicle is not None else 0.0
+        if vehicle is not None and size > 0.0:
+            self._marker.position = tuple(vehicle)
+            self._marker.wxyz = (float(np.cos(0.5 * (np.pi / 2 - yaw))), 0.0, 0.0,
+                                 float(np.sin(0.5 * (np.pi / 2 - yaw))))
+            if abs(size - self._marker_size) > 0.1 * max(size, self._marker_size):
+                self._marker.scale = 0.5 * size
+                self._marker_size = size
+        visible = vehicle is not None and size > 0.0
+        if self._marker.visible != visible:
+            self._marker.visible = visible
+        # the labels: none overlapping another; the rotor numbers all or none
+        labels = []
+        for key, (handle, prio) in list(self._labels.items()):
+            if key == "pad" and not pad_seen:
+                continue
+            if key.startswith("rotor"):
+                if R is None:
+                    continue
+                i = int(key[5:]) - 1
+                point = vehicle + R @ self.geometry.positions_frd_m[i]
+            else:
+                point = self._label_anchor(handle)
+            labels.append(Label(key, prio, tuple(point)))
+        rotor_labels = [lb for lb in labels if lb.key.startswith("rotor")]
+        if rotor_labels and len(declutter(rotor_labels, pose, fov, w, h)) < len(rotor_labels):
+            labels = [lb for lb in labels if not lb.key.startswith("rotor")]  # too close together: none
+        shown = declutter(labels, pose, fov, w, h)
+        if rotor_labels and not all(lb.key in shown for lb in rotor_labels):
+            shown -= {lb.key for lb in rotor_labels}
+        for key, (handle, _prio) in list(self._labels.items()):
+            want = key in shown
+            if self._labels_shown.get(key) != want:
+                handle.visible = want
+                self._labels_shown[key] = want
+
+    def _label_anchor(self, handle) -> np.ndarray:
+        """A label's position in the display frame (labels sit under a fixed node, the pad estimate or a gizmo)."""
+        name = handle.name
+        local = np.asarray(handle.position, float)
+        if name.startswith("/pad_estimate/"):
+            return np.asarray(self._pad_est.position, float) + local
+        if name.startswith("/plan/wp"):
+            k = int(name.split("/")[2][2:]) - 1
+            if k < len(self.plan.waypoints):
+                w = self.plan.waypoints[k]
+                return np.array([w.east_m, w.north_m, w.alt_m]) + local
+        return local
 
     def _decimated(self, series: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
         """At most ``chart_points`` samples of each series, evenly strided, the newest always kept."""
@@ -465,6 +942,9 @@ class Dashboard:
         for label in self._wp_labels:
             label.remove()
         self._wp_labels = []
+        for key in [k for k in self._labels if k.startswith("wp")]:
+            del self._labels[key]
+            self._labels_shown.pop(key, None)
         if wps is None or len(wps) == 0:
             self._wp_points.visible = self._wp_path.visible = self._land_marker.visible = False
             return
@@ -481,19 +961,34 @@ class Dashboard:
         self._wp_path.colors = np.broadcast_to(np.array([200, 0, 160], np.uint8), (len(path) - 1, 2, 3)).copy()
         self._wp_path.visible = True
         for i, q in enumerate(p):
-            self._wp_labels.append(self.server.scene.add_label(f"/waypoints/wp{i + 1}", f"WP{i + 1}",
-                                                               position=tuple(q + np.array([0.0, 0.0, 0.3]))))
+            label = self.server.scene.add_label(f"/waypoints/wp{i + 1}", f"WP{i + 1}",
+                                                position=tuple(q + np.array([0.0, 0.0, 0.3])))
+            self._wp_labels.append(label)
+            self._labels[f"wp{i + 1}"] = (label, 4)
 
     def _raise(self, n: Notice) -> None:
-        for c in self.server.get_clients().values():
-            c.add_notification(n.title, n.body, color=n.color, auto_close_seconds=n.auto_close_s)
+        handles = [c.add_notification(n.title, n.body, color=n.color, auto_close_seconds=n.auto_close_s)
+                   for c in self.server.get_clients().values()]
+        # a "Link lost" stays up while the link is down, and goes when it is restored: a flapping link must not
+        # stack up notifications (the page shows 10 at most; later ones, a failure or the landing, would wait)
+        if n.key[0] == "link lost":
+            self._link_notices += [h for h in handles if h is not None]
+        elif n.key[0] == "link restored":
+            for h in self._link_notices:
+                h.remove()
+            self._link_notices = []
 
     def _status_text(self) -> str:
         s, st = self.state, self._status
         lines = []
-        link = "up" if s.link_up else "**LOST**"
-        lines.append(f"**Vehicle** {self.client.url}: link {link}"
-                     + (f", t = {s.t_s:.1f} s" if s.t_s is not None else ""))
+        if self.replay is not None:
+            r = self.replay
+            lines.append(f"**Replay** of `{Path(r.path).name}`: t = {r.t_s:.1f} s of {r.t0_s:.1f}..{r.t1_s:.1f} s"
+                         + (" (playing)" if self._playing else ""))
+        else:
+            link = "up" if s.link_up else "**LOST**"
+            lines.append(f"**Vehicle** {self.client.url}: link {link}"
+                         + (f", t = {s.t_s:.1f} s" if s.t_s is not None else ""))
         if st:
             m = st.get("mission") or {}
             lines.append(f"mode **{st.get('mode')}**, {'armed' if st.get('armed') else 'disarmed'}, "
@@ -515,6 +1010,6 @@ class Dashboard:
         if s.landing is not None and s.landing.phase != LandingPhase.IDLE:
             e = s.landing.horizontal_error_m
             lines.append(f"landing: {s.landing.phase.value}" + (f", pad {e:.2f} m off" if e is not None else ""))
-        if self.client.token is None:
+        if self.client is not None and self.client.token is None:
             lines.append("_no API token: view only (the vehicle serves reads publicly)_")
         return "  \n".join(lines)

@@ -152,6 +152,7 @@ class DashboardState:
         self.camera_seq = 0
         self.faults: dict[int, FaultEvent] = {}  # injected and not cleared, by rotor number
         self._trail: deque[tuple[float, float, float]] = deque(maxlen=self.trail_points)
+        self._trail_t: deque[float] = deque(maxlen=self.trail_points)  # vehicle time of each trail point
         self.trail_version = 0
         self.residuals = Window(8, self.window_s, self.max_points)  # nominal, rotors 1..6, threshold
         self.altitude = Window(2, self.window_s, self.max_points)  # estimate, truth (m)
@@ -196,6 +197,7 @@ class DashboardState:
         self.velocity.append(t, tuple(vel.tolist()))
         if not self._trail or float(np.linalg.norm(pos - np.asarray(self._trail[-1]))) >= self.trail_step_m:
             self._trail.append(tuple(pos.tolist()))
+            self._trail_t.append(t)
             self.trail_version += 1
         airborne = not msg.on_ground
         if airborne and not self._was_airborne:
@@ -387,9 +389,14 @@ class DashboardState:
             tilt[rotor_index(a.tilted_rotor)] = float(a.tilt_rad)
         return tilt
 
-    def trail_ned(self) -> np.ndarray:
-        """(n, 3) estimated positions along the flown path (NED, m), oldest first."""
-        return np.array(self._trail, dtype=float).reshape(-1, 3)
+    def trail_ned(self, last_s: float | None = None) -> np.ndarray:
+        """(n, 3) estimated positions along the flown path (NED, m), oldest first; ``last_s``: only those of the
+        last ``last_s`` seconds of vehicle time (a short history behind the vehicle)."""
+        pts = np.array(self._trail, dtype=float).reshape(-1, 3)
+        if last_s is None or not len(pts):
+            return pts
+        t = np.fromiter(self._trail_t, float, len(self._trail_t))
+        return pts[t >= t[-1] - float(last_s)]
 
     def pad_estimate_ned(self) -> np.ndarray | None:
         """Where vision puts the pad (NED, m): the vehicle's estimate plus the landing controller's offset."""
