@@ -114,7 +114,8 @@ def vehicle_t_s(url: str, token: str) -> float:
     """The runner's vehicle clock now (s), from its status."""
     import httpx
 
-    return float(httpx.get(url + "/api/status", headers={"Authorization": f"Bearer {token}"}, timeout=10.0).json()["t_s"])
+    resp = httpx.get(url + "/api/status", headers={"Authorization": f"Bearer {token}"}, timeout=10.0)
+    return float(resp.json()["t_s"])
 
 
 def stop(proc: subprocess.Popen) -> None:
@@ -177,7 +178,7 @@ def main() -> None:
                     help="clients that connect and never read, besides those (default 0)")
     ap.add_argument("--rate-hz", type=float, default=50.0, help="rate asked per periodic topic, Hz (default 50)")
     ap.add_argument("--seconds", type=float, default=10.0, help="measuring window, s of wall time (default 10)")
-    ap.add_argument("--camera", default="none", help="the runner's camera: none (default) or sim")
+    ap.add_argument("--camera", default="none", choices=("none", "sim"), help="the runner's camera (default none)")
     args = ap.parse_args()
     if args.clients < 0 or args.slow_clients < 0 or not 0 < args.rate_hz <= 100 or not args.seconds > 0:
         ap.error("--clients and --slow-clients must be >= 0, --rate-hz in (0, 100] Hz, --seconds > 0 s")
