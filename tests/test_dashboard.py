@@ -405,6 +405,9 @@ _PAGE_OPTIONS = "?fixedDpr=0.5"
 _PAGE_TIMEOUT_MS = 45_000
 
 
+# about 60 s beside the rest of the default run: slow; tests/test_dashboard_ground.py's replay browser test keeps the
+# page in the default run, and its slow live test flies, plans and uploads from the page
+@pytest.mark.slow
 @pytest.mark.skipif(not CHROMIUM.exists(), reason="needs Debian's chromium at /usr/bin/chromium "
                     "(scripts/install_test_deps.sh installs it)")
 def test_browser_inject_rotor_3_from_the_page(tmp_path):

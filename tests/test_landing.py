@@ -134,6 +134,7 @@ def test_a_blinded_camera_is_re_acquired_and_the_vehicle_still_lands_on_the_pad(
     assert r.landing_error_m <= 0.10
 
 
+@pytest.mark.slow  # about 50 s; the golden short-fault-landing-r4-s3 keeps a fault landing in the default run
 def test_fault_landing_at_4_m_aborts_recovers_restarts_and_lands(tmp_path):
     from onboard.log import FlightLogWriter
     from onboard.bus import Bus
