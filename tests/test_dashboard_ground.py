@@ -507,6 +507,9 @@ def test_browser_live_plan_upload_fly_and_replay(tmp_path):
             page.get_by_role("button", name="Start", exact=True).click()
             page.wait_for_function(_NOTIFIED, arg=["Start: sent"])
             phase("started")
+            flight_fps = page.evaluate(FRAME_RATE, _FPS_MS)  # the page while the vehicle flies
+            phase(f"frame rate during the flight: {flight_fps}")
+            assert flight_fps["raf_fps"] >= MIN_PAGE_FPS, flight_fps
             page.wait_for_function(_NOTIFIED, arg=["Landed"], timeout=240_000)  # the page's own notification
             phase("landed")
             _stop(dash)
@@ -521,6 +524,9 @@ def test_browser_live_plan_upload_fly_and_replay(tmp_path):
             page.evaluate(_WATCH_NOTIFICATIONS)
             clock0 = page.evaluate(_REPLAY_CLOCK)
             _play(page, "20x")
+            replay_fps = page.evaluate(FRAME_RATE, _FPS_MS)  # the page while the replay plays
+            phase(f"frame rate during the replay: {replay_fps}")
+            assert replay_fps["raf_fps"] >= MIN_PAGE_FPS, replay_fps
             page.wait_for_function(_NOTIFIED, arg=["Landed"], timeout=120_000)
             page.wait_for_function(_REPLAY_AT_END, timeout=120_000)
             clock1 = page.evaluate(_REPLAY_CLOCK)
