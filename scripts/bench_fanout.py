@@ -27,14 +27,15 @@ import json
 import os
 import platform
 import re
-import signal
-import socket
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from cliproc import free_port, interrupt  # noqa: E402  (the tests' helpers: one copy)
 
 ONBOARD = str(Path(sys.executable).parent / "onboard")
 TARGET_SLOWEST_HZ = 48.0
@@ -48,12 +49,6 @@ def cpu_s(pid: int) -> float:
     """User + system CPU seconds of process ``pid`` so far."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def client_main(url: str, token: str, start_at: float, end_at: float, slow: bool) -> None:
@@ -116,16 +111,6 @@ def vehicle_t_s(url: str, token: str) -> float:
 
     resp = httpx.get(url + "/api/status", headers={"Authorization": f"Bearer {token}"}, timeout=10.0)
     return float(resp.json()["t_s"])
-
-
-def stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        proc.wait(60)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
 
 
 def measure(runner: subprocess.Popen, url: str, token: str, n: int, n_slow: int, rate_hz: float,
@@ -192,7 +177,7 @@ def main() -> None:
             busy = measure(runner, url, token, args.clients, args.slow_clients, args.rate_hz, args.seconds)
             print(f"  {busy}", file=sys.stderr)
         finally:
-            stop(runner)
+            interrupt(runner, 60.0)
     load = os.getloadavg()
     slowest = busy.get("vehicle_state_hz", {}).get("slowest", 0.0)
     print(json.dumps({

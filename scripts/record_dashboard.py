@@ -21,7 +21,6 @@ import argparse
 import io
 import json
 import re
-import signal
 import subprocess
 import sys
 import tempfile
@@ -36,7 +35,7 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402  (matplotlib's own dependency)
 
-from cliproc import free_port, wait_for  # noqa: E402  (the tests' helpers: one copy)
+from cliproc import free_port, interrupt, wait_for  # noqa: E402  (the tests' helpers: one copy)
 from onboard.client import VehicleClient, VehicleError  # noqa: E402
 from onboard.files import write_atomic  # noqa: E402
 
@@ -61,16 +60,6 @@ def wait_http(url: str, proc: subprocess.Popen, timeout_s: float) -> None:
         except httpx.TransportError:
             return False
     wait_for(up, timeout_s, url)
-
-
-def stop(proc: subprocess.Popen | None) -> None:
-    if proc is not None and proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
 
 
 class Strip:
@@ -150,7 +139,7 @@ def record_demo(page, strip: Strip, sdir: Path, fault_rotor: int, seed: int) -> 
         wait_for(lambda: demo.poll() is not None, 240.0, "the demo's end after the landing")
         client.close()
     finally:
-        stop(demo)
+        interrupt(demo, 60.0)
     logs = sorted((sdir / "logs").glob("flight-*.mcap"))
     if not logs:
         raise SystemExit(f"error: the demo left no flight log in {sdir / 'logs'}")
@@ -184,7 +173,7 @@ def record_replay(page, strip: Strip, log: Path) -> None:
                                timeout=180_000)
         strip.shot(page, "dashboard-5-replay-touchdown", settle_ms=3000)
     finally:
-        stop(dash)
+        interrupt(dash, 60.0)
 
 
 def main() -> None:
