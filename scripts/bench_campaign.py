@@ -2,10 +2,12 @@
 """Campaign engine benchmark: flights per hour, 1 -> 2 worker scaling, the engine's per-flight overhead, and the
 resume check (kill -9 of `ftground campaign run` half way, run again, count).
 
-- throughput: the same campaign of ``--flights`` flights (``--scenario``, cut at ``--duration-s`` simulated
-  seconds when given) in the fast camera mode (``camera_mode: model``) on a local Dask cluster of 1 and then 2
-  workers, and of ``--rendered-flights`` flights with every frame rendered (2 workers); flights per hour from
-  the wall time of the flying (the cluster's start-up excluded, and reported);
+- throughput: ``--flights`` flights of the campaign ``--spec`` (default ``campaigns/fault-landing-heights.yaml``:
+  its scenario, fixed values and grid values, each flight's grid values drawn at random so that a few flights
+  sample the whole grid; cut at ``--duration-s`` simulated seconds when given) in the fast camera mode
+  (``camera_mode: model``) on a local Dask cluster of 1 and then 2 workers, and ``--rendered-flights`` of the same
+  flights with every frame rendered (2 workers); flights per hour from the wall time of the flying (the cluster's
+  start-up excluded, and reported), and the wall time the whole spec would take at the 2-worker rate;
 - scaling efficiency: (flights/h with 2 workers) / (2 x flights/h with 1 worker);
 - per-flight overhead: (workers x wall time - the flights' own wall time) / flights, with 1 worker;
 - resume: `ftground campaign run` killed with -9 once half the flights are written, run again; flights lost
@@ -17,8 +19,8 @@ Prints progress on stderr and one JSON object as its last line. Targets (issue 1
 flights per hour on 2 cores in the fast camera mode, >= 85 % scaling from 1 to 2 workers, resume with 0 lost
 and 0 duplicated.
 
-    .venv/bin/python scripts/bench_campaign.py [--scenario fault-landing] [--flights 8] [--rendered-flights 2]
-        [--duration-s S] [--profile]
+    nice -n 5 .venv/bin/python scripts/bench_campaign.py [--spec campaigns/fault-landing-heights.yaml] [--flights 8]
+        [--rendered-flights 2] [--duration-s S] [--profile] [--no-resume]
 """
 
 from __future__ import annotations
@@ -37,17 +39,22 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from ftground.campaign import engine  # noqa: E402
-from ftground.campaign.spec import parse_spec, replay_command  # noqa: E402
+from ftground.campaign.spec import SpecError, load_spec, parse_spec, replay_command  # noqa: E402
 from ftground.campaign.store import Store  # noqa: E402
 
 
 def _spec(args, name: str, mode: str = "model", flights: int | None = None):
-    fixed = {} if args.duration_s is None else {"duration_s": args.duration_s}
-    data = {"name": name, "scenario": args.scenario, "seed": 4242, "repeats": flights or args.flights,
-            "fixed": fixed, "camera_mode": mode}
-    if args.scenario == "fault-landing":
-        data["random"] = {"fault_rotor": {"integers": [1, 6]}, "fault_below_m": {"uniform": [1.0, 6.0]},
-                          "wind_m_s": {"uniform": [0.0, 6.0]}}
+    """The benchmark's campaign: the flights of ``--spec`` (its scenario, fixed values and camera mode), each grid
+    axis drawn at random from the spec's own grid values (every cell equally likely, as the full campaign flies
+    them), ``flights`` of them from seed 4242; ``mode`` replaces the spec's camera mode."""
+    base = load_spec(args.spec).source
+    fixed = dict(base.get("fixed") or {})
+    if args.duration_s is not None:
+        fixed["duration_s"] = args.duration_s
+    rand = {k: {"choice": list(v)} for k, v in (base.get("grid") or {}).items()}
+    rand.update(base.get("random") or {})
+    data = {"name": name, "scenario": base["scenario"], "seed": 4242, "repeats": flights or args.flights,
+            "fixed": fixed, "camera_mode": mode, "random": rand}
     return parse_spec(data), data
 
 
@@ -144,7 +151,8 @@ def profile(args) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="fault-landing")
+    ap.add_argument("--spec", default=str(ROOT / "campaigns" / "fault-landing-heights.yaml"),
+                    help="the campaign whose flights are timed (default: the 2016-flight fault-landing campaign)")
     ap.add_argument("--flights", type=int, default=8, help="fast-mode flights per measurement (default 8)")
     ap.add_argument("--rendered-flights", type=int, default=2,
                     help="flights with every frame rendered, on 2 workers (default 2; 0: skip)")
@@ -153,6 +161,11 @@ def main() -> None:
     ap.add_argument("--no-resume", action="store_true", help="skip the kill -9 resume check")
     args = ap.parse_args()
     load = os.getloadavg()
+    try:
+        full = load_spec(args.spec)
+        spec_scenario, spec_flights = full.source["scenario"], full.n_flights
+    except (SpecError, OSError, KeyError) as exc:
+        ap.exit(2, f"bench_campaign: {exc}\n")
     with tempfile.TemporaryDirectory(prefix="bench_campaign.") as d:
         tmp = Path(d)
         one = throughput(args, 1, tmp)
@@ -163,7 +176,9 @@ def main() -> None:
     eff = two["flights_per_hour"] / (2.0 * one["flights_per_hour"])
     out = {
         "benchmark": "campaign",
-        "scenario": args.scenario,
+        "spec": os.path.relpath(args.spec, ROOT),
+        "scenario": spec_scenario,
+        "command": " ".join(["scripts/bench_campaign.py"] + sys.argv[1:]),
         "duration_s": args.duration_s,
         "camera_mode": "model (one_worker, two_workers, resume); rendered (rendered_two_workers)",
         "cpu_count": os.cpu_count(),
@@ -175,6 +190,8 @@ def main() -> None:
         "fast_mode_flights_per_hour_2_workers": two["flights_per_hour"],
         "scaling_efficiency_1_to_2": round(eff, 3),
         "per_flight_overhead_s": one["overhead_s_per_flight"],
+        "spec_flights": spec_flights,
+        "spec_wall_h_estimate_2_workers": round(spec_flights / two["flights_per_hour"], 2),
         "resume": resume,
         "targets": {"fast_mode_flights_per_hour_2_cores": 5000, "scaling_efficiency": 0.85, "lost": 0,
                     "duplicated": 0},

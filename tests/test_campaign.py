@@ -364,6 +364,15 @@ def test_the_report_states_probabilities_the_lowest_safe_height_and_replay_comma
     s = write_report(store, tmp_path / "report", worst=3)
     md = (tmp_path / "report" / "report.md").read_text()
     assert s["lowest_safe_height_m"]["2"] == {"0": 1.0, "6": 3.0}
+    # with the figures that decide it: unsafe flights at that height and above, and the binding one-sided bound
+    assert "| 2 | 1 m (0/60 unsafe, P <= 9.5%) | 3 m (0/30 unsafe, P <= 9.5%) |" in md
+    # too few flights per cell to show the risk: the cell says from where none was unsafe, and the bound reached
+    from ftground.campaign.report import _from_height, _lowest_cell
+    by_h = {1.0: (1, 16), 2.0: (0, 16), 8.0: (0, 16)}
+    assert _lowest_cell(None, _from_height(by_h, None, 0.95)) == "- (none unsafe from 2 m: 0/32 unsafe, P <= 17.1%)"
+    assert _lowest_cell(None, _from_height({8.0: (2, 16)}, None, 0.95)) == "-"
+    assert s["lowest_safe_height_detail"]["2"]["6"] == {"height_m": 3.0, "unsafe": 0, "flights": 30,
+                                                        "upper_bound": round(1 - 0.05 ** (1 / 30), 4)}
     assert "| 6 | 10/30 [" in md and "rotor strike" in md and "camera mode: render" in md
     assert md.count("`ftground sim run fault-landing --seed") == 3
     for p in s["plots"]:
@@ -410,7 +419,7 @@ def test_a_fast_mode_fault_landing_is_the_flight_its_replay_command_flies(tmp_pa
     the same landing."""
     from ftground.campaign.flight import fly
 
-    spec = parse_spec({"name": "m", "scenario": "fault-landing", "seed": 31, "camera_mode": "model",
+    spec = parse_spec({"name": "m", "scenario": "pad-descent-fault", "seed": 31, "camera_mode": "model",
                        "fixed": {"wind_m_s": 2.0, "fault_rotor": 4, "fault_below_m": 3.0}})
     row = fly(spec.flight(0))
     assert row["camera_mode"] == "model" and "--camera-mode model" in row["replay"]
@@ -422,3 +431,47 @@ def test_a_fast_mode_fault_landing_is_the_flight_its_replay_command_flies(tmp_pa
     rep = last_json(proc)
     assert rep["landing_error_m"] == row["landing_error_m"] and rep["sim_duration_s"] == row["sim_duration_s"]
     assert rep["landing"]["aborts"] == row["aborts"]
+
+
+def test_the_campaign_scenario_fails_the_rotor_on_the_descent_onto_the_pad_and_lands_there():
+    """pad-descent-fault (campaigns/fault-landing-heights.yaml): airborne above the pad, the landing from 10 m; a
+    rotor failing at the campaign's highest height, 8 m, fails during that landing (not on a cruise leg), is
+    identified, and the vehicle aborts, recovers and lands on the pad. About 3 s of CPU."""
+    from ftground.campaign.flight import fly
+
+    spec = load_spec(Path(__file__).resolve().parent.parent / "campaigns" / "fault-landing-heights.yaml")
+    assert spec.fixed["scenario"] == "pad-descent-fault"
+    f = next(spec.flight(i) for i in range(spec.grid_points) if spec.flight(i)["fault_below_m"] == 8.0
+             and spec.flight(i)["wind_m_s"] == 3.0 and spec.flight(i)["fault_rotor"] == 5)
+    row = fly(f)
+    assert row["error"] is None and row["outcome"] == "landed" and row["on_pad"], row
+    assert row["identified_rotor"] == 5 and row["identification_latency_s"] <= 0.1
+    assert row["altitude_loss_m"] is None  # the fault came during the landing: the loss is not counted as one
+    assert row["aborts"] >= 1 and row["restarts"] >= 1 and row["landing_error_m"] < 0.1
+    assert row["fault_t_s"] > 3.0  # after the 3 s hover that starts it
+    assert row["replay"].startswith("ftground sim run pad-descent-fault --seed ")
+
+
+def test_parameter_files_are_parsed_once_and_no_caller_sees_another_callers_edits(tmp_path):
+    """A campaign worker loads the same parameter files for every flight: parsed once, a copy for each load, and an
+    edited file read again (whatever its modification time)."""
+    from onboard import params
+
+    a = params.load("airframe")
+    a.values["mass_kg"] = 99.0
+    b = params.load("airframe")
+    assert b["mass_kg"] != 99.0 and b.values is not a.values
+    path = tmp_path / "sim.yaml"
+    text = params.DEFINITIONS["sim"].read_text()
+    path.write_text(text)
+    first = params.load("sim", path)
+    assert first.path == path
+    before = path.stat()
+    edited = text.replace("wind_speed_m_s: {value: ", "wind_speed_m_s: {value: 1", 1)
+    assert edited != text
+    path.write_text(edited)
+    os.utime(path, ns=(before.st_atime_ns, before.st_mtime_ns))  # the old times back: still read anew
+    assert params.load("sim", path)["wind_speed_m_s"] != first["wind_speed_m_s"]
+    path.write_text("params: {wind_speed_m_s: 3}")
+    with pytest.raises(params.ParamError):
+        params.load("sim", path)

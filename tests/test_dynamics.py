@@ -211,3 +211,21 @@ def test_wind_gusts_follow_their_recurrence_with_one_draw_of_three_per_step():
     for _ in range(1000):
         gust = phi * gust + math.sqrt(1.0 - phi * phi) * sigma * rng.standard_normal(3)
         assert np.array_equal(w.step(), mean + gust)
+
+
+def test_an_airborne_start_hovers_where_it_starts_with_the_flight_computer_holding():
+    """SimVehicle(start_ned_m=...): airborne at rest, every rotor at its share of the weight, the FC armed in position
+    mode holding the point (the pad-descent-fault scenario's start); a later take-off to that height is done at once."""
+    from onboard.msgs import FlightMode
+    from onboard.sim.vehicle import SimVehicle
+
+    v = SimVehicle(AIRFRAME, params.load("controller"), SIM, np.random.default_rng(4), start_ned_m=(3.0, -2.0, -10.0))
+    assert v.airborne and v.mode == FlightMode.POSITION and not v.on_ground
+    v.takeoff(10.0)
+    for _ in range(100):  # 2 s
+        v.step()
+    assert v.mode == FlightMode.POSITION and v.touchdown() is None and not v.rotor_strike
+    assert np.linalg.norm(v.ws.rb[dyn.POS] - (3.0, -2.0, -10.0)) < 0.1 and np.linalg.norm(v.ws.rb[dyn.VEL]) < 0.1
+    assert np.allclose(v.ws.thrust_n, AIRFRAME["mass_kg"] * G / 6, rtol=0.05)
+    with pytest.raises(ValueError, match="airborne start"):
+        SimVehicle(AIRFRAME, params.load("controller"), SIM, np.random.default_rng(4), start_ned_m=(0.0, 0.0, -0.3))

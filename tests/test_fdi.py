@@ -211,3 +211,23 @@ def test_link_injects_and_clears_faults():
     with pytest.raises(CommandError, match="rotor True is not a rotor number"):
         InjectFault.of(True)
     assert InjectFault.of("3", "loe", 0.5) == InjectFault(3, FaultKind.LOE, 0.5)
+
+
+def test_the_bank_gives_the_same_residuals_whatever_the_sample_types():
+    """The bank calls its compiled step through the resolved overload when a sample's arrays fit its own (the
+    lockstep world's samples); lists and tuples go through the dispatcher: the same numbers."""
+    fdi = params.load("fdi")
+    rng = np.random.default_rng(8)
+    hover = AIRFRAME["mass_kg"] * 9.80665 / 6
+    banks = [FdiBank(AIRFRAME, fdi) for _ in range(2)]
+    for k in range(300):
+        gyro = rng.normal(0.0, 0.02, 3) + (0.0, 0.0, 0.004 * max(0, k - 150))  # a yaw drift starts half way
+        thrust = hover + rng.normal(0.0, 0.3, 6)
+        tilt = np.zeros(6)
+        t = 0.004 * k
+        banks[0].step(t, gyro, thrust, tilt, True, 10.0)
+        banks[1].step(t, gyro.tolist(), tuple(thrust), tilt.tolist(), True, 10.0)
+    assert banks[0]._fdi_step is not None and banks[1]._fdi_step is None  # the two paths were both taken
+    a, b = banks
+    assert np.array_equal(a.residuals, b.residuals) and a.decision == b.decision
+    assert np.array_equal(a.st.omega_hat, b.st.omega_hat) and a.decision.detected_t_s is not None

@@ -120,10 +120,14 @@ def write_report(store: Store, to: Path, worst: int = 10) -> dict[str, Any]:
                f"The lowest tested failure height from which, at that height and every tested height above it, "
                f"the one-sided {conf:.0%} upper bound (exact, Clopper-Pearson) of P(not landed on the pad) is at "
                f"most {risk:.0%}. Showing this takes at least {k_need} flights per cell without an unsafe one. "
-               f"Columns: wind (m/s); '-': not shown safe at any tested height.", ""]
+               f"Columns: wind (m/s). Each cell: that height, then in brackets the unsafe flights of the flights "
+               f"flown at it and above, and the largest of those heights' upper bounds (the interval that decides); "
+               f"'-': not shown safe at any tested height, with the same figures for the lowest height from which "
+               f"no flight was unsafe, if any.", ""]
         md.append("| rotor | " + " | ".join(f"{_fmt(w)} m/s" for w in winds) + " |")
         md.append("|---|" + "---|" * len(winds))
         lowest: dict[str, dict[str, float | None]] = {}
+        detail: dict[str, dict[str, dict]] = {}
         for rotor in rotors + ["all"]:
             cols = []
             for w in winds:
@@ -135,9 +139,12 @@ def write_report(store: Store, to: Path, worst: int = 10) -> dict[str, Any]:
                         by_h[h] = (sum(not r["safe"] for r in c), len(c))
                 low = stats.lowest_safe_height(by_h, risk, conf) if by_h else None
                 lowest.setdefault(str(rotor), {})[_fmt(w)] = low
-                cols.append(f"{_fmt(low)} m" if low is not None else "-")
+                d = _from_height(by_h, low, conf)
+                detail.setdefault(str(rotor), {})[_fmt(w)] = d
+                cols.append(_lowest_cell(low, d))
             md.append(f"| {rotor} | " + " | ".join(cols) + " |")
         summary["lowest_safe_height_m"] = lowest
+        summary["lowest_safe_height_detail"] = detail
         md += ["", "### P(not landed on the pad) by failure height (all rotors)", "",
                "| wind (m/s) | " + " | ".join(f"{_fmt(h)} m" for h in heights) + " |",
                "|---|" + "---|" * len(heights)]
@@ -216,6 +223,31 @@ def write_report(store: Store, to: Path, worst: int = 10) -> dict[str, Any]:
     path = write_atomic(to / "report.md", "\n".join(md) + "\n")
     summary.update(report=str(path), plots=[str(to / p) for p in plots])
     return summary
+
+
+def _from_height(by_h: dict[float, tuple[int, int]], low: float | None, conf: float) -> dict:
+    """For a lowest safe height ``low`` (or, when None, the lowest height from which no tested flight was unsafe):
+    that height, the unsafe flights and flights at it and above, and the largest one-sided upper bound of
+    P(unsafe) among those heights (the one that decides whether the height is shown safe)."""
+    heights = sorted(by_h)
+    h0 = low
+    if h0 is None:
+        for h in reversed(heights):
+            if by_h[h][0]:
+                break
+            h0 = h
+    if h0 is None:
+        return {"height_m": None, "unsafe": None, "flights": None, "upper_bound": None}
+    above = [by_h[h] for h in heights if h >= h0]
+    return {"height_m": h0, "unsafe": sum(k for k, _ in above), "flights": sum(n for _, n in above),
+            "upper_bound": round(max(stats.upper_bound(k, n, conf) for k, n in above), 4)}
+
+
+def _lowest_cell(low: float | None, d: dict) -> str:
+    if d["height_m"] is None:
+        return "-"
+    figures = f"{d['unsafe']}/{d['flights']} unsafe, P <= {d['upper_bound']:.1%}"
+    return f"{_fmt(low)} m ({figures})" if low is not None else f"- (none unsafe from {_fmt(d['height_m'])} m: {figures})"
 
 
 def _interval(k: int, n: int, conf: float) -> str:

@@ -42,6 +42,7 @@ import math
 from collections import namedtuple
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numba import njit
 
@@ -80,6 +81,23 @@ restarted a little in the past when the nominal residual starts to rise; ``model
 (1-array, rad/s) is the part of the nominal residual that a relative model error of
 ``model_uncertainty`` would explain at the current manoeuvre, added to the threshold.
 """
+
+
+def compiled_entry(kernel, args: tuple):
+    """The compiled ``kernel`` for the numba types of ``args``, to be called with arguments of those same types.
+
+    Calling a numba dispatcher types every argument on every call; for named tuples of many arrays (the bank's
+    state and constants, the simulated vehicle's) that costs about as much as the kernel's own work for one
+    4 ms period (about 1 us per field: the dispatcher's fingerprint of a named tuple spells out every field).
+    A caller whose arguments keep their types for its whole life (the same named tuples of the same arrays,
+    arrays of one dtype, layout and writability, Python ints and bools) resolves the compiled function once
+    (``Dispatcher.get_overload``) and calls it directly: the same machine code, without the typing. Call it
+    after ``kernel`` has run once with ``args`` (so that it is compiled for them).
+    """
+    try:
+        return kernel.get_overload(tuple(numba.typeof(a) for a in args))
+    except (AttributeError, KeyError):  # another numba that keys its overloads otherwise: the dispatcher still works
+        return kernel
 
 
 def fdi_constants(airframe: ParamSet, fdi: ParamSet, rate_hz: float | None = None) -> FdiConstants:
@@ -272,6 +290,10 @@ class FdiBank:
         self._candidate: int | None = None
         self._candidate_s = 0.0
         self.t_s = 0.0
+        # each period's inputs are copied into these (always the same arrays, so fdi_step is called through its
+        # resolved overload, :func:`compiled_entry`, once the dispatcher has run it on them)
+        self._in = (np.zeros(3), np.zeros(self.n), np.zeros(self.n))
+        self._fdi_step = None
 
     @classmethod
     def check_rates(cls, fdi: ParamSet, physics_hz: int, runner_hz: int, control_hz: int) -> None:
@@ -299,16 +321,32 @@ class FdiBank:
         if not run:
             self.active = False
             return self.decision
-        gyro = np.ascontiguousarray(gyro_frd_rad_s, dtype=float)
-        thrust = np.ascontiguousarray(thrust_cmd_n, dtype=float)
-        tilt = np.ascontiguousarray(tilt_cmd_rad, dtype=float)
+        g_in, f_in, a_in = self._in
+        if (type(gyro_frd_rad_s) is np.ndarray and type(thrust_cmd_n) is np.ndarray and type(tilt_cmd_rad) is np.ndarray
+                and gyro_frd_rad_s.shape == g_in.shape and thrust_cmd_n.shape == f_in.shape
+                and tilt_cmd_rad.shape == a_in.shape):
+            g_in[:] = gyro_frd_rad_s  # the same values as np.ascontiguousarray(..., dtype=float) gives
+            f_in[:] = thrust_cmd_n
+            a_in[:] = tilt_cmd_rad
+            gyro, thrust, tilt, own = g_in, f_in, a_in, True
+        else:  # lists, tuples, other shapes: as given, through the dispatcher
+            gyro = np.ascontiguousarray(gyro_frd_rad_s, dtype=float)
+            thrust = np.ascontiguousarray(thrust_cmd_n, dtype=float)
+            tilt = np.ascontiguousarray(tilt_cmd_rad, dtype=float)
+            own = False
         if not self.active:
             fdi_reset(self.st, gyro, thrust, tilt, self.K)
             self.active = True
             return self.decision
         d = self.decision
-        anchor = d.detected_t_s is None and self.st.residual[0] < self._onset
-        fdi_step(self.st, gyro, thrust, tilt, anchor, self.K)
+        anchor = bool(d.detected_t_s is None and self.st.residual[0] < self._onset)
+        if own and self._fdi_step is not None:
+            self._fdi_step(self.st, gyro, thrust, tilt, anchor, self.K)
+        else:
+            args = (self.st, gyro, thrust, tilt, anchor, self.K)
+            fdi_step(*args)
+            if own:
+                self._fdi_step = compiled_entry(fdi_step, args)
         if d.identified_rotor is not None:
             return d  # decided: the residuals keep coming for the plots, nothing else changes
         dt = self.K.dt_s

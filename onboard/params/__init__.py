@@ -18,6 +18,7 @@ message; the CLI prints that one line instead of a traceback.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -104,9 +105,16 @@ def _article(word: str) -> str:
 MAX_PARAM_FILE_BYTES = 1024 * 1024
 
 
-def _read_yaml(path: Path) -> dict:
+def _read_text(path: Path) -> str:
     try:
-        data = load_yaml(read_input_text(path, MAX_PARAM_FILE_BYTES, "parameter file"), path, "parameter file")
+        return read_input_text(path, MAX_PARAM_FILE_BYTES, "parameter file")
+    except InputFileError as exc:
+        raise ParamError(str(exc)) from None
+
+
+def _read_yaml(path: Path, text: str | None = None) -> dict:
+    try:
+        data = load_yaml(_read_text(path) if text is None else text, path, "parameter file")
     except InputFileError as exc:
         raise ParamError(str(exc)) from None
     if not isinstance(data, dict) or not isinstance(data.get("params"), dict):
@@ -258,4 +266,20 @@ def load(kind: str, path: str | Path | None = None, *, any_length: tuple[str, ..
     if any_length:
         specs = {k: (replace(s, length=None) if k in any_length else s) for k, s in specs.items()}
     file = Path(path) if path is not None else DEFINITIONS[kind]
-    return _validate(file, kind, _read_yaml(file), specs)
+    text = _read_text(file)
+    key = (kind, any_length, text)
+    checked = _loaded.get(key)
+    if checked is None:
+        checked = _validate(file, kind, _read_yaml(file, text), specs)
+        if len(_loaded) >= _LOADED_MAX:
+            _loaded.clear()
+        _loaded[key] = checked
+    # a copy of its own for every caller: one flight's edits never reach the next one's values
+    return ParamSet(kind, file, copy.deepcopy(dict(checked.values)), checked.specs, copy.deepcopy(dict(checked.sections)))
+
+
+#: files already parsed and validated, by their kind and text (a campaign worker loads the same five files for every
+#: flight; the YAML parse was about 5 % of a flight): the file is still read on every load, so an edited file is
+#: never served stale, whatever its modification time says
+_loaded: dict[tuple, ParamSet] = {}
+_LOADED_MAX = 64

@@ -26,6 +26,7 @@ view angle: between the pad's normal and the line of sight from the pad centre t
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -70,24 +71,34 @@ class NoiseTable:
     grow_bias_px: dict[str, np.ndarray]  # ... the marker's median growth along its centre-to-corner directions
     grow_px: dict[str, np.ndarray]  # ... and its spread
 
+    def __post_init__(self) -> None:
+        # every frame looks its bin up: plain lists (bisect) instead of numpy calls on scalars, the same bins
+        object.__setattr__(self, "_edges", (self.range_edges_m.tolist(), self.angle_edges_deg.tolist()))
+        object.__setattr__(self, "_cells", {role: (self.p_found[role].tolist(), self.sigma_px[role].tolist(),
+                                                   self.shift_px[role].tolist(), self.grow_bias_px[role].tolist(),
+                                                   self.grow_px[role].tolist()) for role in self.p_found})
+
     def _bin(self, range_m: float, angle_deg: float) -> tuple[int, int]:
-        i = int(np.clip(np.searchsorted(self.range_edges_m, range_m, side="right") - 1, 0,
-                        len(self.range_edges_m) - 2))
-        j = int(np.clip(np.searchsorted(self.angle_edges_deg, angle_deg, side="right") - 1, 0,
-                        len(self.angle_edges_deg) - 2))
+        """The bin (range row, angle column) of a view: the last edge at or below each value, clipped to the table."""
+        r, a = self._edges
+        i = min(max(bisect.bisect_right(r, range_m) - 1, 0), len(r) - 2)
+        j = min(max(bisect.bisect_right(a, angle_deg) - 1, 0), len(a) - 2)
         return i, j
 
+    def lookup(self, role: str, b: tuple[int, int]) -> tuple[float, float, float, float, float]:
+        """(p_found, sigma, shift, growth bias, growth spread) of bin ``b`` (:meth:`_bin`) for a marker of ``role``."""
+        i, j = b
+        return tuple(t[i][j] for t in self._cells[role])
+
     def found_probability(self, role: str, range_m: float, angle_deg: float) -> float:
-        return float(self.p_found[role][self._bin(range_m, angle_deg)])
+        return self.lookup(role, self._bin(range_m, angle_deg))[0]
 
     def sigma(self, role: str, range_m: float, angle_deg: float) -> float:
-        return float(self.sigma_px[role][self._bin(range_m, angle_deg)])
+        return self.lookup(role, self._bin(range_m, angle_deg))[1]
 
     def noise(self, role: str, range_m: float, angle_deg: float) -> tuple[float, float, float, float]:
         """(sigma, shift, growth bias, growth spread) in px for a marker of ``role`` seen at this range and angle."""
-        b = self._bin(range_m, angle_deg)
-        return (float(self.sigma_px[role][b]), float(self.shift_px[role][b]), float(self.grow_bias_px[role][b]),
-                float(self.grow_px[role][b]))
+        return self.lookup(role, self._bin(range_m, angle_deg))[1:]
 
 
 @dataclass(frozen=True)
@@ -255,23 +266,43 @@ class ModelVision:
         self._found_last = False
 
     def visible_markers(self, t_cam_pad: np.ndarray, R_cam_pad: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-        """The markers wholly in the image and big enough to decode: id -> (image points, pad points), true."""
+        """The markers wholly in the image and big enough to decode: id -> (image points, pad points), true.
+
+        Every frame comes here, so the points in front of the camera are projected in one call (each point is
+        projected on its own, so the pixels are those of a call per marker) and the checks are made on floats."""
         cam = self.camera
-        out = {}
+        Rt = R_cam_pad.T
+        ahead, parts = [], []
         for mid, (corners, grid, _) in self.points.items():
-            c_cam = corners @ R_cam_pad.T + t_cam_pad
-            if np.any(c_cam[:, 2] <= 0.01):
+            c_cam = corners @ Rt + t_cam_pad
+            if c_cam[:, 2].min() <= 0.01:
                 continue
-            px = cam.project(c_cam)
-            if (px[:, 0].min() < EDGE_MARGIN_PX or px[:, 1].min() < EDGE_MARGIN_PX
-                    or px[:, 0].max() > cam.width - 1 - EDGE_MARGIN_PX or px[:, 1].max() > cam.height - 1 - EDGE_MARGIN_PX):
+            ahead.append((mid, corners, grid, len(grid)))
+            parts.append(c_cam)
+            if len(grid):
+                parts.append(grid @ Rt + t_cam_pad)
+        if not ahead:
+            return {}
+        px_all = cam.project(np.concatenate(parts) if len(parts) > 1 else parts[0])
+        out = {}
+        lo, hi_u, hi_v = EDGE_MARGIN_PX, cam.width - 1 - EDGE_MARGIN_PX, cam.height - 1 - EDGE_MARGIN_PX
+        k = 0
+        for mid, corners, grid, n_grid in ahead:
+            px = px_all[k:k + 4]
+            gpx = px_all[k + 4:k + 4 + n_grid]
+            k += 4 + n_grid
+            (u0, v0), (u1, v1), (u2, v2), (u3, v3) = px.tolist()
+            if (min(u0, u1, u2, u3) < lo or min(v0, v1, v2, v3) < lo
+                    or max(u0, u1, u2, u3) > hi_u or max(v0, v1, v2, v3) > hi_v):
                 continue
-            side = float(np.mean(np.linalg.norm(px - np.roll(px, -1, axis=0), axis=1)))
+            # the mean side (px), as numpy's mean of the four norms would add them
+            side = (math.sqrt((u0 - u1) ** 2 + (v0 - v1) ** 2) + math.sqrt((u1 - u2) ** 2 + (v1 - v2) ** 2)
+                    + math.sqrt((u2 - u3) ** 2 + (v2 - v3) ** 2) + math.sqrt((u3 - u0) ** 2 + (v3 - v0) ** 2)) / 4.0
             if side < self._min_side_px:
                 continue
             pts, obj = px, corners
-            if side / self.pad.cell_counts >= GRID_MIN_CELL_PX and len(grid):
-                pts = np.concatenate([px, cam.project(grid @ R_cam_pad.T + t_cam_pad)])
+            if side / self.pad.cell_counts >= GRID_MIN_CELL_PX and n_grid:
+                pts = np.concatenate([px, gpx])
                 obj = np.concatenate([corners, grid])
             out[mid] = (pts, obj)
         return out
@@ -280,12 +311,13 @@ class ModelVision:
         rng_m, angle = view_geometry(frame.t_cam_pad, frame.R_cam_pad)
         seen = self.visible_markers(frame.t_cam_pad, frame.R_cam_pad)
         img, obj, ids = [], [], []
+        b = self.table._bin(rng_m, angle)
         for mid, (pts, o) in seen.items():
-            role = self._roles[mid]
+            p_found, *noise = self.table.lookup(self._roles[mid], b)
             draw = self.rng.random()
-            if draw >= self.table.found_probability(role, rng_m, angle):
+            if draw >= p_found:
                 continue
-            img.append(self.spoil(pts, *self.table.noise(role, rng_m, angle)))
+            img.append(self.spoil(pts, *noise))
             obj.append(o)
             ids.append(mid)
         if not ids:
@@ -302,7 +334,8 @@ class ModelVision:
         """A marker's true image points (its four corners first) moved by the measured noise: one shift and one
         growth for the marker, independent noise for each point."""
         centre = pts[:4].mean(axis=0)
-        radius = float(np.mean(np.linalg.norm(pts[:4] - centre, axis=1)))
+        cu, cv = centre.tolist()
+        radius = sum(math.sqrt((u - cu) ** 2 + (v - cv) ** 2) for u, v in pts[:4].tolist()) / 4.0
         g = grow_bias + grow * self.rng.standard_normal()
         d = self.rng.normal(0.0, shift, 2)
         return pts + d + (g / max(radius, 1e-9)) * (pts - centre) + self.rng.normal(0.0, sigma, pts.shape)

@@ -91,6 +91,10 @@ class Scenario:
     end: str = "land"  # land at land_ne_m, return home and land, or hold (onboard.core.plan.FlightPlan)
     return_alt_m: float = 10.0
     return_descend_alt_m: float = 6.0
+    #: an airborne start (NED, m): the vehicle starts hovering here, its flight computer holding the point
+    #: (:meth:`onboard.sim.vehicle.SimVehicle._start_hovering`); the take-off to ``takeoff_alt_m`` is then done at
+    #: once and the flight core flies the rest of the plan as ever; None: on the gear at the origin
+    start_ned_m: tuple[float, float, float] | None = None
     #: the mission a scenario of :func:`scenario_from_mission` flies (``onboard.mission.Mission``): uploaded to
     #: the flight core before the flight, as the runner does, so that its geofence is enforced and its rally
     #: points are where a return goes; None for the built-in scenarios
@@ -124,6 +128,12 @@ SCENARIOS: dict[str, Scenario] = {
         "detect, identify, reconfigure, hold 10 s more, land",
         takeoff_alt_m=10.0, hold_after_takeoff_s=15.0, duration_s=90.0,
         faults=(FaultPlan(rotor=1, at_t_s=15.0),)),
+    "pad-descent-fault": Scenario(
+        "pad-descent-fault", "airborne start hovering 10 m above the pad (the bank running), settle 3 s, then the "
+        "vision landing of mission-land from 10 m; rotor 1 (--fault-rotor) fails when descending through 4 m "
+        "(--fault-alt-m) on the descent onto the pad: abort, recover, restart the landing",
+        takeoff_alt_m=10.0, hold_after_takeoff_s=3.0, start_ned_m=(0.0, 0.0, -10.0), land_ne_m=(0.0, 0.0),
+        duration_s=120.0, precision_landing=True, faults=(FaultPlan(rotor=1, below_alt_m=4.0),)),
 }
 
 
@@ -155,6 +165,20 @@ def _from_segment(pos: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return pos - (a + s * ab)
 
 
+def _from_segment_kept(pos: np.ndarray, a: np.ndarray, b: np.ndarray, seg: tuple) -> tuple[np.ndarray, tuple]:
+    """What :func:`_from_segment` computes, with the same operations (its dot products on the same arrays, the
+    element-wise steps in floats, rounded alike), and the segment's own terms ``seg`` (from the last call: ``()``
+    at first) kept while the segment stays: called on every runner tick and every sub-step after a fault."""
+    la, lb = a.tolist(), b.tolist()
+    if not seg or seg[0] != la or seg[1] != lb:
+        ab = b - a
+        seg = (la, lb, ab, ab.tolist(), float(ab @ ab))
+    _, _, ab, (abx, aby, abz), L2 = seg
+    s = 0.0 if L2 == 0.0 else min(1.0, max(0.0, float((pos - a) @ ab) / L2))
+    (px, py, pz), (ax, ay, az) = pos.tolist(), la
+    return np.array((px - (ax + s * abx), py - (ay + s * aby), pz - (az + s * abz))), seg
+
+
 @dataclass
 class _Tracker:
     """Accumulates the report's metrics from the truth at every runner tick.
@@ -175,15 +199,7 @@ class _Tracker:
         self.max_hold_error_m = max(self.max_hold_error_m, math.sqrt(float(e @ e)))
 
     def leg(self, pos: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
-        la, lb = a.tolist(), b.tolist()
-        seg = self._segment
-        if not seg or seg[0] != la or seg[1] != lb:
-            ab = b - a
-            seg = self._segment = (la, lb, ab, ab.tolist(), float(ab @ ab))
-        _, _, ab, (abx, aby, abz), L2 = seg
-        s = 0.0 if L2 == 0.0 else min(1.0, max(0.0, float((pos - a) @ ab) / L2))
-        (px, py, pz), (ax, ay, az) = pos.tolist(), la
-        e = np.array((px - (ax + s * abx), py - (ay + s * aby), pz - (az + s * abz)))
+        e, self._segment = _from_segment_kept(pos, a, b, self._segment)
         self.max_cross_track_m = max(self.max_cross_track_m, math.sqrt(float(e @ e)))
 
 
@@ -273,7 +289,7 @@ class _Flight:
         self.scn, self.seed, self.sim, self.controller, self.bus = scn, seed, sim, controller, bus
         seeds = np.random.SeedSequence(seed).spawn(3)
         self.vehicle = SimVehicle(airframe, controller, sim, np.random.default_rng(seeds[0]),
-                                  reconfiguration=table_from_airframe(airframe))
+                                  reconfiguration=table_from_airframe(airframe), start_ned_m=scn.start_ned_m)
         self.link = SimFlightLink(self.vehicle)
         v = self.vehicle
         self.wind = WindModel.from_params(sim, v.block_steps * v.dt_s, np.random.default_rng(seeds[1]))
@@ -308,18 +324,22 @@ class _Flight:
         self.latency_s = landing["processing_latency_s"]
         self.pending = list(scn.faults)
         self.after: _AfterFault | None = None
+        self._segment: tuple = ()  # the path error's last segment (a, b as lists, b - a as an array and a list, |b - a|^2)
 
     def _path_error(self, pos: np.ndarray) -> np.ndarray:
         """Vector (NED, m) from the planned path to ``pos``: the held point, the nearest point of the leg,
-        or (landing) the vertical line of the landing target."""
+        or (landing) the vertical line of the landing target.
+
+        Every physics sub-step after a fault comes here (:func:`_from_segment_kept`)."""
         core = self.core
         if core.landing_started:
-            a, b = core.prev_target, np.array([self.land_target[0], self.land_target[1], 0.0])
+            a, b = core.prev_target, self.land_point
         elif core.holding:
             return pos - core.target
         else:
             a, b = core.prev_target, core.target
-        return _from_segment(pos, a, b)
+        e, self._segment = _from_segment_kept(pos, a, b, self._segment)
+        return e
 
     # ------------------------------------------------------------------ the fault plan, every sub-tick
     def _faults_due(self) -> None:

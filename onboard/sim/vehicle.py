@@ -16,10 +16,10 @@ import math
 from collections import namedtuple
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 from numba import njit
 
+from onboard.fdi.bank import compiled_entry
 from onboard.flight import control as fc
 from onboard.flight.geometry import FailureState, RotorGeometry, rotor_index
 from onboard.flight.rotations import quat_from_rotvec, quat_mul, tilt_angle_rad
@@ -69,23 +69,6 @@ def advance_kernel(ws, C, fs, sp, alloc, K, S, wind, noise, n_steps, ctrl_div, g
         imu_out[3 + i] = accel[i]
 
 
-def compiled_entry(kernel, args: tuple):
-    """The compiled ``kernel`` for the numba types of ``args``, to be called with arguments of those same types.
-
-    Calling a numba dispatcher types every argument on every call; for the vehicle's named tuples
-    (83 fields, 37 arrays) that cost about as much as the kernel's own work for a 4 ms FDI period
-    (about 1 us per field here: the dispatcher's fingerprint of a named tuple spells out every field). The
-    vehicle's arguments keep their types for its whole life (the same named tuples of the same arrays,
-    fresh noise of one shape, Python ints), so it resolves the compiled function once
-    (``Dispatcher.get_overload``) and calls it directly: the same machine code, without the typing.
-    Call it after ``kernel`` has run once with ``args`` (so that it is compiled for them).
-    """
-    try:
-        return kernel.get_overload(tuple(numba.typeof(a) for a in args))
-    except (AttributeError, KeyError):  # another numba that keys its overloads otherwise: the dispatcher still works
-        return kernel
-
-
 def check_rates(where: str, physics_hz: int, **rates_hz: int) -> None:
     """Refuse rates that do not divide the physics rate (every task runs on whole physics steps)."""
     for name, rate in rates_hz.items():
@@ -108,7 +91,9 @@ class SimVehicle:
     """A simulated hexarotor with its flight computer. All randomness comes from ``rng``."""
 
     def __init__(self, airframe: ParamSet, controller: ParamSet, sim: ParamSet, rng: np.random.Generator,
-                 reconfiguration: dict[int, FailureState] | None = None):
+                 reconfiguration: dict[int, FailureState] | None = None, start_ned_m=None):
+        """``start_ned_m`` (NED, m): start airborne, hovering there (see :meth:`_start_hovering`); None: at rest
+        on the gear at the origin."""
         physics_hz = sim["physics_rate_hz"]
         ctrl_hz = controller["control_rate_hz"]
         runner_hz = sim["runner_rate_hz"]
@@ -159,6 +144,27 @@ class SimVehicle:
         self._land_quiet_s = 0.0
         self._airborne = False
         self.disarmed_after_landing = False
+        if start_ned_m is not None:
+            self._start_hovering(start_ned_m)
+
+    def _start_hovering(self, pos_ned_m) -> None:
+        """An airborne start: the vehicle at rest at ``pos_ned_m`` (NED, m, level, heading north), every rotor
+        already giving its share of the weight, the flight computer armed and holding that point in position mode
+        with its estimate at the truth. What it has not learned yet it learns in the air: the accelerometer
+        bias estimate starts at zero (the GNSS correction's triple pole converges it in a few seconds) and the
+        velocity integrators start empty. Nothing else differs from a vehicle that climbed there."""
+        z = float(pos_ned_m[2])
+        if not z < -(self.C.gear_height_m + 0.5):
+            raise ValueError(f"an airborne start needs a height above 0.5 m over the gear, got {-z:g} m")
+        self.ws = dyn.new_world_state(self.C, (float(pos_ned_m[0]), float(pos_ned_m[1]), z))
+        self.ws.thrust_n[:] = self.C.mass_kg * self.C.gravity_m_s2 / self.geometry.n
+        self.fs = fc.new_fc_state(self.ws.rb[dyn.POS], self.ws.rb[dyn.Q])
+        self.fs.thrust_cmd[:] = self.ws.thrust_n
+        self.fs.collective_n[0] = self.K.mass_kg * self.K.gravity_m_s2
+        self.sp.pos_ned_m[:] = self.ws.rb[dyn.POS]
+        self._set_flags(True, True, True)
+        self.mode = FlightMode.POSITION
+        self._airborne = True
 
     # ------------------------------------------------------------------ time and stepping
     @property
@@ -184,11 +190,15 @@ class SimVehicle:
             i = 0
         noise = self._noise[i:i + rows]
         self._noise_next = i + rows
-        state = (self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s, self.imu)
-        args = (*state[:8], noise, n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu)
-        if self._kernel is not None and all(a is b for a, b in zip(state, self._kernel_state)):
-            self._kernel(*args)
+        ks = self._kernel_state
+        if (self._kernel is not None and self.ws is ks[0] and self.fs is ks[2] and self.sp is ks[3]
+                and self.alloc is ks[4] and self.wind_ned_m_s is ks[7] and self.imu is ks[8] and self.C is ks[1]
+                and self.K is ks[5] and self.S is ks[6]):
+            self._kernel(self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s, noise,
+                         n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu)
         else:  # through the dispatcher (first call, or an array replaced): it loads or compiles the kernel
+            state = (self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s, self.imu)
+            args = (*state[:8], noise, n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu)
             advance_kernel(*args)
             self._kernel, self._kernel_state = compiled_entry(advance_kernel, args), state
         self.step_count += n_steps
