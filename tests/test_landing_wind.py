@@ -9,7 +9,7 @@ from onboard import params
 from onboard.constants import GRAVITY_M_S2
 from onboard.landing.controller import LandingController, LandingInput
 from onboard.landing.wind import DisturbanceEstimator, thrust_accel_h
-from onboard.msgs import FlightOutcome
+from onboard.msgs import FlightOutcome, LandingPhase
 from onboard.sim.scenarios import run_scenario
 
 LANDING = params.load("landing")
@@ -66,6 +66,36 @@ def test_calm_is_flown_on_vision_alone_and_wind_is_compensated():
     assert windy[0] == pytest.approx(plain[0] * (1.0 + p["wind_vel_feedback"]))
     fast = c._compensated(plain, _inp((0.0, 5.0, 0.0), (0.0, 0.0), (0.0, 1.0)))
     assert np.hypot(*fast) == pytest.approx(p["max_speed_h_m_s"])  # still bounded
+
+
+def _final(c, t, rel):
+    return c.step(LandingInput(t, np.array(rel, float), 0.0, np.zeros(3), True, False, False, 0.0))
+
+
+def test_the_final_descent_waits_to_be_over_the_pad_then_commits():
+    """Timing the touchdown: above final_commit_height_m the final phase stops while the error exceeds
+    stop_error_factor x final_align_radius_m, goes down when aligned, never waits below the commit height, and
+    gives up waiting after final_gate_max_s; final_align_radius_m = 0 (the default) gives the old final phase."""
+    p = LANDING.with_values(final_align_radius_m=0.004)
+    r, commit = p["final_align_radius_m"], p["final_commit_height_m"]
+    above = -0.5 * (p["final_height_m"] + max(commit, p["touchdown_height_m"]))  # a height inside the gated band
+    c = LandingController(p)
+    c.phase = LandingPhase.FINAL
+    c._t_start = 0.0
+    off = (p["stop_error_factor"] * r * 1.2, 0.0)  # 1.2 x the stop radius off the pad: well inside the old radius
+    out = _final(c, 0.0, (*off, above))
+    assert c.phase == LandingPhase.FINAL and out.vel_ned_m_s[2] == 0.0 and out.vel_ned_m_s[0] < 0.0
+    assert _final(c, 0.02, (0.5 * r, 0.0, above)).vel_ned_m_s[2] == pytest.approx(p["final_speed_m_s"])
+    below = -(max(commit, p["touchdown_height_m"]) - 0.01)
+    assert _final(c, 0.04, (*off, below)).vel_ned_m_s[2] == pytest.approx(p["final_speed_m_s"])  # committed
+    t = 0.06
+    while t < p["final_gate_max_s"] + 0.1:  # held off the pad for longer than the gate may wait
+        out = _final(c, t, (*off, above))
+        t += 0.02
+    assert out.vel_ned_m_s[2] == pytest.approx(p["final_speed_m_s"])
+    old = LandingController(LANDING.with_values(final_align_radius_m=0.0))
+    old.phase, old._t_start = LandingPhase.FINAL, 0.0
+    assert _final(old, 0.0, (*off, above)).vel_ned_m_s[2] == pytest.approx(p["final_speed_m_s"])
 
 
 @pytest.mark.slow  # seven rendered vision landings, about 3 min of one core

@@ -11,7 +11,9 @@ Phases (``onboard.msgs.LandingPhase``):
 - DESCEND: descend at a speed proportional to the height (bounded), slower the worse the
   alignment, stopped while the error exceeds ``stop_error_factor`` alignment radii;
 - HANDOVER: below ``handover_height_m`` until the inner marker is in the observations;
-- FINAL: below ``final_height_m``, slowly at ``final_speed_m_s``;
+- FINAL: below ``final_height_m``, slowly at ``final_speed_m_s``; with ``final_align_radius_m`` > 0 (off by default)
+  the descent, above ``final_commit_height_m``, waits (for ``final_gate_max_s`` at most) while the error
+  exceeds the tight ``final_align_radius_m``, so that the last centimetres start over the pad and are flown straight down (little time for the gusts);
 - TOUCHDOWN: the descent stalled near the pad for ``touchdown_time_s``; then DISARM;
 - HOLD / REACQUIRE: target lost (no observation for ``lost_timeout_s``): hold, then climb up
   to ``reacquire_climb_m`` until it is seen again; after ``max_retries`` the fallback
@@ -98,6 +100,7 @@ class LandingController:
         self._climb_to_m: float | None = None
         self._failure_seen = False
         self._straight_down = False
+        self._gated_s = 0.0  # time the final phase has waited for the tight alignment
         self._last_dt = 0.0
         self._t_prev: float | None = None
 
@@ -254,8 +257,12 @@ class LandingController:
             speed = float(np.clip(p["descent_rate_1_s"] * height, p["min_descent_m_s"], p["max_descent_m_s"]))
         else:
             speed = p["final_speed_m_s"]
+        if height <= p["final_height_m"] and self._final_gate(height):
+            radius = p["final_align_radius_m"]  # time the touchdown: go down the last metres while aligned
         stop = p["stop_error_factor"] * radius
         v[2] = speed * max(0.0, 1.0 - max(0.0, err - radius) / max(stop - radius, 1e-6))
+        if v[2] < speed and height <= p["final_height_m"]:
+            self._gated_s += dt
         if height <= p["final_height_m"]:
             phase = LandingPhase.FINAL
         elif height <= p["handover_height_m"] and not x.inner_seen:
@@ -268,6 +275,13 @@ class LandingController:
             return self._touchdown(t)
         self._hold_height_m = height
         return LandingOutput(phase, v)
+
+    def _final_gate(self, height: float) -> bool:
+        """Whether the final phase waits for the tight alignment ``final_align_radius_m`` at ``height``: above
+        ``final_commit_height_m`` (and the touchdown height), for at most ``final_gate_max_s`` in all."""
+        p = self.p
+        return (p["final_align_radius_m"] > 0.0 and height > max(p["final_commit_height_m"], p["touchdown_height_m"])
+                and self._gated_s < p["final_gate_max_s"])
 
     def _touched_down(self, height: float, x: LandingInput, dt: float) -> bool:
         """Near the pad and the descent has stalled for ``touchdown_time_s``."""

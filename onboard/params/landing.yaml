@@ -44,6 +44,12 @@ params:
     description: "Height below which the final, slow descent at final_speed_m_s begins."}
   final_speed_m_s: {value: 0.25, unit: m/s, min: 0.05, max: 1.0,
     description: "Descent speed of the final phase and of a landing that cannot be restarted."}
+  final_align_radius_m: {value: 0.0, unit: m, min: 0.0, max: 0.5,
+    description: "Timing the touchdown: in the final phase, above final_commit_height_m, the descent slows and stops while the horizontal error exceeds this radius (stopped at stop_error_factor times it), so that the vehicle goes down the last metres when it is over the pad; 0 (the default: on at 0.004 it brought the 3 m/s median from 1.9 to 1.2 cm but made calm and 6 m/s worse, bench_landing model mode): the final phase uses the alignment radius, as the descent above it."}
+  final_commit_height_m: {value: 0.36, unit: m, min: 0.0, max: 3.0, at_most: final_height_m,
+    description: "Height below which the final descent no longer waits for final_align_radius_m (nor below touchdown_height_m, where a stalled descent counts as touchdown): the last part is flown straight down at final_speed_m_s."}
+  final_gate_max_s: {value: 5.0, unit: s, min: 0.0, max: 60.0,
+    description: "Longest time, in all, the final descent may wait for final_align_radius_m; then it goes down regardless (a gusty wind that never lets it align)."}
   touchdown_height_m: {value: 0.35, unit: m, min: 0.05, max: 1.0, at_most: final_height_m,
     description: "Height below which a stalled descent counts as touchdown (the centre of mass is about gear_height_m above the pad on the ground)."}
   touchdown_time_s: {value: 0.4, unit: s, min: 0.05, max: 5.0,
