@@ -15,7 +15,8 @@ illumination gradient, noise, JPEG), one thread:
 - a nested pad of another design (``pads/mip36h12-nested/pad.yaml``: DICT_ARUCO_MIP_36H12, inner marker at 0.18 of
   the outer's size over its data cells), read from its pad.yaml and printed by OpenCV's own
   ``generateImageMarker`` (not by this project's generator), against the project's pad on the same
-  poses and degradations: search and tracking rates of each marker per height;
+  poses and degradations: search and tracking rates of each marker per height, and the pixels per cell
+  of each marker straight below at that height (the other pad's outer cells are 80 mm, ours 107 mm);
 - false pads: frames of ground without a pad (0.5 .. 50 m), searched, and tracked with a predicted
   pad of the size it would have from 15 to 55 m;
 - estimators: a rendered descent from 12 m to 1 m with attitude oscillation and 60 ms
@@ -257,7 +258,10 @@ def _nested_pads(cam, project_pad, frames: int, seed: int) -> dict:
                     acc[f"inner_{mode}"] += views["inner"][0] and layout.inners[0].marker_id in ids
                     acc[f"pad_{mode}"] += res.found
             ov, iv = acc["outer_view"], acc["inner_view"]
+            n_cells = layout.cell_counts  # pixels per cell straight below, at this height (the camera's focal length)
             rows[str(h)] = {"frames": frames, "outer_in_view": ov, "inner_in_view": iv,
+                            "outer_px_per_cell": round(float(cam.K[0, 0]) * layout.outer.size_m / n_cells / h, 2),
+                            "inner_px_per_cell": round(float(cam.K[0, 0]) * layout.inners[0].size_m / n_cells / h, 2),
                             **{k: round(acc[k] / ov, 3) if ov else None for k in ("outer_search", "outer_track")},
                             **{k: round(acc[k] / iv, 3) if iv else None for k in ("inner_search", "inner_track")},
                             **{k: round(acc[k] / frames, 3) for k in ("pad_search", "pad_track")}}

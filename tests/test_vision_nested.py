@@ -109,3 +109,29 @@ def test_outer_marker_far_away_is_read_by_its_picture_and_ground_is_not():
             det.reset()
             assert not det.detect(img, 0.0, predicted_box_px=(cx - side / 2, cy - side / 2, cx + side / 2,
                                                               cy + side / 2)).found
+
+
+def test_other_pad_detector_reports_nothing_in_frames_without_a_pad(other):
+    """A frame without the pad, searched and tracked: no detection (this raised KeyError once: the
+    hidden-cell step looked for the inner marker where an outer marker that was never found put it)."""
+    rng = np.random.default_rng(5)
+    empty = SimCamera(CAM, other, pad_pos_ne_m=(400.0, 400.0))
+    det = PadDetector(other, CAM)
+    for k in range(4):
+        img = empty.render((rng.uniform(-20, 20), rng.uniform(-20, 20), -rng.uniform(1.0, 30.0)),
+                           quat_from_euler(0.03, -0.03, rng.uniform(-3, 3)), degradation=Degradation.random(rng),
+                           rng=rng)
+        det.reset()
+        assert not det.detect(img, 0.0).found
+        assert not det.detect(img, 0.1, predicted_box_px=(500.0, 250.0, 700.0, 450.0)).found
+    blank = np.full((CAM.height, CAM.width), 128, np.uint8)
+    assert not det.detect(blank, 0.2).found and det.detect(blank, 0.3).pad is None
+
+
+def test_white_level_is_the_98th_percentile():
+    from onboard.vision.detector import _bright_level
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 7, 50, 331, 4000):
+        for sample in (rng.integers(0, 256, n, dtype=np.uint8),
+                       np.clip(rng.normal(200, 30, (n, 1)), 0, 255).astype(np.uint8)):
+            assert _bright_level(sample) == int(np.percentile(sample, 98))

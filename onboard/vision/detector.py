@@ -85,6 +85,13 @@ _FAR_MIN_CORRELATION = 0.8
 _FAR_MIN_MARGIN = 0.15
 _FAR_GROWTH = (1.0, 1.08, 1.16)
 
+#: an inner marker looked for where the outer one puts it is read from this many pixels per cell
+_MIN_READ_CELLS_PX = 2.5
+
+#: corner i's next and previous corners
+_NEXT = np.array([1, 2, 3, 0])
+_PREV = np.array([3, 0, 1, 2])
+
 #: at most this many hidden cells are decoded around (2**k codes stand for the outer marker)
 MAX_HIDDEN_CELLS = 10
 
@@ -140,6 +147,18 @@ def pad_dictionary(layout: PadLayout) -> tuple[cv2.aruco.Dictionary, list[int]]:
     return cv2.aruco.Dictionary(np.stack(rows), n, correction), order
 
 
+def _bright_level(sample: np.ndarray) -> int:
+    """The white level of a grey uint8 ``sample``: its 98th percentile, as ``int(np.percentile(sample, 98))``
+    gives it (linear interpolation between order statistics), counted from a histogram instead of a sort."""
+    n = sample.size
+    cum = np.cumsum(np.bincount(sample.ravel(), minlength=256))
+    v = (n - 1) * 0.98
+    lo = math.floor(v)
+    g = v - lo
+    a, b = np.searchsorted(cum, [lo, min(lo + 1, n - 1)], side="right").tolist()
+    return int(b - (b - a) * (1 - g) if g >= 0.5 else a + (b - a) * g)
+
+
 def _params(win_min: int, win_max: int, win_step: int, per_cell: int, min_perimeter: float) -> cv2.aruco.DetectorParameters:
     p = cv2.aruco.DetectorParameters()
     p.errorCorrectionRate = 1.0  # use all the correction the pad dictionary allows
@@ -178,7 +197,7 @@ class PadDetector:
         self._grid_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._templates: np.ndarray | None = None
         self._hides_cells = bool(layout.hidden_cells().any())
-        self._band_cache: dict[int, list[np.ndarray | None]] = {}
+        self._band_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def reset(self) -> None:
         """Forget the tracked region (the next frame is searched in full)."""
@@ -216,7 +235,7 @@ class PadDetector:
             quads = self._search(image)
         if quads and self.layout.outer.marker_id not in quads:
             quads.update(self._outer_behind_inner(image, quads))
-        elif self._hides_cells and len(quads) < len(self.layout.markers):
+        elif quads and self._hides_cells and len(quads) < len(self.layout.markers):
             # the outer marker decodes over its hidden cells, so OpenCV left the inner one inside it unread
             quads = self._inners_where_outer_says(image, quads)
         quads = self._consistent(quads)
@@ -266,7 +285,7 @@ class PadDetector:
 
     @staticmethod
     def _side(quad: np.ndarray) -> float:
-        return float(np.mean(np.linalg.norm(quad - np.roll(quad, -1, axis=0), axis=1)))
+        return float(np.mean(np.linalg.norm(quad - quad[_NEXT], axis=1)))
 
     # ------------------------------------------------------------------ finding quads
     def _keep(self, corners, ids, scale: float = 1.0, offset=(0.0, 0.0)) -> dict[int, np.ndarray]:
@@ -359,7 +378,7 @@ class PadDetector:
         if crop.shape[0] < 8 or crop.shape[1] < 8:
             return {}
         work = crop.copy()
-        bright = int(np.percentile(work[::4, ::4], 98))  # a sparse sample is enough for a level
+        bright = _bright_level(work[::4, ::4])  # a sparse sample is enough for a level
         for inner in self.layout.inners:
             q = cv2.perspectiveTransform(inner.corners_pad_m()[:, :2].reshape(-1, 1, 2).astype(np.float32),
                                          H_last).reshape(4, 2)
@@ -380,14 +399,20 @@ class PadDetector:
         """``quads`` with each inner marker that was missing looked for in a small crop where the outer
         marker puts it (when it is big enough to decode and wholly in view)."""
         out = dict(quads)
-        H = self._pad_to_image(out[self.layout.outer.marker_id])
-        for inner in self.layout.inners:
-            if inner.marker_id in out:
-                continue
+        outer = self.layout.outer
+        # an inner marker's side in the image is within 1.5x of the outer's side times their ratio (short of
+        # extreme perspective): markers that are surely too small to decode are not projected
+        outer_side = self._side(out[outer.marker_id]) / outer.size_m
+        todo = [m for m in self.layout.inners if m.marker_id not in out
+                and 1.5 * outer_side * m.size_m >= _MIN_READ_CELLS_PX * self.layout.cell_counts]
+        if not todo:
+            return out
+        H = self._pad_to_image(out[outer.marker_id])
+        for inner in todo:
             q = cv2.perspectiveTransform(inner.corners_pad_m()[:, :2].reshape(-1, 1, 2).astype(np.float32),
                                          H).reshape(4, 2)
             inner_side = self._side(q)
-            if inner_side < 2.5 * self.layout.cell_counts or not self._fits(q, image.shape):
+            if inner_side < _MIN_READ_CELLS_PX * self.layout.cell_counts or not self._fits(q, image.shape):
                 continue  # too small to decode, or not wholly in view
             sub, xb, yb = self._crop(image, (q[:, 0].min(), q[:, 1].min(), q[:, 0].max(), q[:, 1].max()), 0.5)
             sub, s2 = self._rescale(sub, inner_side / self.layout.cell_counts)
@@ -418,7 +443,7 @@ class PadDetector:
             # the pad puts the inner marker on white cells of the outer one (PadLayout.validate), so
             # painting it white restores the outer marker's own pattern for its second pass
             work = crop.copy()
-            bright = int(np.percentile(work[::4, ::4], 98))  # a sparse sample is enough for a level
+            bright = _bright_level(work[::4, ::4])  # a sparse sample is enough for a level
             cv2.fillConvexPoly(work, np.round(grown - (xa, ya)).astype(np.int32), bright)
             inner_side = float(np.linalg.norm(q[0] - q[2])) / math.sqrt(2.0)
             outer_cell = inner_side * ratio / self.layout.cell_counts
@@ -559,26 +584,22 @@ class PadDetector:
         return np.concatenate([four[0], pts[good]]), np.concatenate([four[1], xyz[inside][good]])
 
     @staticmethod
-    def _sides(quad: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """For each side i (corner i to corner i + 1): its start, end and outward unit normal."""
-        centre = quad.mean(axis=0)
-        out = []
-        for i in range(4):
-            a, b = quad[i], quad[(i + 1) % 4]
-            e = (b - a) / np.linalg.norm(b - a)
-            nrm = np.array([-e[1], e[0]])
-            out.append((a, b, nrm if nrm @ ((a + b) / 2 - centre) > 0 else -nrm))
-        return out
+    def _sides(quad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Side i runs from corner i to corner i + 1: the starts, ends and outward unit normals, (4, 2) each."""
+        a = quad
+        b = quad[_NEXT]
+        d = b - a
+        e = d / np.sqrt((d[:, None, :] @ d[:, :, None]).reshape(4, 1))  # the lengths as a dot product gives them
+        nrm = np.column_stack([-e[:, 1], e[:, 0]])
+        out = np.einsum("ij,ij->i", nrm, (a + b) / 2 - quad.mean(axis=0)) > 0
+        return a, b, np.where(out[:, None], nrm, -nrm)
 
     @classmethod
     def _shift_edges(cls, quad: np.ndarray, d: float) -> np.ndarray:
         """The quad with every side moved inward by ``d`` pixels (corners re-intersected)."""
-        normals = [n for _, _, n in cls._sides(quad)]
-        out = quad.copy()
-        for i in range(4):
-            n1, n2 = normals[(i - 1) % 4], normals[i]
-            out[i] = quad[i] + np.linalg.solve(np.vstack([n1, n2]), [-d, -d])
-        return out
+        normals = cls._sides(quad)[2]
+        A = np.stack([normals[_PREV], normals], axis=1)  # corner i joins sides i - 1 and i
+        return quad + np.linalg.solve(A, np.full((4, 2, 1), -d))[..., 0]
 
     def _edge_corners(self, image: np.ndarray, quad: np.ndarray) -> np.ndarray | None:
         """Corners as intersections of lines fitted to the marker's four outer edges.
@@ -590,23 +611,20 @@ class PadDetector:
         Returns None when the edges cannot be measured (too small, out of the image).
         """
         q = quad.astype(np.float64)
-        side = float(np.mean(np.linalg.norm(q - np.roll(q, -1, axis=0), axis=1)))
+        side = float(np.mean(np.linalg.norm(q - q[_NEXT], axis=1)))
         cell = side / self.layout.cell_counts
         if side < 12.0:
             return None
-        reach = float(np.clip(0.45 * cell, 1.5, 6.0))  # stay within the border cell and its white surround
-        n_along = int(np.clip(side / 3.0, 8, 24))
+        reach = min(max(0.45 * cell, 1.5), 6.0)  # stay within the border cell and its white surround
+        n_along = int(min(max(side / 3.0, 8), 24))
         offsets = np.linspace(-reach, reach, int(2 * reach * 3) + 1)
-        lines = []
         h, w = image.shape
-        sides = self._sides(q)  # outward normals: dark (border) to bright (outside)
-        a = np.array([s_[0] for s_ in sides])
-        b = np.array([s_[1] for s_ in sides])
-        normal = np.array([s_[2] for s_ in sides])
+        a, b, normal = self._sides(q)  # outward normals: dark (border) to bright (outside)
         t = np.linspace(0.15, 0.85, n_along)
         base = a[:, None, :] + t[None, :, None] * (b - a)[:, None, :]  # (side, along, xy)
         pts = base[:, :, None, :] + offsets[None, None, :, None] * normal[:, None, None, :]
-        if pts[..., 0].min() < 0 or pts[..., 1].min() < 0 or pts[..., 0].max() > w - 1 or pts[..., 1].max() > h - 1:
+        lo_xy, hi_xy = pts.reshape(-1, 2).min(axis=0), pts.reshape(-1, 2).max(axis=0)
+        if lo_xy[0] < 0 or lo_xy[1] < 0 or hi_xy[0] > w - 1 or hi_xy[1] > h - 1:
             return None
         m = len(offsets)
         prof = cv2.remap(image, pts[..., 0].reshape(-1, m).astype(np.float32),
@@ -617,26 +635,28 @@ class PadDetector:
         above = prof >= mid[..., None]
         k = np.argmax(above, axis=-1)  # first sample on the bright side
         ok = (hi - lo > 20.0) & above.any(axis=-1) & (k > 0)
+        if (ok.sum(axis=1) < 5).any():
+            return None
+        # every profile's crossing at once (where ok), then one line per side
+        kk = np.maximum(k, 1)
+        y0 = np.take_along_axis(prof, (kk - 1)[..., None], axis=-1)[..., 0]
+        y1 = np.take_along_axis(prof, kk[..., None], axis=-1)[..., 0]
+        frac = np.where(y1 != y0, (mid - y0) / np.where(y1 != y0, y1 - y0, 1.0), 0.5)
+        x = offsets[kk - 1] + frac * (offsets[kk] - offsets[kk - 1])
+        edge = (base + x[..., None] * normal[:, None, :]).astype(np.float32)
+        lines = np.empty((4, 4))
         for i in range(4):
-            rows = np.flatnonzero(ok[i])
-            kk = k[i, rows]
-            y0, y1 = prof[i, rows, kk - 1], prof[i, rows, kk]
-            frac = np.where(y1 != y0, (mid[i, rows] - y0) / np.where(y1 != y0, y1 - y0, 1.0), 0.5)
-            x = offsets[kk - 1] + frac * (offsets[kk] - offsets[kk - 1])
-            edge = base[i, rows] + x[:, None] * normal[i][None, :]
-            if len(edge) < 5:
-                return None
-            e = np.array(edge, dtype=np.float32)
-            vx, vy, x0, y0 = cv2.fitLine(e, cv2.DIST_HUBER, 0, 0.01, 0.01).ravel()
-            lines.append((np.array([x0, y0], dtype=np.float64), np.array([vx, vy], dtype=np.float64)))
-        out = np.empty((4, 2))
-        for i in range(4):
-            (p1, d1), (p2, d2) = lines[(i - 1) % 4], lines[i]  # corner i joins edge i-1 and edge i
-            A = np.column_stack([d1, -d2])
-            if abs(np.linalg.det(A)) < 1e-6:
-                return None
-            s_, _ = np.linalg.solve(A, p2 - p1)
-            out[i] = p1 + s_ * d1
+            lines[i] = cv2.fitLine(edge[i][ok[i]], cv2.DIST_HUBER, 0, 0.01, 0.01).ravel()
+        d = lines[:, :2]
+        p = lines[:, 2:]
+        d1, p1 = d[_PREV], p[_PREV]  # corner i joins edge i - 1 and edge i
+        A = np.empty((4, 2, 2))
+        A[:, :, 0] = d1
+        A[:, :, 1] = -d
+        if (np.abs(d1[:, 0] * d[:, 1] - d1[:, 1] * d[:, 0]) < 1e-6).any():  # |det A|: (nearly) parallel edges
+            return None
+        s_ = np.linalg.solve(A, (p - p1)[..., None])[:, 0, 0]
+        out = p1 + s_[:, None] * d1
         if np.max(np.linalg.norm(out - q, axis=1)) > 0.5 * cell + 1.0:
             return None  # the fit wandered off: keep the detector's corners
         return out
@@ -652,25 +672,24 @@ class PadDetector:
         """
         n = self.layout.cell_counts
         q = quad.astype(np.float64)
-        side = float(np.mean(np.linalg.norm(q - np.roll(q, -1, axis=0), axis=1)))
+        side = float(np.mean(np.linalg.norm(q - q[_NEXT], axis=1)))
         cell = side / n
         if cell < 4.0:
             return None
         h, w = image.shape
         offsets = np.linspace(-0.6, 1.7, int(2.3 * cell * 3) + 2) * cell  # along the inward normal
-        chunks = []
-        for i, (a, b, outward) in enumerate(self._sides(q)):
-            t = self._band_samples(mid)[i]
-            if t is None:
-                continue
-            base = a[None, :] + t[:, None] * (b - a)[None, :]
-            pts = base[:, None, :] + offsets[None, :, None] * (-outward)[None, None, :]
-            if pts[..., 0].min() < 0 or pts[..., 1].min() < 0 or pts[..., 0].max() > w - 1 or pts[..., 1].max() > h - 1:
-                continue
-            chunks.append(pts)
-        if not chunks:
+        side_of, t = self._band_samples(mid)
+        if not len(t):
             return None
-        pts = np.concatenate(chunks)  # every profile is measured on its own: one remap for all sides
+        a, b, outward = self._sides(q)
+        base = a[side_of] + t[:, None] * (b - a)[side_of]
+        pts = base[:, None, :] + offsets[None, :, None] * (-outward)[side_of][:, None, :]
+        inside = ((pts[..., 0].min(axis=1) >= 0) & (pts[..., 1].min(axis=1) >= 0) & (pts[..., 0].max(axis=1) <= w - 1)
+                  & (pts[..., 1].max(axis=1) <= h - 1))
+        sides_in = np.bincount(side_of, minlength=4) == np.bincount(side_of, weights=inside, minlength=4)
+        pts = pts[sides_in[side_of]]  # a side is measured only when all its profiles are in the image
+        if not len(pts):
+            return None
         prof = cv2.remap(image, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32),
                          cv2.INTER_LINEAR).astype(np.float64)
         dark = prof.min(axis=1)
@@ -692,19 +711,20 @@ class PadDetector:
         widths = wdt[(wdt > 0.4 * cell) & (wdt < 1.6 * cell)]
         return float(np.median(widths)) if len(widths) >= 3 else None
 
-    def _band_samples(self, mid: int) -> list[np.ndarray | None]:
-        """Where along each side (fraction of it, per side TL->TR, TR->BR, BR->BL, BL->TL) a white data
-        cell lies behind the border: four places per such cell (None: no white cell on that side)."""
+    def _band_samples(self, mid: int) -> tuple[np.ndarray, np.ndarray]:
+        """Where along the sides (per side TL->TR, TR->BR, BR->BL, BL->TL) a white data cell lies behind the
+        border: the side of each sample and its place along it (a fraction), four places per such cell."""
         if mid not in self._band_cache:
             cells = marker_cells(self.layout.dictionary, mid)
             n = cells.shape[0]
             behind = [cells[1, 1:n - 1], cells[1:n - 1, n - 2], cells[n - 2, 1:n - 1][::-1], cells[1:n - 1, 1][::-1]]
-            out = []
-            for row in behind:
-                ts = [t for k, white in enumerate(row) if white
-                      for t in np.linspace((k + 1.25) / n, (k + 1.75) / n, 4)]
-                out.append(np.array(ts) if ts else None)
-            self._band_cache[mid] = out
+            side_of, ts = [], []
+            for i, row in enumerate(behind):
+                for k, white in enumerate(row):
+                    if white:
+                        ts.extend(np.linspace((k + 1.25) / n, (k + 1.75) / n, 4))
+                        side_of.extend([i] * 4)
+            self._band_cache[mid] = (np.array(side_of, dtype=np.intp), np.array(ts, dtype=np.float64))
         return self._band_cache[mid]
 
     @staticmethod
@@ -720,7 +740,7 @@ class PadDetector:
             band = self._band_width(image, mid, edges)
             n = self.layout.cell_counts
             if band is not None:
-                side = float(np.mean(np.linalg.norm(edges - np.roll(edges, -1, axis=0), axis=1)))
+                side = float(np.mean(np.linalg.norm(edges - edges[_NEXT], axis=1)))
                 cell = (side - band) / (n - 1)  # side = n c + 2 d and band = c + 2 d
                 grow = 0.5 * (band - cell)
                 if abs(grow) < 0.3 * cell:
