@@ -47,6 +47,15 @@ from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.requests import ClientDisconnect
 from uvicorn.protocols.http.h11_impl import H11Protocol
+from uvicorn.protocols.websockets.auto import AutoWebSocketsProtocol
+from websockets.frames import Frame as _WsFrame
+from websockets.frames import Opcode as _WsOpcode
+from websockets.protocol import State as _WsState
+
+try:  # the stream writes its frames itself over uvicorn's websockets (sans-I/O) protocol: _CoalescingWebSocket
+    from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol as _SansIO
+except ImportError:  # another uvicorn: frames go through ASGI
+    _SansIO = None
 
 from onboard.commands import (Abort, ClearFault, Command, CommandError, Hold, InjectFault, Land, SetLandingParams,
                               StartMission, UploadMission)
@@ -598,10 +607,18 @@ class _Frame:
     """One message of the bus as the stream sends it: serialised once, by the first client that sends it
     (on the event loop's thread), and that text goes to every client."""
 
-    __slots__ = ("topic", "msg", "fanout", "_text")
+    __slots__ = ("topic", "msg", "fanout", "_text", "_wire")
 
     def __init__(self, topic: str, msg: Any, fanout: "_Fanout"):
-        self.topic, self.msg, self.fanout, self._text = topic, msg, fanout, None
+        self.topic, self.msg, self.fanout, self._text, self._wire = topic, msg, fanout, None, None
+
+    @property
+    def wire(self) -> bytes:
+        """The whole WebSocket text frame of :attr:`text` as a server sends it (unmasked, no extension): the same
+        bytes for every client, built once."""
+        if self._wire is None:
+            self._wire = _WsFrame(_WsOpcode.TEXT, self.text.encode()).serialize(mask=False)
+        return self._wire
 
     @property
     def text(self) -> str:
@@ -731,6 +748,7 @@ class _Client:
         # late, goes out with every message (once a period it could lose one to the next whenever they straddle)
         tick_s = 0.5 / self.rate_hz
         next_t = time.monotonic()
+        raw = (ws.scope.get("extensions") or {}).get(_TEXT_FRAMES)  # the connection, to write whole frames to
         while True:
             timeout = next_t - time.monotonic()
             if timeout > 0.0 and not self.events:  # until the tick or an event
@@ -746,8 +764,11 @@ class _Client:
             if now >= next_t:
                 frames += fanout.periodic(self, now)
                 next_t = max(next_t + tick_s, now)
-            for frame in frames:
-                await ws.send_text(frame.text)
+            if not frames:
+                continue
+            if raw is None or not await raw.send_text_frames([frame.wire for frame in frames]):
+                for frame in frames:
+                    await ws.send_text(frame.text)
 
 
 def _jsonable(msg: Any) -> Any:
@@ -904,6 +925,85 @@ class _DeadlineH11(H11Protocol):
         self.transport.close()
 
 
+class _CoalescedWrites:
+    """A transport whose writes within one turn of the event loop go to the socket as one write (one system call,
+    one TCP segment to the client): a stream tick sends a client every topic's frame back to back, each its own
+    WebSocket message as before, and the frames go out together. Everything else is the transport's own (flow
+    control, closing); a close sends what is pending first, an abort drops it."""
+
+    __slots__ = ("_transport", "_loop", "_parts")
+
+    def __init__(self, transport: asyncio.Transport, loop: asyncio.AbstractEventLoop):
+        self._transport, self._loop, self._parts = transport, loop, []
+
+    def write(self, data: bytes) -> None:
+        if not data:
+            return
+        if not self._parts:
+            self._loop.call_soon(self._flush)
+        self._parts.append(data)
+
+    def writelines(self, chunks) -> None:
+        for data in chunks:
+            self.write(data)
+
+    def _flush(self) -> None:
+        parts, self._parts = self._parts, []
+        if parts and not self._transport.is_closing():
+            self._transport.write(parts[0] if len(parts) == 1 else b"".join(parts))
+
+    def get_write_buffer_size(self) -> int:
+        return self._transport.get_write_buffer_size() + sum(len(p) for p in self._parts)
+
+    def write_eof(self) -> None:
+        self._flush()
+        self._transport.write_eof()
+
+    def close(self) -> None:
+        self._flush()
+        self._transport.close()
+
+    def abort(self) -> None:
+        self._parts = []
+        self._transport.abort()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._transport, name)
+
+
+#: the scope's extension under which the stream finds its connection (:meth:`_CoalescingWebSocket.send_text_frames`)
+_TEXT_FRAMES = "onboard.text_frames"
+
+
+class _CoalescingWebSocket(AutoWebSocketsProtocol):  # type: ignore[misc, valid-type]
+    """uvicorn's WebSocket protocol, writing through :class:`_CoalescedWrites`; over the websockets (sans-I/O)
+    protocol the stream also writes the frames it has serialised once for every client straight to the connection
+    (:meth:`send_text_frames`), without each frame's way through ASGI and the WebSocket library."""
+
+    def connection_made(self, transport) -> None:  # type: ignore[override]
+        super().connection_made(transport)
+        self.transport = _CoalescedWrites(transport, asyncio.get_running_loop())
+
+    def handle_connect(self, event) -> None:
+        super().handle_connect(event)
+        scope = getattr(self, "scope", None)
+        if scope is not None and _SansIO is not None and isinstance(self, _SansIO):
+            scope.setdefault("extensions", {})[_TEXT_FRAMES] = self
+
+    async def send_text_frames(self, frames: list[bytes]) -> bool:
+        """Write whole server text frames (``_Frame.wire``) once the transport takes more (its flow control, as
+        ASGI's send waits for it); False, with nothing written, when the connection is not open for them (not
+        yet accepted, closing, or with an extension negotiated): the caller sends through ASGI then."""
+        await self.writable.wait()
+        conn = self.conn
+        if (self.disconnected or self.close_sent or not self.handshake_complete or conn.state is not _WsState.OPEN
+                or conn.extensions or self.transport.is_closing()):
+            return False
+        for data in frames:
+            self.transport.write(data)
+        return True
+
+
 class ApiServer:
     """uvicorn serving the API in a thread; :attr:`port` is the bound port (useful with port 0).
 
@@ -915,7 +1015,8 @@ class ApiServer:
         protocol = type("DeadlineH11", (_DeadlineH11,), {"header_timeout_s": request_timeout_s,
                                                           "body_timeout_s": request_timeout_s})
         self._server = uvicorn.Server(uvicorn.Config(
-            app, host=host, port=port, log_level="warning", http=protocol, ws_ping_interval=5.0, ws_ping_timeout=10.0,
+            app, host=host, port=port, log_level="warning", http=protocol, ws=_CoalescingWebSocket,
+            ws_ping_interval=5.0, ws_ping_timeout=10.0,
             ws_max_size=64 * 1024,  # clients send nothing on the stream
             # no permessage-deflate: it would compress every frame again for each client (its own deflate context),
             # the stream's largest cost with ten clients; a frame goes out as it was serialised, once for all

@@ -339,7 +339,16 @@ class FlightReport:
 _field_names: dict[type, tuple[str, ...]] = {}
 
 
+#: types that are JSON-ready as they are (exact types: a numpy scalar or an enum that subclasses one is converted)
+_AS_IS = frozenset({float, int, str, bool, type(None)})
+
+
 def _plain(v: Any) -> Any:
+    t = type(v)
+    if t in _AS_IS:  # most values: checked first (the log and the API's stream convert every message)
+        return v
+    if t is tuple or t is list:
+        return [x if type(x) in _AS_IS else _plain(x) for x in v]
     if isinstance(v, enum.Enum):
         return v.value
     if dataclasses.is_dataclass(v) and not isinstance(v, type):  # a message inside a message (CameraFrame)

@@ -9,14 +9,18 @@ As the paper describes and DESIGN.md section 9 asks:
   observation to the landing loop (stamped with the frame's exposure time);
 - the control thread wakes on whatever arrives (where the link's capabilities say it has a
   telemetry clock: :meth:`~onboard.links.FlightLink.on_arrival`, else at the runner rate): it hands
-  each FDI sample to the flight core as it comes (250 Hz, not batched to the telemetry), each new
-  vehicle state (:class:`onboard.core.FlightCore`: FDI handling and reconfiguration, mission, landing
-  loop, events), and each pad observation at once (:meth:`FlightCore.landing_step`: the setpoint that
-  uses it is sent without waiting for the next telemetry); the core sends through the link. The
-  status says how far behind the vehicle clock the samples were taken and how long each stage from a
-  frame's exposure to the setpoint took (API.md);
+  each new vehicle state to the flight core (:class:`onboard.core.FlightCore`: FDI handling and
+  reconfiguration, mission, landing loop, events); the core sends through the link;
+- each FDI sample goes through the bank as it comes (250 Hz, not batched to the telemetry): on the
+  link's own thread where the link may be called from there (``calls_on_arrival``: the simulated
+  world), so that no thread is woken 250 times a second, else on the control thread, woken for it;
+- each pad observation is stepped on at once (:meth:`FlightCore.landing_step`: the setpoint that
+  uses it is sent without waiting for the next telemetry), on the vision thread when the core is
+  free, else on the control thread as soon as its step ends. One lock keeps the core to one thread
+  at a time. The status says how far behind the vehicle clock the samples were taken and how long
+  each stage from a frame's exposure to the setpoint took (API.md);
 - operator commands (typed, :mod:`onboard.commands`, from the API in other threads) are
-  queued and carried out by the control thread, so the flight logic has one thread.
+  queued and carried out by the control thread, under the same lock.
 
 The lockstep simulation (:mod:`onboard.sim.scenarios`) steps the same core; nothing of the
 flight logic is here.
@@ -103,6 +107,31 @@ def _dist(a: np.ndarray) -> dict:
     return {"median": round(float(np.median(a)), 2), "p95": round(float(np.percentile(a, 95)), 2), "n": int(len(a))}
 
 
+class _Wake:
+    """A wake-up call for one waiting thread (the control thread): :meth:`set` from any thread, :meth:`wait` returns
+    at once when it has been set since the last wait (and consumes it), else at the first set or the timeout.
+
+    One lock used as a binary semaphore: a set is one release, a wait one acquire. It is set up to 300 times a second
+    (each FDI sample, each state, each observation); a ``threading.Event`` takes its condition's lock, notifies and
+    builds a fresh lock for every wait."""
+
+    __slots__ = ("_lock",)
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._lock.acquire()
+
+    def set(self) -> None:
+        try:
+            self._lock.release()
+        except RuntimeError:  # already set, not yet consumed
+            pass
+
+    def wait(self, timeout_s: float) -> bool:
+        """True when woken, False on the timeout (s)."""
+        return self._lock.acquire(timeout=max(0.0, timeout_s))
+
+
 class WorldTruth(Protocol):
     """What a simulated world behind the link knows and a real vehicle does not (None with hardware):
     the truth topics, a crash, the touchdown and the landing error, where the pad lies."""
@@ -156,10 +185,15 @@ class Runner:
         self._last_camera_pub = -math.inf
         self._last_t = 0.0
         # the control thread wakes on what arrives (the link's samples and states, observations, commands)
-        self._wake = threading.Event()
+        self._wake = _Wake()
+        #: the flight core is stepped by one thread at a time: the control thread, or the link's thread that brings an
+        #: FDI sample (the bank takes each sample there, as it arrives: no wake of the control thread per sample)
+        self._core_lock = threading.Lock()
+        self._fdi_pending = False  # a sample has come that the bank may not have taken yet
+        self._fdi_inline = False  # set by start(): samples are taken on the link's thread from then on
         self._telemetry_seq = 0  # states the link said have come (written by the link's thread only)
         self._obs_seq = 0  # observations handed to the core (written by the vision thread only)
-        self._obs_done = 0  # ... of which the landing loop has stepped on (control thread)
+        self._obs_done = 0  # ... of which the landing loop has stepped on (whichever thread holds the core)
         #: FDI samples: how far behind the vehicle clock each was when the bank took it (s)
         self.fdi_lag_s: collections.deque[float] = collections.deque(maxlen=100_000)
         self.fdi_taken = 0  # FDI samples through the bank ...
@@ -193,6 +227,8 @@ class Runner:
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
+        caps = self.link.capabilities
+        self._fdi_inline = caps.telemetry_clock and caps.calls_on_arrival
         for name, target in (("control", self._control_thread), ("vision", self._vision_thread),
                              ("acquisition", self._acquisition_thread)):
             if name != "control" and self.source is None:
@@ -270,10 +306,13 @@ class Runner:
         try:
             fn()
         except BaseException as exc:  # a dead thread must not go unnoticed: stop everything, keep the cause
-            self.error = exc
-            self.core.event("error", f"{threading.current_thread().name}: {exc.__class__.__name__}: {exc}")
-            self._stop.set()
+            self._failed(exc)
             raise
+
+    def _failed(self, exc: BaseException) -> None:
+        self.error = exc
+        self.core.event("error", f"{threading.current_thread().name}: {exc.__class__.__name__}: {exc}")
+        self._stop.set()
 
     def _acquisition_thread(self) -> None:
         def run() -> None:
@@ -312,11 +351,19 @@ class Runner:
                         while len(self._stamps) > 64:
                             del self._stamps[next(iter(self._stamps))]
                 # the observation reaches the estimator now (the real processing time is the latency), and the
-                # control thread steps the landing loop on it at once
+                # landing loop steps on it at once: here when the core is free, else on the control thread as soon
+                # as it is (woken for it)
                 self.core.observe(self.link.vehicle_state().t_s, det.pad)
                 if det.pad is not None:
                     self._obs_seq += 1
-                    self._wake.set()
+                    if self._core_lock.acquire(blocking=False):
+                        try:
+                            self._observation_step()
+                        finally:
+                            self._core_lock.release()
+                        self._drain_fdi()
+                    else:
+                        self._wake.set()
                 self._publish_frame(frame, det)
         self._guard(run)
 
@@ -327,22 +374,25 @@ class Runner:
             next_wall = time.monotonic()
             seen = self._telemetry_seq
             last_tick = -math.inf
+            lock = self._core_lock
             while not self._stop.is_set():
                 if clocked:  # run as things arrive, as a flight computer's stream drives it
                     self._wake.wait(self.period_s)
-                    self._wake.clear()
                     now = time.monotonic()
                     tele = self._telemetry_seq
-                    if tele != seen or now - last_tick >= self.period_s:  # a new state (or a silent link)
-                        seen, last_tick = tele, now
-                        self._control_tick()
-                    else:  # an FDI sample, an observation or a command: at once, not at the next state
-                        self._take_commands()
-                        self._consume_fdi(between_ticks=True)
-                    self._observation_step()
+                    with lock:
+                        if tele != seen or now - last_tick >= self.period_s:  # a new state (or a silent link)
+                            seen, last_tick = tele, now
+                            self._control_tick()
+                        else:  # an FDI sample, an observation or a command: at once, not at the next state
+                            self._take_commands()
+                            self._consume_fdi(between_ticks=True)
+                        self._observation_step()
+                    self._drain_fdi()  # a sample that came while the core was busy here
                     continue
-                self._control_tick()
-                self._observation_step()
+                with lock:
+                    self._control_tick()
+                    self._observation_step()
                 next_wall += self.period_s
                 delay = next_wall - time.monotonic()
                 if delay > 0:
@@ -432,10 +482,34 @@ class Runner:
                 "last_outage_s": None if self.last_outage_s is None else round(self.last_outage_s, 3)}
 
     def _arrived(self, kind: str) -> None:
-        """The link's ``on_arrival``: a state or an FDI sample has come (the link's thread): wake the control thread."""
+        """The link's ``on_arrival``, on the link's thread: a new state wakes the control thread; an FDI sample goes
+        through the bank here and now where the link may be called from here (``calls_on_arrival``:
+        :meth:`_drain_fdi`, no wake of the control thread 250 times a second), else it wakes the control thread.
+        No wake for a sample when no bank runs (it would carry no work)."""
         if kind == "telemetry":
             self._telemetry_seq += 1
-        self._wake.set()
+            self._wake.set()
+        elif self.core.bank is not None:
+            if self._fdi_inline:
+                self._fdi_pending = True
+                self._drain_fdi()
+            else:
+                self._wake.set()
+
+    def _drain_fdi(self) -> None:
+        """The FDI samples that have come, through the bank on this thread if the core is free; else the thread that
+        holds it takes them as it lets the core go (it calls this again). Whoever sets ``_fdi_pending`` then tries,
+        so no sample waits past the step that held the core. A failure here (the link's thread) stops the runner as
+        a dead thread would."""
+        lock = self._core_lock
+        while self._fdi_pending and not self._stop.is_set() and lock.acquire(blocking=False):
+            try:
+                self._fdi_pending = False
+                self._consume_fdi(between_ticks=True)
+            except Exception as exc:  # noqa: BLE001 (kept as the runner's error; the link's thread goes on)
+                self._failed(exc)
+            finally:
+                lock.release()
 
     def _consume_fdi(self, between_ticks: bool = False) -> None:
         """Every FDI sample that has come, through the bank, oldest first; notes how far behind the vehicle clock
@@ -498,7 +572,7 @@ class Runner:
     def _take_commands(self) -> None:
         """The operator commands queued, carried out now (refused while the link is lost)."""
         core = self.core
-        while True:
+        while not self._commands.empty():  # checked first: most wakes bring no command
             try:
                 cmd, reply = self._commands.get_nowait()
             except queue.Empty:

@@ -20,7 +20,8 @@ Two parts, on 127.0.0.1:
    each hovering at 4 m and losing one rotor: detection and identification latencies on the vehicle's clock,
    from the fault to the moment the bank concluded (target median <= 40 ms), median and max; beside them the
    bank's own identification latency (on the samples' times) and how far behind the vehicle clock the samples
-   were when the bank took them.
+   were when the bank took them. Each link's figures carry the part's wall time (s) and the 1-minute load average
+   at its start and end: on a loaded machine the paced worlds fall behind and the sample lag grows.
 
 One command reproduces every figure: ``nice -n 5 python scripts/bench_runtime.py`` (``--parts``, ``--fdi-links``
 and ``--faults`` for a part of it).
@@ -221,6 +222,7 @@ def landing_part(tmp: Path, fps: float, seconds: float, *link_args: str) -> dict
             "fdi_sample_lag_ms": s.get("fdi_sample_lag_ms"),
             "control_overruns": s["control_overruns"],
             "landing_phase": (s.get("landing") or {}).get("phase"),
+            "loadavg_1min": round(os.getloadavg()[0], 2),
         }
     finally:
         stop_runner(proc)
@@ -361,6 +363,7 @@ def _ms(values: list[float]) -> dict:
 
 def fdi_part(kind: str, n_faults: int) -> dict:
     """``n_faults`` flights over ``kind``, one rotor failure each: the latencies' distribution (vehicle clock)."""
+    t0, load0 = time.monotonic(), os.getloadavg()[0]
     rows = []
     for i in range(n_faults):
         try:
@@ -369,16 +372,19 @@ def fdi_part(kind: str, n_faults: int) -> dict:
             print(f"fdi {kind} flight {i}: {exc}", file=sys.stderr)
             continue
         print(f"fdi {kind} {i}: {json.dumps(rows[-1])}", file=sys.stderr)
+    run = {"wall_s": round(time.monotonic() - t0, 1), "loadavg_1min": [round(load0, 2), round(os.getloadavg()[0], 2)]}
     if not rows:
-        return {"flights": 0}
+        return {"flights": 0, "asked": n_faults, **run}
     lags = [r["sample_lag_ms"]["median"] for r in rows if r["sample_lag_ms"]]
     return {
-        "flights": len(rows), "misidentified": sum(r["identified"] != r["rotor"] for r in rows),
+        "flights": len(rows), "asked": n_faults, "misidentified": sum(r["identified"] != r["rotor"] for r in rows),
         "detection_ms": _ms([r["detection_s"] for r in rows]),
         "identification_ms": _ms([r["identification_s"] for r in rows]),
+        "bank_detection_ms": _ms([r["bank"]["detection_latency_s"] for r in rows]),
         "bank_identification_ms": _ms([r["bank"]["identification_latency_s"] for r in rows]),
         "sample_lag_median_ms": None if not lags else {"median": round(statistics.median(lags), 2),
                                                          "max": round(max(lags), 2)},
+        **run,
     }
 
 
@@ -443,6 +449,7 @@ def main() -> None:
         if "fdi" in parts:
             out["fdi_latency"] = {k: fdi_part(k, args.faults) for k in links}
     out["cpu_count"] = os.cpu_count()
+    out["loadavg_1min_end"] = round(os.getloadavg()[0], 2)
     out["targets"] = {"event_to_client_p95_ms": 50, "stream_rate_hz_each_of_10": 50, "frame_to_command_median_ms": 15,
                       "frame_to_command_p95_ms": 30, "fdi_identification_median_ms": 40}
     print(json.dumps(out))

@@ -175,3 +175,50 @@ def test_a_stream_outlives_the_request_deadline(runner) -> None:
                 i += 1
     finally:
         server.stop()
+
+
+def test_the_writes_of_one_turn_of_the_event_loop_go_to_the_socket_as_one():
+    """The stream's frames of one tick reach the socket in one write (one segment), whole and in order, and a close
+    sends what is pending first. A real socket pair under a real event loop, the transport's writes counted."""
+    import asyncio
+
+    from onboard.api import _CoalescedWrites
+
+    class Peer(asyncio.Protocol):
+        pass
+
+    async def scenario() -> tuple[bytes, int, bytes]:
+        loop = asyncio.get_running_loop()
+        ours, theirs = socket.socketpair()
+        theirs.setblocking(False)
+        transport, _ = await loop.create_connection(Peer, sock=ours)
+        sends = []
+        w = _CoalescedWrites(transport, loop)
+        original = transport.write
+
+        def counted(data: bytes) -> None:
+            sends.append(len(data))
+            original(data)
+        transport.write = counted  # the real transport, its writes counted
+        for part in (b"one,", b"two,", b"", b"three"):
+            w.write(part)
+        assert w.get_write_buffer_size() == len(b"one,two,three")
+        await asyncio.sleep(0)  # the turn ends: one write
+        got = b""
+        while len(got) < len(b"one,two,three"):
+            got += await loop.sock_recv(theirs, 100)
+        w.write(b"|last")
+        w.close()  # flushed before the close
+        tail = b""
+        while True:
+            chunk = await loop.sock_recv(theirs, 100)
+            if not chunk:
+                break
+            tail += chunk
+        theirs.close()
+        return got, len(sends), tail
+
+    got, writes, tail = asyncio.run(scenario())
+    assert got == b"one,two,three"
+    assert writes == 2  # "one,two,three", then "|last" at the close
+    assert tail == b"|last"

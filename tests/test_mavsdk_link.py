@@ -98,8 +98,13 @@ def test_link_flies_the_sitl_and_hears_its_fdi(sitl):
         link.close()
 
 
-def test_reconfigure_command_switches_the_sitl_allocation(sitl):
-    """MAV_CMD_RECONFIGURE on the ground: acked, the SITL says so once, a repeat changes nothing."""
+def test_reconfigure_command_switches_the_sitl_allocation(sitl, monkeypatch):
+    """MAV_CMD_RECONFIGURE on the ground: acked, the SITL says so once, a repeat changes nothing. Then set_velocity
+    sends at once (the landing's setpoint on a new observation, as MAVSDK's set_velocity_ned does): with the stream
+    slowed to one setpoint every 30 s, each of three velocities is still sent within a few seconds."""
+    from onboard.links import mavsdk_link
+
+    monkeypatch.setattr(mavsdk_link, "SETPOINT_RATE_HZ", 1.0 / 30.0)  # read as the link's stream starts
     link = MavsdkLink(f"udpin://127.0.0.1:{sitl.mavlink_port}").connect()
     try:
         link.reconfigure(FailureState(3, 4, 0.1))
@@ -109,6 +114,11 @@ def test_reconfigure_command_switches_the_sitl_allocation(sitl):
         wait_for(lambda: any("nominal (commanded)" in t for _, _, t in link.status_texts), 3.0, "nominal text")
         # the repeat came before the return to nominal: a text of its own would have come before that one
         assert sum("(commanded)" in t for _, _, t in link.status_texts) == 2
+
+        for i in range(3):
+            n = link.setpoints_sent
+            link.set_velocity((0.1 * i, 0.0, 0.0))
+            wait_for(lambda: link.setpoints_sent > n, 5.0, f"velocity {i} sent")
     finally:
         link.close()
 

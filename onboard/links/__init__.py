@@ -48,6 +48,10 @@ class LinkCapabilities:
     - ``telemetry_clock``: :meth:`FlightLink.wait_telemetry` blocks until new state arrives, and
       :meth:`FlightLink.on_arrival` says when a vehicle state or an FDI sample has come, so the control step
       runs on the flight computer's stream rather than on a timer (each FDI sample as it arrives);
+    - ``calls_on_arrival``: the link may be called from inside its :meth:`FlightLink.on_arrival` callback (its
+      thread holds nothing a call waits for), so the runner's bank takes each FDI sample right there; without it
+      the callback only wakes the runner's control thread (the UART link's reader thread reads the acknowledgements
+      that its commands wait for);
     - ``fault_kinds``: the fault kinds the link can inject.
     """
 
@@ -59,6 +63,7 @@ class LinkCapabilities:
     fc_geofence: bool = False
     heading: bool = False
     telemetry_clock: bool = False
+    calls_on_arrival: bool = False
     fault_kinds: frozenset = frozenset({FaultKind.LOSS, FaultKind.LOE})
 
 

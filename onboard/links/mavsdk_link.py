@@ -31,7 +31,9 @@ Commands
   With a speed, the position setpoint is a carrot moving toward the target at that speed; without, it
   is the target (the flight computer's own speed limits apply). Both are non-blocking: they replace the
   latest setpoint, which the loop thread streams at :data:`SETPOINT_RATE_HZ` (PX4 needs >= 2 Hz and leaves
-  offboard when the stream is ~0.5 s old); offboard is started on the first setpoint (after one is sent,
+  offboard when the stream is ~0.5 s old); a new velocity goes out at once, not at the stream's next
+  tick (the landing's setpoint on a new observation; MAVSDK's ``set_velocity_ned`` sends as it is called),
+  and the stream goes on a period after it; offboard is started on the first setpoint (after one is sent,
   as MAVSDK requires). The yaw is held at the heading of the first setpoint and turned by ``yaw_rate``.
 - ``hold()``: offboard stop (PX4: Hold) when offboard, else action.hold. ``land(target_ne_m)``:
   action.land, where the vehicle is (the target is not used: fly there first). ``disarm(after_landing)``:
@@ -213,6 +215,7 @@ class MavsdkLink:
         self._thread = threading.Thread(target=self._loop.run_forever, name="mavsdk-loop", daemon=True)
         self._tasks: list[asyncio.Task] = []
         self._cmd_lock: asyncio.Lock | None = None
+        self._sp_new: asyncio.Event | None = None  # set (on the loop) by set_velocity: send the new setpoint now
         self._mavsdk = None
         self.system = None
         # newest telemetry
@@ -324,6 +327,7 @@ class MavsdkLink:
                 ("home", t.subscribe_home(), self._on_home),
                 ("progress", self.mission_raw.subscribe_mission_progress(), self._on_progress)):
             self._tasks.append(asyncio.create_task(self._consume(name, gen, fn)))
+        self._sp_new = asyncio.Event()
         self._tasks.append(asyncio.create_task(self._stream_setpoints()))
 
     async def _shutdown(self) -> None:
@@ -539,6 +543,11 @@ class MavsdkLink:
         with self._lock:
             first = self._sp is None or self._sp[0] != "vel"
             self._sp = ("vel", v, float(yaw_rate_rad_s))
+        if self._sp_new is not None and not self._closed:  # sent now by the loop thread, not at its next tick
+            try:
+                self._loop.call_soon_threadsafe(self._sp_new.set)
+            except RuntimeError:  # the loop is closing
+                pass
         if first and self._fc_mode != "OFFBOARD":
             self._expect(FlightMode.VELOCITY, "OFFBOARD")
 
@@ -775,8 +784,16 @@ class MavsdkLink:
         from mavsdk.plugins.offboard import PositionNedYaw, VelocityNedYaw
 
         period = 1.0 / SETPOINT_RATE_HZ
+        new = self._sp_new
+        last = time.monotonic()
         while True:
-            await asyncio.sleep(period)
+            try:  # the stream's period, or a new velocity to send at once
+                await asyncio.wait_for(new.wait(), period)
+            except TimeoutError:
+                pass
+            new.clear()
+            now = time.monotonic()
+            dt, last = min(now - last, 2.0 * period), now  # the yaw turns by the time since the last setpoint
             with self._lock:
                 silent = self.samples > 0 and self.now() - self._t_s > SETPOINT_STALE_S
                 if silent and not self._silent:
@@ -792,7 +809,7 @@ class MavsdkLink:
                     w, x, y, z = self._q
                     self._yaw_deg = math.degrees(math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
                 if sp[0] == "vel":
-                    self._yaw_deg = (self._yaw_deg + math.degrees(sp[2]) * period + 180.0) % 360.0 - 180.0
+                    self._yaw_deg = (self._yaw_deg + math.degrees(sp[2]) * dt + 180.0) % 360.0 - 180.0
                     v = sp[1]
                     setpoint = VelocityNedYaw(float(v[0]), float(v[1]), float(v[2]), self._yaw_deg)
                 else:

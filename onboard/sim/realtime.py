@@ -66,6 +66,7 @@ class PacedWorld:
         self._thread: threading.Thread | None = None
         self._on_tick: list = []
         self._on_sample: list = []
+        self._after_sample: list = []
 
     # ------------------------------------------------------------------ running
     def start(self) -> None:
@@ -89,6 +90,11 @@ class PacedWorld:
         """Call ``callback(sample)`` with every FDI sample as the flight computer makes it (each FDI period), on the
         world's thread (under its lock): a consumer that must not wait for the period's end (the SITL's own bank)."""
         self._on_sample.append(callback)
+
+    def after_sample(self, callback) -> None:
+        """Call ``callback(sample)`` with every FDI sample on the world's thread right after the world has let its lock
+        go (the runner's bank takes the sample there: the world's other callers do not wait for it)."""
+        self._after_sample.append(callback)
 
     def _run(self) -> None:
         """Each FDI period (4 ms at 250 Hz) on the wall clock: advance the vehicle by it and release its sample,
@@ -122,10 +128,12 @@ class PacedWorld:
                 if k == 0:
                     for cb in self._on_tick:
                         cb(self)
+            for cb in self._after_sample:
+                cb(sample)
             next_wall += sub_period_s / self.speed
             delay = next_wall - time.monotonic()
             if delay > 0:
-                self._stop.wait(delay)
+                time.sleep(delay)  # at most an FDI period: the stop is seen at the next one (cheaper than Event.wait)
             elif -delay > MAX_LAG_S:
                 self.overruns += 1
                 next_wall = time.monotonic()
@@ -172,7 +180,7 @@ class RealtimeSimLink(SimFlightLink):
 
     name = "sim"
     capabilities = LinkCapabilities(simulated=True, fdi_samples=True, motor_commands=True, telemetry_clock=True,
-                                    heading=True)
+                                    heading=True, calls_on_arrival=True)
 
     def __init__(self, world: PacedWorld):
         super().__init__(world.vehicle)
@@ -180,7 +188,7 @@ class RealtimeSimLink(SimFlightLink):
         self._fresh = threading.Event()
         self._listeners: list = []
         world.on_tick(self._ticked)
-        world.on_sample(self._sampled)
+        world.after_sample(self._sampled)
 
     def _ticked(self, _world) -> None:
         self._fresh.set()
@@ -192,8 +200,8 @@ class RealtimeSimLink(SimFlightLink):
             cb("fdi")
 
     def on_arrival(self, callback) -> None:
-        """``callback("fdi")`` with each FDI sample, ``callback("telemetry")`` each world period, on the world's
-        thread as they are made (:meth:`onboard.links.FlightLink.on_arrival`)."""
+        """``callback("fdi")`` with each FDI sample (outside the world's lock), ``callback("telemetry")`` each world
+        period, on the world's thread as they are made (:meth:`onboard.links.FlightLink.on_arrival`)."""
         self._listeners.append(callback)
 
     def wait_telemetry(self, timeout_s: float) -> bool:
