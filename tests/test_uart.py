@@ -12,6 +12,7 @@ fc_timeout_s + 50 ms of the flight computer's last frame.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import random
 import threading
@@ -338,23 +339,44 @@ class _Stream:
     def __init__(self, pool: list, n_frames: int, rng: random.Random, corrupt_p: float, garbage_p: float):
         enc = FrameEncoder()
         parts: list[bytes] = []
-        self.intact: list[tuple[int, object]] = []
-        self.not_delivered = 0
+        #: every frame in the order sent: (seq, the message as quantised by its layout, sent intact, its bytes)
+        self.sent: list[tuple[int, object, bool, bytes]] = []
+        at: list[int] = []  # the part that carried each frame
         for i in range(n_frames):
             msg = rng.choice(pool)
             seq, frame = enc.encode(msg)
             if rng.random() < garbage_p:
                 parts.append(self._garbage(rng))
             # the first and last frames stay intact, so that every lost frame shows as a sequence gap
-            if 0 < i < n_frames - 1 and rng.random() < corrupt_p:
-                parts.append(self._mutate(frame, rng))
-                self.not_delivered += 1
-            else:
-                parts.append(frame)
-                # what the receiver must make of it: the message as quantised by its layout
-                self.intact.append((seq, decode_payload(SPECS_BY_TYPE[type(msg)], frame[HEADER_LEN:-CRC_LEN])))
+            intact = not (0 < i < n_frames - 1 and rng.random() < corrupt_p)
+            parts.append(frame if intact else self._mutate(frame, rng))
+            at.append(len(parts) - 1)
+            self.sent.append((seq, decode_payload(SPECS_BY_TYPE[type(msg)], frame[HEADER_LEN:-CRC_LEN]), intact, frame))
         parts.append(bytes(MAX_FRAME_LEN))  # flush a corrupted header that announced a long payload
         self.data = b"".join(parts)
+        ends = list(itertools.accumulate(len(p) for p in parts))
+        #: the stream around each frame: the bytes that carried it, with a frame's length either side
+        self.around = [self.data[max(0, ends[k] - len(parts[k]) - len(f)):ends[k] + len(f)]
+                       for k, (_, _, _, f) in zip(at, self.sent)]
+        self.not_delivered = sum(not ok for _, _, ok, _ in self.sent)
+
+    def check(self, delivered: list[tuple[int, object]]) -> int:
+        """Assert what an honest parser delivers: the frames in the order sent, every intact one, and of the
+        spoilt ones only those whose whole frame is still where it was sent (a copy of a sync byte inserted
+        beside it, a replaced sync byte that the byte before it makes good again: no parser can tell those
+        from frames sent intact). Returns how many spoilt frames were delivered so."""
+        j, restored = 0, 0
+        for got in delivered:
+            while j < len(self.sent) and self.sent[j][:2] != got:
+                assert not self.sent[j][2], f"intact frame {j} (seq {self.sent[j][0]}) lost"
+                j += 1
+            assert j < len(self.sent), f"{got} delivered but not sent there"
+            if not self.sent[j][2]:
+                assert self.sent[j][3] in self.around[j], f"spoilt frame {j} (seq {got[0]}) delivered"
+                restored += 1
+            j += 1
+        assert all(not ok for _, _, ok, _ in self.sent[j:]), "intact frames lost at the end"
+        return restored
 
     @staticmethod
     def _mutate(frame: bytes, rng: random.Random) -> bytes:
@@ -426,9 +448,10 @@ def test_fuzz_over_100000_random_and_mutated_frames(raw_ports) -> None:
                 n = rng.choice((1, 2, 3, 7, 64, 500, 4096))
                 out += parser.feed(s.data[i:i + n])
                 i += n
-        assert [(d.seq, d.msg) for d in out] == s.intact, parser.stats
-        assert parser.stats.seq_lost == s.not_delivered
-        assert parser.stats.frames == len(s.intact)
+        restored = s.check([(d.seq, d.msg) for d in out])
+        assert restored <= 3, f"{restored} spoilt frames whose bytes survived: more than chance gives"
+        assert parser.stats.seq_lost == s.not_delivered - restored
+        assert parser.stats.frames == len(s.sent) - s.not_delivered + restored
         totals["frames"] += frames_per_example
         totals["corrupted"] += s.not_delivered
 
