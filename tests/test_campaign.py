@@ -331,6 +331,11 @@ def test_binomial_intervals_and_the_lowest_safe_height():
 
     p, lo, hi = stats.wilson(0, 10, 0.95)
     assert (p, lo) == (0.0, 0.0) and hi == pytest.approx(1.959964 ** 2 / (10 + 1.959964 ** 2), rel=1e-5)
+    # the interval holds its estimate for every count (a plot's error bars are estimate minus bounds)
+    for n in range(1, 60):
+        for k in range(n + 1):
+            p, lo, hi = stats.wilson(k, n, 0.95)
+            assert lo <= p <= hi, (k, n, lo, p, hi)
     p, lo, hi = stats.wilson(5, 10, 0.95)
     assert lo == pytest.approx(0.2366, abs=1e-4) and hi == pytest.approx(0.7634, abs=1e-4)
     assert stats.clopper_pearson(0, 10, 0.95)[2] == pytest.approx(1 - 0.025 ** 0.1)
