@@ -197,6 +197,44 @@ def test_a_tick_split_in_control_periods_flies_the_same_bit_for_bit():
         assert np.array_equal(a, b)
 
 
+def test_the_kernels_kept_scratch_flies_as_a_fresh_one_through_failures_and_tilts():
+    """The vehicle keeps the kernel's scratch from call to call (cached rotor axes, the allocation's QR factors and
+    last solves, keyed by the numbers they were computed from): the same flight, bit for bit, as a vehicle whose
+    scratch is fresh on every call, through a rotor failure (a saturated rotor: the other factorisation), a
+    reconfiguration with a tilted rotor (another matrix, servos moving) and back to nominal."""
+    from onboard.flight.geometry import FailureState
+    from onboard.flight.reconfig import table_from_airframe
+    from onboard.sim.vehicle import SimVehicle, new_work
+
+    table = table_from_airframe(AIRFRAME)
+    tilted = next(s for s in table.values() if s.tilted_rotor)
+    flights, max_tilt = [], []
+    for fresh in (False, True):
+        v = SimVehicle(AIRFRAME, params.load("controller"), SIM, np.random.default_rng(7))
+        tilt = 0.0
+        v.takeoff(4.0)
+        for tick in range(400):
+            if tick == 150:
+                v.set_rotor_factor(tilted.failed_rotor, 0.0)
+                v.set_failure_state(FailureState(failed_rotor=tilted.failed_rotor))
+            elif tick == 200:
+                v.set_failure_state(tilted)
+            elif tick == 330:
+                v.set_rotor_factor(tilted.failed_rotor, 1.0)
+                v.set_failure_state(FailureState())
+            if fresh:
+                v._work = new_work(v.geometry.n)
+            v.step()
+            tilt = max(tilt, float(np.abs(v.ws.tilt_rad).max()))
+        flights.append(v)
+        max_tilt.append(tilt)
+    kept, fresh = flights
+    # it flew, a servo tilted and went back
+    assert kept.ws.rb[2] < -1.0 and max_tilt[0] > 0.05 and not np.any(kept.ws.tilt_rad)
+    for a, b in zip((*kept.ws, *kept.fs, kept.imu), (*fresh.ws, *fresh.fs, fresh.imu)):
+        assert np.array_equal(a, b)
+
+
 def test_wind_gusts_follow_their_recurrence_with_one_draw_of_three_per_step():
     """The gusts drawn a block at a time are the recurrence drawn three normals at a time, bit for bit."""
     from onboard.sim.wind import WindModel

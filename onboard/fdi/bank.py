@@ -47,7 +47,8 @@ import numpy as np
 from numba import njit
 
 from onboard.flight.airframe import fitted_model
-from onboard.flight.geometry import N_ROTORS, rotor_axes_frd, rotor_wrench_frd
+from onboard.flight.geometry import N_ROTORS, rotor_axes_cached, rotor_wrench6
+from onboard.flight.jit import kernel
 from onboard.msgs import FdiStatus
 from onboard.params import ParamError, ParamSet
 
@@ -69,7 +70,7 @@ thrust) plus ``effect_offset_rad_s2`` (3,) instead of the geometry (``ftground a
 FdiState = namedtuple(
     "FdiState",
     "omega_hat thrust_hat tilt_hat last_thrust_cmd last_tilt_cmd residual "
-    "hist_omega hist_thrust hist_tilt hist_gyro hist_cmd hist_resid hist_count model_doubt",
+    "hist_omega hist_thrust hist_tilt hist_gyro hist_cmd hist_resid hist_count model_doubt work",
 )
 FdiState.__doc__ = """Mutable arrays of the bank: per hypothesis (rows 0..6) the rate and thrust estimates.
 
@@ -79,7 +80,9 @@ observer and its inputs (``hist_*``, ring buffers of ``backdate_steps + 1`` peri
 ``hist_count`` is a 1-array counting periods) so that the failure hypotheses can be
 restarted a little in the past when the nominal residual starts to rise; ``model_doubt``
 (1-array, rad/s) is the part of the nominal residual that a relative model error of
-``model_uncertainty`` would explain at the current manoeuvre, added to the threshold.
+``model_uncertainty`` would explain at the current manoeuvre, added to the threshold. ``work`` is the kernel's
+scratch (6n): the rotor axes cached with the tilts they are for (5n, ``rotor_axes_cached``) and the mid-period
+thrusts of one observer (n); it holds nothing that a fresh one would compute differently.
 """
 
 
@@ -142,7 +145,7 @@ def new_fdi_state(K: FdiConstants) -> FdiState:
     return FdiState(np.zeros((h, 3)), np.zeros((h, r)), np.zeros(r), np.zeros(r),
                     np.zeros(r), np.zeros(h), np.zeros((n, 3)), np.zeros((n, r)),
                     np.zeros((n, r)), np.zeros((n, 3)), np.zeros((n, r)), np.zeros(n),
-                    np.zeros(1, dtype=np.int64), np.zeros(1))
+                    np.zeros(1, dtype=np.int64), np.zeros(1), np.full(6 * r, np.nan))
 
 
 @njit(cache=True)
@@ -162,48 +165,55 @@ def fdi_reset(st, gyro: np.ndarray, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray
     st.hist_count[0] = 0
 
 
-@njit(cache=True)
-def _propagate(omega: np.ndarray, thrust: np.ndarray, failed: int, axes: np.ndarray, gyro: np.ndarray,
-               cmd: np.ndarray, K) -> tuple:
-    """One period of one observer (``failed``: rotor index that gives nothing, -1 for none).
+@kernel
+def _propagate(omega: np.ndarray, thrust: np.ndarray, failed: int, work: np.ndarray, g0: float, g1: float,
+               g2: float, cmd: np.ndarray, K) -> tuple:
+    """One period of one observer (``failed``: rotor index that gives nothing, -1 for none), the rotor axes
+    read from ``work`` (``rotor_axes_cached`` at 0), the gyro sample ``g0, g1, g2``.
 
     Updates ``omega`` (3) and ``thrust`` (n) in place; returns the innovation norm (rad/s)
     and the norm of the predicted angular acceleration (rad/s^2).
     """
     J = K.inertia_kg_m2
-    f_mid = np.empty(thrust.shape[0])
-    for i in range(thrust.shape[0]):
+    n = thrust.shape[0]
+    f_mid = work[5 * n:6 * n]
+    for i in range(n):
         target = 0.0 if i == failed else min(max(cmd[i], 0.0), K.max_thrust_n)
         before = thrust[i]
         thrust[i] += (target - before) * K.motor_alpha
         f_mid[i] = 0.5 * (before + thrust[i])
-    wx, wy, wz = gyro[0], gyro[1], gyro[2]
+    wx, wy, wz = g0, g1, g2
     if K.use_effect:
-        tau = np.empty(3)
         E = K.effect_rad_s2_n
-        for a in range(3):
-            s = K.effect_offset_rad_s2[a]
-            for i in range(f_mid.shape[0]):
-                s += E[i, a] * f_mid[i]
-            tau[a] = s * J[a]  # as a torque, so that the gyroscopic term below is the same for both models
+        s0 = K.effect_offset_rad_s2[0]
+        s1 = K.effect_offset_rad_s2[1]
+        s2 = K.effect_offset_rad_s2[2]
+        for i in range(n):
+            s0 += E[i, 0] * f_mid[i]
+        for i in range(n):
+            s1 += E[i, 1] * f_mid[i]
+        for i in range(n):
+            s2 += E[i, 2] * f_mid[i]
+        # as a torque, so that the gyroscopic term below is the same for both models
+        t0, t1, t2 = s0 * J[0], s1 * J[1], s2 * J[2]
     else:
-        _, tau = rotor_wrench_frd(f_mid, axes, K.rotor_pos_frd_m, K.spin, K.yaw_moment_coeff_m)
-    tau[0] -= wy * J[2] * wz - wz * J[1] * wy
-    tau[1] -= wz * J[0] * wx - wx * J[2] * wz
-    tau[2] -= wx * J[1] * wy - wy * J[0] * wx
+        _, _, _, t0, t1, t2 = rotor_wrench6(f_mid, work, 2 * n, K.rotor_pos_frd_m, K.spin, K.yaw_moment_coeff_m)
+    t0 -= wy * J[2] * wz - wz * J[1] * wy
+    t1 -= wz * J[0] * wx - wx * J[2] * wz
+    t2 -= wx * J[1] * wy - wy * J[0] * wx
     norm2 = 0.0
     acc2 = 0.0
-    for a in range(3):
-        acc = tau[a] / J[a]
+    for a, (ta, ga) in enumerate(((t0, g0), (t1, g1), (t2, g2))):
+        acc = ta / J[a]
         predicted = omega[a] + K.dt_s * acc
-        innovation = gyro[a] - predicted
+        innovation = ga - predicted
         omega[a] = predicted + K.gain * innovation
         norm2 += innovation * innovation
         acc2 += acc * acc
     return math.sqrt(norm2), math.sqrt(acc2)
 
 
-@njit(cache=True)
+@kernel
 def fdi_step(st, gyro: np.ndarray, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray, anchor: bool, K) -> None:
     """Advance every observer one FDI period to the new gyro sample; update the residuals.
 
@@ -213,16 +223,20 @@ def fdi_step(st, gyro: np.ndarray, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray,
     (the nominal residual has started to rise), the failure hypotheses are restarted
     from the nominal observer ``backdate_steps`` periods ago and replayed to now, so
     that each assumes its rotor stopped shortly before the rise was seen.
+    Allocates nothing (``onboard.flight.jit.kernel``); the rotor axes are kept in ``st.work``.
     """
-    for i in range(st.tilt_hat.shape[0]):
+    n = st.tilt_hat.shape[0]
+    for i in range(n):
         goal = min(max(st.last_tilt_cmd[i], -K.servo_max_rad), K.servo_max_rad)
         step = min(max(goal - st.tilt_hat[i], -K.servo_step_rad), K.servo_step_rad)
         st.tilt_hat[i] += step
-    axes = rotor_axes_frd(K.azimuth_rad, st.tilt_hat)
+    work = st.work
+    rotor_axes_cached(K.azimuth_rad, st.tilt_hat, work, 0)
     n_hyp = st.omega_hat.shape[0]
     was_anchored = st.residual[1] == st.residual[0]
+    g0, g1, g2 = gyro[0], gyro[1], gyro[2]
     for h in range(n_hyp):
-        r, acc = _propagate(st.omega_hat[h], st.thrust_hat[h], h - 1, axes, gyro, st.last_thrust_cmd, K)
+        r, acc = _propagate(st.omega_hat[h], st.thrust_hat[h], h - 1, work, g0, g1, g2, st.last_thrust_cmd, K)
         st.residual[h] += K.resid_alpha * (r - st.residual[h])
         if h == 0:
             # what a relative model error would put into the innovation at this angular acceleration
@@ -230,28 +244,36 @@ def fdi_step(st, gyro: np.ndarray, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray,
     # history of the nominal observer and of the inputs of this period
     n_hist = st.hist_omega.shape[0]
     slot = st.hist_count[0] % n_hist
-    st.hist_omega[slot] = st.omega_hat[0]
-    st.hist_thrust[slot] = st.thrust_hat[0]
-    st.hist_tilt[slot] = st.tilt_hat
-    st.hist_gyro[slot] = gyro
-    st.hist_cmd[slot] = st.last_thrust_cmd
+    for a in range(3):
+        st.hist_omega[slot, a] = st.omega_hat[0, a]
+        st.hist_gyro[slot, a] = gyro[a]
+    for i in range(n):
+        st.hist_thrust[slot, i] = st.thrust_hat[0, i]
+        st.hist_tilt[slot, i] = st.tilt_hat[i]
+        st.hist_cmd[slot, i] = st.last_thrust_cmd[i]
     st.hist_resid[slot] = st.residual[0]
     st.hist_count[0] += 1
     if anchor:
         for h in range(1, n_hyp):
-            st.omega_hat[h] = st.omega_hat[0]
-            st.thrust_hat[h] = st.thrust_hat[0]
+            for a in range(3):
+                st.omega_hat[h, a] = st.omega_hat[0, a]
+            for i in range(n):
+                st.thrust_hat[h, i] = st.thrust_hat[0, i]
             st.residual[h] = st.residual[0]
     elif was_anchored and st.hist_count[0] >= n_hist and n_hist > 1:
         start = st.hist_count[0] % n_hist  # the oldest period kept
         for h in range(1, n_hyp):
-            st.omega_hat[h] = st.hist_omega[start]
-            st.thrust_hat[h] = st.hist_thrust[start]
+            for a in range(3):
+                st.omega_hat[h, a] = st.hist_omega[start, a]
+            for i in range(n):
+                st.thrust_hat[h, i] = st.hist_thrust[start, i]
             res = st.hist_resid[start]
             for k in range(1, n_hist):
                 j = (start + k) % n_hist
-                ax = rotor_axes_frd(K.azimuth_rad, st.hist_tilt[j])
-                r, _ = _propagate(st.omega_hat[h], st.thrust_hat[h], h - 1, ax, st.hist_gyro[j], st.hist_cmd[j], K)
+                rotor_axes_cached(K.azimuth_rad, st.hist_tilt[j], work, 0)
+                gj = st.hist_gyro[j]
+                r, _ = _propagate(st.omega_hat[h], st.thrust_hat[h], h - 1, work, gj[0], gj[1], gj[2],
+                                  st.hist_cmd[j], K)
                 res += K.resid_alpha * (r - res)
             st.residual[h] = res
     for i in range(thrust_cmd.shape[0]):
@@ -283,6 +305,13 @@ class FdiBank:
         self.rate_hz = rate_hz if rate_hz is not None else fdi["fdi_rate_hz"]
         self._threshold = fdi["detect_threshold_rad_s"]
         self._onset = fdi["onset_fraction"] * self._threshold
+        # the decision's parameters, read once (the per-period path reads no ParamSet)
+        self._min_altitude_m = fdi["min_altitude_m"]
+        self._identify_ratio = fdi["identify_ratio"]
+        self._detect_persistence_s = fdi["detect_persistence_s"]
+        self._identify_persistence_s = fdi["identify_persistence_s"]
+        self._release_s = fdi["release_s"]
+        self._dt_s = self.K.dt_s
         self.active = False
         self.decision = FdiDecision()
         self._above_s = 0.0
@@ -317,7 +346,7 @@ class FdiBank:
              airborne: bool, altitude_m: float) -> FdiDecision:
         """One FDI period: update the observers with the newest gyro sample and commands, then decide."""
         self.t_s = t_s
-        run = airborne and altitude_m >= self.params["min_altitude_m"]
+        run = airborne and altitude_m >= self._min_altitude_m
         if not run:
             self.active = False
             return self.decision
@@ -339,7 +368,8 @@ class FdiBank:
             self.active = True
             return self.decision
         d = self.decision
-        anchor = bool(d.detected_t_s is None and self.st.residual[0] < self._onset)
+        st = self.st
+        anchor = d.detected_t_s is None and st.residual.item(0) < self._onset
         if own and self._fdi_step is not None:
             self._fdi_step(self.st, gyro, thrust, tilt, anchor, self.K)
         else:
@@ -349,16 +379,16 @@ class FdiBank:
                 self._fdi_step = compiled_entry(fdi_step, args)
         if d.identified_rotor is not None:
             return d  # decided: the residuals keep coming for the plots, nothing else changes
-        dt = self.K.dt_s
-        r = self.st.residual
-        threshold = self.threshold_rad_s
+        dt = self._dt_s
+        r0 = st.residual.item(0)
         # which failure hypothesis explains the vehicle? Followed from the onset, so that a clear
         # answer is ready when the detection's persistence is over
-        if r[0] >= self._onset or d.detected_t_s is not None:
+        if r0 >= self._onset or d.detected_t_s is not None:
+            r = st.residual
             fail = r[1:]
             order = np.argsort(fail)
             best, second = int(order[0]), float(fail[order[1]])
-            if fail[best] < self.params["identify_ratio"] * second and fail[best] < r[0]:
+            if fail[best] < self._identify_ratio * second and fail[best] < r[0]:
                 if self._candidate == best + 1:
                     self._candidate_s += dt
                 else:
@@ -368,17 +398,17 @@ class FdiBank:
         else:
             self._candidate, self._candidate_s = None, 0.0
         if d.detected_t_s is None:
-            self._above_s = self._above_s + dt if r[0] > threshold else 0.0
-            if self._above_s >= self.params["detect_persistence_s"] - 1e-9:
+            self._above_s = self._above_s + dt if r0 > self._threshold + st.model_doubt.item(0) else 0.0
+            if self._above_s >= self._detect_persistence_s - 1e-9:
                 d.detected_t_s = t_s
                 self._quiet_s = 0.0
         if d.detected_t_s is None:
             return d
-        if self._candidate is not None and self._candidate_s >= self.params["identify_persistence_s"] - 1e-9:
+        if self._candidate is not None and self._candidate_s >= self._identify_persistence_s - 1e-9:
             d.identified_rotor, d.identified_t_s = self._candidate, t_s
             return d
-        self._quiet_s = self._quiet_s + dt if r[0] < self._onset else 0.0
-        if self._quiet_s >= self.params["release_s"]:
+        self._quiet_s = self._quiet_s + dt if r0 < self._onset else 0.0
+        if self._quiet_s >= self._release_s:
             d.detected_t_s = None
             d.withdrawn += 1
             self._above_s = 0.0

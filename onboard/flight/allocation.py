@@ -24,6 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from onboard.flight.geometry import same_float
+from onboard.flight.jit import kernel
+
 #: weights of the rows [tau_x, tau_y, tau_z, f_z] after normalisation: yaw is given up first
 PRIORITY = np.array([1.0, 1.0, 0.001, 1.0])
 _EPS = 1e-18
@@ -47,59 +50,166 @@ def row_weights(A: np.ndarray, priority: np.ndarray = PRIORITY) -> np.ndarray:
     return np.where(norms > 0.0, priority / np.where(norms > 0.0, norms, 1.0), 0.0)
 
 
-@njit(cache=True, fastmath=False)
-def _lstsq_free(WA: np.ndarray, r: np.ndarray, free: np.ndarray, m: int, sqrt_eps: float,
-                out: np.ndarray) -> None:
-    """Least squares ``min |WA[:, free] x - r|^2 + eps |x|^2`` by Householder QR of the stacked system.
+# The scratch array of :func:`allocate_kernel_work` (:func:`new_alloc_work`), for ``nr`` wrench rows and ``n``
+# rotors: the weighted matrix ``W A`` (nr x n, also the key of the cached factorisations), ``W w``, the residual
+# (nr), the solution (n), the bound states (n: 0 free, -1 at 0, +1 at the maximum), the free rotors (n), the
+# right-hand side of a solve (nr + n), then two factorisation slots (:func:`_qr_factor`): one for all rotors
+# free (the start, and every step that saturates nothing), one for the last other set of free rotors.
+
+
+@njit(cache=True)
+def _offsets(nr: int, n: int) -> tuple:
+    """Offsets of the parts of the scratch array: WA, Ww, rhs, sol, state, free, y, slot 0, slot 1, end."""
+    o_wa = 0
+    o_ww = o_wa + nr * n
+    o_rhs = o_ww + nr
+    o_sol = o_rhs + nr
+    o_state = o_sol + n
+    o_free = o_state + n
+    o_y = o_free + n
+    o_s0 = o_y + nr + n
+    slot = 1 + n + 2 * n + 2 * (nr + n) * n + nr + n
+    return o_wa, o_ww, o_rhs, o_sol, o_state, o_free, o_y, o_s0, o_s0 + slot, o_s0 + 2 * slot
+
+
+@njit(cache=True)
+def alloc_work_size(nr: int, n: int) -> int:
+    """Length of the scratch array of :func:`allocate_kernel_work` for a ``nr`` x ``n`` matrix."""
+    return _offsets(nr, n)[-1]
+
+
+@njit(cache=True)
+def new_alloc_work(nr: int, n: int) -> np.ndarray:
+    """A scratch array for :func:`allocate_kernel_work`, its caches empty."""
+    work = np.empty(_offsets(nr, n)[-1])
+    work[:] = np.nan
+    return work
+
+
+@kernel
+def _qr_factor(WA: np.ndarray, nr: int, n: int, free: np.ndarray, m: int, sqrt_eps: float, slot: np.ndarray) -> None:
+    """Householder QR of the stacked system ``[WA_F; sqrt(eps) I]`` into ``slot`` (``WA``: nr x n, row by row).
 
     QR of ``[WA_F; sqrt(eps) I]`` rather than normal equations: the problem is
     ill-conditioned along the allocation's null space (only ``eps`` holds it there)
     and the normal equations would lose the smallest-thrust choice to rounding.
+
+    ``slot``: the key (``m``, then the ``m`` free columns of ``free``), per column whether its reflection is
+    skipped and its factor ``2 / |v|^2``, the triangular factor ``M`` ((nr + n) x n) and the reflections ``v``
+    (n x (nr + n)), each row by row, then the last right-hand side solved with it (nr, NaN: none) and its
+    solution (n). A right-hand side is solved with it by :func:`_qr_solve`; the two do, in the same order, the
+    arithmetic of one QR least-squares solve.
     """
-    rows = WA.shape[0] + m
-    M = np.zeros((rows, m))
-    y = np.zeros(rows)
-    for i in range(WA.shape[0]):
+    rows = nr + m
+    rmax = nr + n
+    slot[0] = m
+    for k in range(m):
+        slot[1 + k] = free[k]
+    o_skip = 1 + n
+    o_fac = 1 + 2 * n
+    o_m = 1 + 3 * n  # M[i, k] at o_m + i * n + k
+    o_v = o_m + rmax * n  # v of column k, entry i, at o_v + k * rmax + i
+    for i in range(rows):
         for k in range(m):
-            M[i, k] = WA[i, free[k]]
-        y[i] = r[i]
+            slot[o_m + i * n + k] = 0.0
+    for i in range(nr):
+        for k in range(m):
+            slot[o_m + i * n + k] = WA[i * n + int(free[k])]
     for k in range(m):
-        M[WA.shape[0] + k, k] = sqrt_eps
-    v = np.empty(rows)
+        slot[o_m + (nr + k) * n + k] = sqrt_eps
+    slot[o_v + n * rmax] = np.nan  # no right-hand side solved yet
     for k in range(m):
+        slot[o_skip + k] = 1.0
         norm = 0.0
         for i in range(k, rows):
-            norm += M[i, k] * M[i, k]
+            x = slot[o_m + i * n + k]
+            norm += x * x
         norm = np.sqrt(norm)
         if norm == 0.0:
             continue
-        alpha = -norm if M[k, k] >= 0.0 else norm
+        alpha = -norm if slot[o_m + k * n + k] >= 0.0 else norm
+        v = o_v + k * rmax
         vnorm2 = 0.0
         for i in range(k, rows):
-            v[i] = M[i, k]
-        v[k] -= alpha
+            slot[v + i] = slot[o_m + i * n + k]
+        slot[v + k] -= alpha
         for i in range(k, rows):
-            vnorm2 += v[i] * v[i]
+            vnorm2 += slot[v + i] * slot[v + i]
         if vnorm2 == 0.0:
             continue
+        slot[o_skip + k] = 0.0
+        c = 2.0 / vnorm2
+        slot[o_fac + k] = c
         for j in range(k, m):
             s = 0.0
             for i in range(k, rows):
-                s += v[i] * M[i, j]
-            s *= 2.0 / vnorm2
+                s += slot[v + i] * slot[o_m + i * n + j]
+            s *= c
             for i in range(k, rows):
-                M[i, j] -= s * v[i]
+                slot[o_m + i * n + j] -= s * slot[v + i]
+
+
+@kernel
+def _qr_solve(slot: np.ndarray, nr: int, n: int, r: np.ndarray, y: np.ndarray, out: np.ndarray) -> None:
+    """Least squares ``min |WA[:, free] x - r|^2 + eps |x|^2`` with the factorisation in ``slot`` (:func:`_qr_factor`):
+    ``out[:m]`` the free columns' values; ``y`` is scratch (nr + n)."""
+    m = int(slot[0])
+    rows = nr + m
+    rmax = nr + n
+    o_skip = 1 + n
+    o_fac = 1 + 2 * n
+    o_m = 1 + 3 * n
+    o_v = o_m + rmax * n
+    o_r = o_v + n * rmax  # the last right-hand side, then its solution
+    same = True
+    for i in range(nr):
+        if not same_float(slot[o_r + i], r[i]):
+            same = False
+            break
+    if same:  # solved already: the same numbers again
+        for k in range(m):
+            out[k] = slot[o_r + nr + k]
+        return
+    for i in range(rows):
+        y[i] = r[i] if i < nr else 0.0
+    for k in range(m):
+        if slot[o_skip + k] != 0.0:
+            continue
+        v = o_v + k * rmax
         s = 0.0
         for i in range(k, rows):
-            s += v[i] * y[i]
-        s *= 2.0 / vnorm2
+            s += slot[v + i] * y[i]
+        s *= slot[o_fac + k]
         for i in range(k, rows):
-            y[i] -= s * v[i]
+            y[i] -= s * slot[v + i]
     for k in range(m - 1, -1, -1):
         s = y[k]
         for j in range(k + 1, m):
-            s -= M[k, j] * out[j]
-        out[k] = s / M[k, k]
+            s -= slot[o_m + k * n + j] * out[j]
+        out[k] = s / slot[o_m + k * n + k]
+    for i in range(nr):
+        slot[o_r + i] = r[i]
+    for k in range(m):
+        slot[o_r + nr + k] = out[k]
+
+
+@kernel
+def _lstsq_cached(WA: np.ndarray, nr: int, n: int, r: np.ndarray, free: np.ndarray, m: int, sqrt_eps: float,
+                  work: np.ndarray, out: np.ndarray) -> None:
+    """:func:`_qr_factor` then :func:`_qr_solve`, the factorisation taken from a slot of ``work`` when it holds
+    the one of these free columns (all: slot 0, others: slot 1) for this ``WA`` (the caller clears both slots
+    when ``WA`` changes)."""
+    o = _offsets(nr, n)
+    slot = work[o[7]:o[8]] if m == n else work[o[8]:o[9]]
+    hit = slot[0] == m
+    if hit:
+        for k in range(m):
+            if slot[1 + k] != free[k]:
+                hit = False
+                break
+    if not hit:
+        _qr_factor(WA, nr, n, free, m, sqrt_eps, slot)
+    _qr_solve(slot, nr, n, r, work[o[6]:o[7]], out)
 
 
 @njit(cache=True, fastmath=False)
@@ -109,28 +219,47 @@ def allocate_kernel(A: np.ndarray, w: np.ndarray, weights: np.ndarray, f_max: np
 
     ``A`` is 4 x n, ``weights`` 4, ``f_max`` n (0 for a rotor that must stay off).
     """
+    return allocate_kernel_work(A, w, weights, f_max, f, new_alloc_work(A.shape[0], A.shape[1]))
+
+
+@kernel
+def allocate_kernel_work(A: np.ndarray, w: np.ndarray, weights: np.ndarray, f_max: np.ndarray,
+                         f: np.ndarray, work: np.ndarray) -> int:
+    """:func:`allocate_kernel` with its scratch in ``work`` (:func:`new_alloc_work`). Kept from call to call, it
+    also keeps the QR factorisations of the last matrices and free sets, which depend only on ``weights`` and
+    ``A`` (checked on every call): the same numbers as factorising each time, without the work."""
     nr, n = A.shape
-    WA = np.empty((nr, n))
-    Ww = np.empty(nr)
+    o = _offsets(nr, n)
+    WA = work[o[0]:o[1]]  # W A, row by row
+    Ww = work[o[1]:o[2]]
+    rhs = work[o[2]:o[3]]
+    sol = work[o[3]:o[4]]
+    state = work[o[4]:o[5]]  # 0 free, -1 at the lower bound (0), +1 at the upper bound
+    free = work[o[5]:o[6]]
+    changed = False
     for r in range(nr):
         for i in range(n):
-            WA[r, i] = weights[r] * A[r, i]
+            x = weights[r] * A[r, i]
+            if not same_float(WA[r * n + i], x):
+                changed = True
+            WA[r * n + i] = x
         Ww[r] = weights[r] * w[r]
+    if changed:  # another matrix: the factorisations kept are for the old one
+        work[o[7]] = -1.0
+        work[o[8]] = -1.0
     sqrt_eps = np.sqrt(_EPS)
-    # state: 0 free, -1 at the lower bound (0), +1 at the upper bound
-    state = np.zeros(n, dtype=np.int64)
-    free = np.empty(n, dtype=np.int64)
-    rhs = np.empty(nr)
-    sol = np.empty(n)
+    for i in range(n):
+        state[i] = 0.0
+        free[i] = i
     # start from the unconstrained optimum, clipped
-    _lstsq_free(WA, Ww, np.arange(n), n, sqrt_eps, sol)
+    _lstsq_cached(WA, nr, n, Ww, free, n, sqrt_eps, work, sol)
     for i in range(n):
         if f_max[i] <= 0.0 or sol[i] <= 0.0:
             f[i] = 0.0
-            state[i] = -1
+            state[i] = -1.0
         elif sol[i] >= f_max[i]:
             f[i] = f_max[i]
-            state[i] = 1
+            state[i] = 1.0
         else:
             f[i] = sol[i]
     it = 0
@@ -138,7 +267,7 @@ def allocate_kernel(A: np.ndarray, w: np.ndarray, weights: np.ndarray, f_max: np
         it += 1
         m = 0
         for i in range(n):
-            if state[i] == 0:
+            if state[i] == 0.0:
                 free[m] = i
                 m += 1
         if m > 0:
@@ -146,15 +275,15 @@ def allocate_kernel(A: np.ndarray, w: np.ndarray, weights: np.ndarray, f_max: np
             for r in range(nr):
                 s = Ww[r]
                 for j in range(n):
-                    if state[j] != 0:
-                        s -= WA[r, j] * f[j]
+                    if state[j] != 0.0:
+                        s -= WA[r * n + j] * f[j]
                 rhs[r] = s
-            _lstsq_free(WA, rhs, free, m, sqrt_eps, sol)
+            _lstsq_cached(WA, nr, n, rhs, free, m, sqrt_eps, work, sol)
             # largest step toward that optimum that keeps every bound
             alpha = 1.0
             block = -1
             for k in range(m):
-                i = free[k]
+                i = int(free[k])
                 step = sol[k] - f[i]
                 if step < 0.0 and sol[k] < 0.0:
                     a = -f[i] / step
@@ -167,38 +296,38 @@ def allocate_kernel(A: np.ndarray, w: np.ndarray, weights: np.ndarray, f_max: np
                         alpha = a
                         block = i
             for k in range(m):
-                i = free[k]
+                i = int(free[k])
                 f[i] += alpha * (sol[k] - f[i])
             if block >= 0:
                 if f[block] <= 0.5 * f_max[block]:
                     f[block] = 0.0
-                    state[block] = -1
+                    state[block] = -1.0
                 else:
                     f[block] = f_max[block]
-                    state[block] = 1
+                    state[block] = 1.0
                 continue
         # optimal on this face: release the bound whose multiplier has the wrong sign, if any
         for r in range(nr):
             s = -Ww[r]
             for j in range(n):
-                s += WA[r, j] * f[j]
+                s += WA[r * n + j] * f[j]
             rhs[r] = s  # weighted residual
         worst = 1e-13
         release = -1
         for i in range(n):
-            if state[i] == 0 or f_max[i] <= 0.0:
+            if state[i] == 0.0 or f_max[i] <= 0.0:
                 continue
             grad = _EPS * f[i]
             for r in range(nr):
-                grad += WA[r, i] * rhs[r]
+                grad += WA[r * n + i] * rhs[r]
             # at the lower bound the gradient must be >= 0, at the upper bound <= 0
-            viol = -grad if state[i] == -1 else grad
+            viol = -grad if state[i] == -1.0 else grad
             if viol > worst:
                 worst = viol
                 release = i
         if release < 0:
             break
-        state[release] = 0
+        state[release] = 0.0
     for i in range(n):
         if f[i] < 0.0:
             f[i] = 0.0

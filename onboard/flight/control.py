@@ -17,10 +17,10 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from onboard.flight.allocation import allocate_kernel, row_weights
+from onboard.flight.allocation import alloc_work_size, allocate_kernel_work, new_alloc_work, row_weights
+from onboard.flight.jit import kernel
 from onboard.flight.geometry import FailureState, RotorGeometry, failure_matrix
-from onboard.flight.rotations import (dcm_to_quat, quat_conj, quat_from_rotvec, quat_mul,
-                                      quat_to_dcm)
+from onboard.flight.rotations import dcm_to_quat4, quat_from_rotvec4, quat_mul4, quat_to_dcm9
 from onboard.constants import GRAVITY_M_S2
 from onboard.params import ParamSet
 
@@ -109,29 +109,40 @@ def switch_allocation(target: FcAllocation, source: FcAllocation) -> None:
 @njit(cache=True)
 def estimator_predict(fs, gyro: np.ndarray, accel: np.ndarray, q_aid: np.ndarray, K) -> None:
     """Propagate attitude with the gyro (pulled toward the aiding attitude) and position with the accelerometer."""
+    estimator_predict4(fs, gyro[0], gyro[1], gyro[2], accel[0], accel[1], accel[2], q_aid[0], q_aid[1], q_aid[2],
+                       q_aid[3], K)
+
+
+@kernel
+def estimator_predict4(fs, g0: float, g1: float, g2: float, a0: float, a1: float, a2: float, qa0: float,
+                       qa1: float, qa2: float, qa3: float, K) -> None:
+    """:func:`estimator_predict` with the gyro, accelerometer and aiding attitude as components (no arrays)."""
     q = fs.q_est
-    qe = quat_mul(quat_conj(q), q_aid)
-    sgn = 1.0 if qe[0] >= 0.0 else -1.0
-    w = np.empty(3)
-    for i in range(3):
-        w[i] = (gyro[i] + K.ahrs_gain * 2.0 * sgn * qe[1 + i]) * K.dt_s
-    qn = quat_mul(q, quat_from_rotvec(w))
-    n = math.sqrt(qn[0] * qn[0] + qn[1] * qn[1] + qn[2] * qn[2] + qn[3] * qn[3])
-    for i in range(4):
-        q[i] = qn[i] / n
-    R = quat_to_dcm(q)
+    e0, e1, e2, e3 = quat_mul4(q[0], -q[1], -q[2], -q[3], qa0, qa1, qa2, qa3)
+    sgn = 1.0 if e0 >= 0.0 else -1.0
     dt = K.dt_s
+    w0 = (g0 + K.ahrs_gain * 2.0 * sgn * e1) * dt
+    w1 = (g1 + K.ahrs_gain * 2.0 * sgn * e2) * dt
+    w2 = (g2 + K.ahrs_gain * 2.0 * sgn * e3) * dt
+    r0, r1, r2, r3 = quat_from_rotvec4(w0, w1, w2)
+    n0, n1, n2, n3 = quat_mul4(q[0], q[1], q[2], q[3], r0, r1, r2, r3)
+    n = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2 + n3 * n3)
+    q[0] = n0 / n
+    q[1] = n1 / n
+    q[2] = n2 / n
+    q[3] = n3 / n
+    R = quat_to_dcm9(q[0], q[1], q[2], q[3])
     for i in range(3):
-        a = R[i, 0] * accel[0] + R[i, 1] * accel[1] + R[i, 2] * accel[2]
+        a = R[3 * i] * a0 + R[3 * i + 1] * a1 + R[3 * i + 2] * a2
         if i == 2:
             a += K.gravity_m_s2
         a -= fs.acc_bias_est[i]
         fs.acc_est[i] = a
         fs.pos_est[i] += fs.vel_est[i] * dt + 0.5 * a * dt * dt
         fs.vel_est[i] += a * dt
-    a = K.gyro_lpf_alpha
-    for i in range(3):
-        step = a * (gyro[i] - fs.gyro_filt[i])
+    alpha = K.gyro_lpf_alpha
+    for i, g in enumerate((g0, g1, g2)):
+        step = alpha * (g - fs.gyro_filt[i])
         fs.gyro_filt[i] += step
         fs.gyro_deriv[i] = step / dt
 
@@ -139,8 +150,14 @@ def estimator_predict(fs, gyro: np.ndarray, accel: np.ndarray, q_aid: np.ndarray
 @njit(cache=True)
 def estimator_gnss(fs, pos_meas: np.ndarray, K) -> None:
     """Correct position, velocity and the accelerometer bias (NED) with a GNSS fix."""
-    for i in range(3):
-        e = pos_meas[i] - fs.pos_est[i]
+    estimator_gnss3(fs, pos_meas[0], pos_meas[1], pos_meas[2], K)
+
+
+@kernel
+def estimator_gnss3(fs, p0: float, p1: float, p2: float, K) -> None:
+    """:func:`estimator_gnss` with the fix (NED, m) as components."""
+    for i, p in enumerate((p0, p1, p2)):
+        e = p - fs.pos_est[i]
         fs.pos_est[i] += K.gnss_k_pos * e
         fs.vel_est[i] += K.gnss_k_vel * e
         fs.acc_bias_est[i] -= K.gnss_k_bias * e
@@ -154,6 +171,28 @@ def _clamp(x: float, lo: float, hi: float) -> float:
 @njit(cache=True)
 def control_step(fs, sp, alloc, gyro: np.ndarray, K) -> None:
     """One pass of the cascade; writes ``fs.thrust_cmd``, ``fs.tilt_cmd``, ``fs.wrench_cmd``, ``fs.unallocated``."""
+    control_step_work(fs, sp, alloc, gyro[0], gyro[1], gyro[2], K,
+                      new_alloc_work(alloc.A.shape[0], alloc.A.shape[1]))
+
+
+@njit(cache=True)
+def control_work_size(n_rotors: int) -> int:
+    """Length of the scratch array of :func:`control_step_work` (the allocation's, :func:`alloc_work_size`)."""
+    return alloc_work_size(4, n_rotors)
+
+
+@kernel
+def _pi(e: float, kp: float, ki: float, integ: np.ndarray, i: int, dt: float, lim: float, integrate: bool) -> float:
+    """Proportional-integral term of one axis; the integrator ``integ[i]`` is clamped to ``lim``."""
+    if integrate:
+        integ[i] = _clamp(integ[i] + ki * e * dt, -lim, lim)
+    return kp * e + integ[i]
+
+
+@kernel
+def control_step_work(fs, sp, alloc, g0: float, g1: float, g2: float, K, work: np.ndarray) -> None:
+    """:func:`control_step` with the gyro as components and the allocation's scratch in ``work``
+    (:func:`new_alloc_work` of A's shape, kept from call to call): nothing allocated, the same numbers."""
     flags = sp.flags
     if flags[F_ARMED] == 0.0:
         for i in range(fs.thrust_cmd.shape[0]):
@@ -168,92 +207,77 @@ def control_step(fs, sp, alloc, gyro: np.ndarray, K) -> None:
     integrate = flags[F_INTEGRATE] != 0.0
     p, v = fs.pos_est, fs.vel_est
     # position -> velocity setpoint
-    vsp = sp.vel_ff_ned_m_s.copy()
+    vsp0, vsp1, vsp2 = sp.vel_ff_ned_m_s[0], sp.vel_ff_ned_m_s[1], sp.vel_ff_ned_m_s[2]
     if flags[F_POS_XY] != 0.0:
-        vsp[0] += K.pos_p_xy * (sp.pos_ned_m[0] - p[0])
-        vsp[1] += K.pos_p_xy * (sp.pos_ned_m[1] - p[1])
+        vsp0 += K.pos_p_xy * (sp.pos_ned_m[0] - p[0])
+        vsp1 += K.pos_p_xy * (sp.pos_ned_m[1] - p[1])
     if flags[F_POS_Z] != 0.0:
-        vsp[2] += K.pos_p_z * (sp.pos_ned_m[2] - p[2])
-    vh = math.sqrt(vsp[0] * vsp[0] + vsp[1] * vsp[1])
+        vsp2 += K.pos_p_z * (sp.pos_ned_m[2] - p[2])
+    vh = math.sqrt(vsp0 * vsp0 + vsp1 * vsp1)
     vmax = sp.limits[L_SPEED_XY]
     if vh > vmax:
-        vsp[0] *= vmax / vh
-        vsp[1] *= vmax / vh
-    vsp[2] = _clamp(vsp[2], -sp.limits[L_CLIMB], sp.limits[L_DESCENT])
+        vsp0 *= vmax / vh
+        vsp1 *= vmax / vh
+    vsp2 = _clamp(vsp2, -sp.limits[L_CLIMB], sp.limits[L_DESCENT])
     # velocity -> acceleration setpoint
-    acc = np.empty(3)
     lim = K.vel_int_limit
-    for i in range(3):
-        e = vsp[i] - v[i]
-        kp = K.vel_p_z if i == 2 else K.vel_p_xy
-        ki = K.vel_i_z if i == 2 else K.vel_i_xy
-        if integrate:
-            fs.vel_int[i] = _clamp(fs.vel_int[i] + ki * e * dt, -lim, lim)
-        acc[i] = kp * e + fs.vel_int[i]
-        if i < 2:
-            acc[i] -= K.vel_d_xy * fs.acc_est[i]
-    ah = math.sqrt(acc[0] * acc[0] + acc[1] * acc[1])
+    acc0 = _pi(vsp0 - v[0], K.vel_p_xy, K.vel_i_xy, fs.vel_int, 0, dt, lim, integrate)
+    acc0 -= K.vel_d_xy * fs.acc_est[0]
+    acc1 = _pi(vsp1 - v[1], K.vel_p_xy, K.vel_i_xy, fs.vel_int, 1, dt, lim, integrate)
+    acc1 -= K.vel_d_xy * fs.acc_est[1]
+    acc2 = _pi(vsp2 - v[2], K.vel_p_z, K.vel_i_z, fs.vel_int, 2, dt, lim, integrate)
+    ah = math.sqrt(acc0 * acc0 + acc1 * acc1)
     if ah > K.max_acc_xy:
-        acc[0] *= K.max_acc_xy / ah
-        acc[1] *= K.max_acc_xy / ah
+        acc0 *= K.max_acc_xy / ah
+        acc1 *= K.max_acc_xy / ah
     # acceleration -> thrust vector (the non-gravitational force the rotors must give), tilt-limited
     m, g = K.mass_kg, K.gravity_m_s2
-    F = np.empty(3)
-    F[0] = m * acc[0]
-    F[1] = m * acc[1]
-    F[2] = min(m * (acc[2] - g), -0.1 * m * g)
-    fh = math.sqrt(F[0] * F[0] + F[1] * F[1])
-    fh_max = -F[2] * math.tan(K.max_tilt_rad)
+    F0 = m * acc0
+    F1 = m * acc1
+    F2 = min(m * (acc2 - g), -0.1 * m * g)
+    fh = math.sqrt(F0 * F0 + F1 * F1)
+    fh_max = -F2 * math.tan(K.max_tilt_rad)
     if fh > fh_max:
-        F[0] *= fh_max / fh
-        F[1] *= fh_max / fh
-    fn = math.sqrt(F[0] * F[0] + F[1] * F[1] + F[2] * F[2])
+        F0 *= fh_max / fh
+        F1 *= fh_max / fh
+    fn = math.sqrt(F0 * F0 + F1 * F1 + F2 * F2)
     # desired attitude: body z along -F, nose toward the yaw setpoint
-    bz = -F / fn
+    bz0, bz1, bz2 = -F0 / fn, -F1 / fn, -F2 / fn
     yaw = sp.yaw_rad[0]
     xc0, xc1 = math.cos(yaw), math.sin(yaw)
-    by = np.array([-bz[2] * xc1, bz[2] * xc0, bz[0] * xc1 - bz[1] * xc0])
-    by /= math.sqrt(by[0] * by[0] + by[1] * by[1] + by[2] * by[2])
-    bx = np.array([by[1] * bz[2] - by[2] * bz[1], by[2] * bz[0] - by[0] * bz[2], by[0] * bz[1] - by[1] * bz[0]])
-    Rd = np.empty((3, 3))
-    for i in range(3):
-        Rd[i, 0] = bx[i]
-        Rd[i, 1] = by[i]
-        Rd[i, 2] = bz[i]
-    q_des = dcm_to_quat(Rd)
-    R = quat_to_dcm(fs.q_est)
+    by0, by1, by2 = -bz2 * xc1, bz2 * xc0, bz0 * xc1 - bz1 * xc0
+    nb = math.sqrt(by0 * by0 + by1 * by1 + by2 * by2)
+    by0, by1, by2 = by0 / nb, by1 / nb, by2 / nb
+    bx0, bx1, bx2 = by1 * bz2 - by2 * bz1, by2 * bz0 - by0 * bz2, by0 * bz1 - by1 * bz0
+    qd0, qd1, qd2, qd3 = dcm_to_quat4(bx0, by0, bz0, bx1, by1, bz1, bx2, by2, bz2)
+    q = fs.q_est
+    _, _, r02, _, _, r12, _, _, r22 = quat_to_dcm9(q[0], q[1], q[2], q[3])
     # collective along the current body -z axis (projection keeps altitude while re-orienting)
-    collective = -(F[0] * R[0, 2] + F[1] * R[1, 2] + F[2] * R[2, 2])
+    collective = -(F0 * r02 + F1 * r12 + F2 * r22)
     if collective < 0.05 * m * g:
         collective = 0.05 * m * g
     fs.collective_n[0] = collective
     # attitude -> body-rate setpoint
-    qe = quat_mul(quat_conj(fs.q_est), q_des)
-    sgn = 2.0 if qe[0] >= 0.0 else -2.0
-    rate_sp = np.empty(3)
-    rate_sp[0] = _clamp(sgn * K.att_p_rp * qe[1], -K.max_rate_rp, K.max_rate_rp)
-    rate_sp[1] = _clamp(sgn * K.att_p_rp * qe[2], -K.max_rate_rp, K.max_rate_rp)
-    rate_sp[2] = _clamp(sgn * K.att_p_yaw * qe[3] + sp.yaw_rate_rad_s[0], -K.max_rate_yaw, K.max_rate_yaw)
+    qe0, qe1, qe2, qe3 = quat_mul4(q[0], -q[1], -q[2], -q[3], qd0, qd1, qd2, qd3)
+    sgn = 2.0 if qe0 >= 0.0 else -2.0
+    rsp0 = _clamp(sgn * K.att_p_rp * qe1, -K.max_rate_rp, K.max_rate_rp)
+    rsp1 = _clamp(sgn * K.att_p_rp * qe2, -K.max_rate_rp, K.max_rate_rp)
+    rsp2 = _clamp(sgn * K.att_p_yaw * qe3 + sp.yaw_rate_rad_s[0], -K.max_rate_yaw, K.max_rate_yaw)
     # body rates -> angular acceleration -> torque
     J = K.inertia_kg_m2
-    alpha = np.empty(3)
     rlim = K.rate_int_limit
-    for i in range(3):
-        e = rate_sp[i] - gyro[i]
-        kp = K.rate_p_yaw if i == 2 else K.rate_p_rp
-        ki = K.rate_i_yaw if i == 2 else K.rate_i_rp
-        if integrate:
-            fs.rate_int[i] = _clamp(fs.rate_int[i] + ki * e * dt, -rlim, rlim)
-        alpha[i] = kp * e + fs.rate_int[i]
-        if i < 2:
-            alpha[i] -= K.rate_d_rp * fs.gyro_deriv[i]
-    wx, wy, wz = gyro[0], gyro[1], gyro[2]
+    al0 = _pi(rsp0 - g0, K.rate_p_rp, K.rate_i_rp, fs.rate_int, 0, dt, rlim, integrate)
+    al0 -= K.rate_d_rp * fs.gyro_deriv[0]
+    al1 = _pi(rsp1 - g1, K.rate_p_rp, K.rate_i_rp, fs.rate_int, 1, dt, rlim, integrate)
+    al1 -= K.rate_d_rp * fs.gyro_deriv[1]
+    al2 = _pi(rsp2 - g2, K.rate_p_yaw, K.rate_i_yaw, fs.rate_int, 2, dt, rlim, integrate)
+    wx, wy, wz = g0, g1, g2
     w = fs.wrench_cmd
-    w[0] = J[0] * alpha[0] + (wy * J[2] * wz - wz * J[1] * wy)
-    w[1] = J[1] * alpha[1] + (wz * J[0] * wx - wx * J[2] * wz)
-    w[2] = J[2] * alpha[2] + (wx * J[1] * wy - wy * J[0] * wx)
+    w[0] = J[0] * al0 + (wy * J[2] * wz - wz * J[1] * wy)
+    w[1] = J[1] * al1 + (wz * J[0] * wx - wx * J[2] * wz)
+    w[2] = J[2] * al2 + (wx * J[1] * wy - wy * J[0] * wx)
     w[3] = -collective
-    allocate_kernel(alloc.A, w, alloc.weights, alloc.f_max, fs.thrust_cmd)
+    allocate_kernel_work(alloc.A, w, alloc.weights, alloc.f_max, fs.thrust_cmd, work)
     for r in range(4):
         s = w[r]
         for i in range(fs.thrust_cmd.shape[0]):

@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 
 from onboard.constants import N_ROTORS
+from onboard.flight.jit import kernel
 from onboard.params import ParamError, ParamSet
 
 #: rows of the full effectiveness matrix
@@ -95,11 +96,15 @@ def rotor_axes_frd(azimuth_rad: np.ndarray, tilt_rad: np.ndarray) -> np.ndarray:
     """Compiled :func:`rotor_axes` for inner loops: (n, 3) unit thrust axes in FRD."""
     n = np.empty((azimuth_rad.shape[0], 3))
     for i in range(azimuth_rad.shape[0]):
-        s = math.sin(tilt_rad[i])
-        n[i, 0] = -s * math.sin(azimuth_rad[i])
-        n[i, 1] = s * math.cos(azimuth_rad[i])
-        n[i, 2] = -math.cos(tilt_rad[i])
+        n[i, 0], n[i, 1], n[i, 2] = rotor_axis3(azimuth_rad[i], tilt_rad[i])
     return n
+
+
+@njit(cache=True)
+def rotor_axis3(azimuth_rad: float, tilt_rad: float) -> tuple:
+    """One rotor's unit thrust axis (FRD) as a 3-tuple: the formula of :func:`rotor_axes_frd`."""
+    s = math.sin(tilt_rad)
+    return -s * math.sin(azimuth_rad), s * math.cos(azimuth_rad), -math.cos(tilt_rad)
 
 
 @njit(cache=True)
@@ -110,20 +115,53 @@ def rotor_wrench_frd(thrust_n: np.ndarray, axes: np.ndarray, pos_frd_m: np.ndarr
     The compiled counterpart of :func:`effectiveness_full` (which puts the rotors in the
     plane of the centre of mass); the simulator and the FDI models call it in their loops.
     """
-    force = np.zeros(3)
-    torque = np.zeros(3)
+    force = np.empty(3)
+    torque = np.empty(3)
+    force[0], force[1], force[2], torque[0], torque[1], torque[2] = rotor_wrench6(
+        thrust_n, np.ascontiguousarray(axes).reshape(-1), 0, pos_frd_m, spin, yaw_moment_coeff_m)
+    return force, torque
+
+
+@njit(cache=True)
+def same_float(a: float, b: float) -> bool:
+    """``a`` and ``b`` are the same float, the sign of zero included (NaN is never the same): the test of the
+    compiled kernels' cache keys, so that a cached result is always the one computing it again would give."""
+    return a == b and (a != 0.0 or math.copysign(1.0, a) == math.copysign(1.0, b))
+
+
+@kernel
+def rotor_axes_cached(azimuth_rad: np.ndarray, tilt_rad: np.ndarray, work: np.ndarray, at: int) -> None:
+    """:func:`rotor_axes_frd` kept in ``work[at:at + 5 n]``: the azimuths and tilts (2n) the axes were computed
+    for, then the axes row by row (3n, read them from ``at + 2 n``). A rotor's axis is computed again only when
+    its tilt or azimuth is not the one it was computed for (NaN keys: never computed), so the same numbers
+    without the trigonometry of every step."""
+    n = tilt_rad.shape[0]
+    for i in range(n):
+        if not (same_float(work[at + i], azimuth_rad[i]) and same_float(work[at + n + i], tilt_rad[i])):
+            a = at + 2 * n + 3 * i
+            work[a], work[a + 1], work[a + 2] = rotor_axis3(azimuth_rad[i], tilt_rad[i])
+            work[at + i] = azimuth_rad[i]
+            work[at + n + i] = tilt_rad[i]
+
+
+@kernel
+def rotor_wrench6(thrust_n: np.ndarray, axes_flat: np.ndarray, at: int, pos_frd_m: np.ndarray, spin: np.ndarray,
+                  yaw_moment_coeff_m: float) -> tuple:
+    """:func:`rotor_wrench_frd` as the 6-tuple ``(fx, fy, fz, tx, ty, tz)``, the axes read row by row from
+    ``axes_flat[at:at + 3 n]`` (no arrays allocated)."""
+    fx = fy = fz = tx = ty = tz = 0.0
     r = pos_frd_m
     for i in range(thrust_n.shape[0]):
         f = thrust_n[i]
-        nx, ny, nz = axes[i, 0], axes[i, 1], axes[i, 2]
-        force[0] += f * nx
-        force[1] += f * ny
-        force[2] += f * nz
+        nx, ny, nz = axes_flat[at + 3 * i], axes_flat[at + 3 * i + 1], axes_flat[at + 3 * i + 2]
+        fx += f * nx
+        fy += f * ny
+        fz += f * nz
         k = spin[i] * yaw_moment_coeff_m
-        torque[0] += f * (r[i, 1] * nz - r[i, 2] * ny - k * nx)
-        torque[1] += f * (r[i, 2] * nx - r[i, 0] * nz - k * ny)
-        torque[2] += f * (r[i, 0] * ny - r[i, 1] * nx - k * nz)
-    return force, torque
+        tx += f * (r[i, 1] * nz - r[i, 2] * ny - k * nx)
+        ty += f * (r[i, 2] * nx - r[i, 0] * nz - k * ny)
+        tz += f * (r[i, 0] * ny - r[i, 1] * nx - k * nz)
+    return fx, fy, fz, tx, ty, tz
 
 
 def effectiveness_full(geometry: RotorGeometry, tilt_rad: np.ndarray | None = None) -> np.ndarray:

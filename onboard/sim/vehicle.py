@@ -21,8 +21,9 @@ from numba import njit
 
 from onboard.fdi.bank import compiled_entry
 from onboard.flight import control as fc
+from onboard.flight.jit import kernel
 from onboard.flight.geometry import FailureState, RotorGeometry, rotor_index
-from onboard.flight.rotations import quat_from_rotvec, quat_mul, tilt_angle_rad
+from onboard.flight.rotations import quat_from_rotvec4, quat_mul4, tilt_angle_rad
 from onboard.msgs import (AllocationStatus, FlightMode, ImuSample, MotorCommands, MotorThrusts,
                           VehicleState)
 from onboard.params import ParamError, ParamSet
@@ -42,31 +43,59 @@ def advance_kernel(ws, C, fs, sp, alloc, K, S, wind, noise, n_steps, ctrl_div, g
     ``noise`` holds one row of standard normals per control tick of the block.
     ``imu_out`` receives the last gyro (0:3) and accelerometer (3:6) samples.
     """
-    gyro = np.empty(3)
-    accel = np.empty(3)
-    rot = np.empty(3)
-    gnss = np.empty(3)
+    advance_kernel_work(ws, C, fs, sp, alloc, K, S, wind, noise, n_steps, ctrl_div, gnss_div, step0, imu_out,
+                        new_work(ws.tilt_rad.shape[0]))
+
+
+@njit(cache=True)
+def work_size(n_rotors: int) -> int:
+    """Length of the scratch array of :func:`advance_kernel_work` for ``n_rotors`` rotors: the physics' part,
+    then the flight computer's."""
+    return dyn.physics_work_size(n_rotors) + fc.control_work_size(n_rotors)
+
+
+@njit(cache=True)
+def new_work(n_rotors: int) -> np.ndarray:
+    """A fresh scratch array for :func:`advance_kernel_work` (its caches empty)."""
+    work = np.empty(work_size(n_rotors))
+    work[:] = np.nan
+    return work
+
+
+@kernel
+def advance_kernel_work(ws, C, fs, sp, alloc, K, S, wind, noise, n_steps, ctrl_div, gnss_div, step0, imu_out, work):
+    """:func:`advance_kernel` with its scratch in ``work`` (:func:`new_work`; kept from call to call by a vehicle,
+    so that nothing is allocated per step and the caches in it carry over; the numbers are the same)."""
+    n_phys = dyn.physics_work_size(ws.tilt_rad.shape[0])
+    phys_work = work[:n_phys]
+    ctrl_work = work[n_phys:]
+    g0 = g1 = g2 = a0 = a1 = a2 = 0.0
     for k in range(n_steps):
         step = step0 + k
         if step % ctrl_div == 0:
             row = noise[k // ctrl_div]
             rb = ws.rb
-            sf = dyn.specific_force_frd(rb, ws.thrust_n, ws.tilt_rad, wind, C)
-            for i in range(3):
-                gyro[i] = rb[10 + i] + S.gyro_bias[i] + S.gyro_noise * row[i]
-                accel[i] = sf[i] + S.accel_bias[i] + S.accel_noise * row[3 + i]
-                rot[i] = S.att_noise * row[6 + i]
-            q_aid = quat_mul(rb[6:10], quat_from_rotvec(rot))
-            fc.estimator_predict(fs, gyro, accel, q_aid, K)
+            sf0, sf1, sf2 = dyn.specific_force3(rb, ws.thrust_n, ws.tilt_rad, wind, C, phys_work)
+            g0 = rb[10] + S.gyro_bias[0] + S.gyro_noise * row[0]
+            g1 = rb[11] + S.gyro_bias[1] + S.gyro_noise * row[1]
+            g2 = rb[12] + S.gyro_bias[2] + S.gyro_noise * row[2]
+            a0 = sf0 + S.accel_bias[0] + S.accel_noise * row[3]
+            a1 = sf1 + S.accel_bias[1] + S.accel_noise * row[4]
+            a2 = sf2 + S.accel_bias[2] + S.accel_noise * row[5]
+            r0, r1, r2, r3 = quat_from_rotvec4(S.att_noise * row[6], S.att_noise * row[7], S.att_noise * row[8])
+            qa0, qa1, qa2, qa3 = quat_mul4(rb[6], rb[7], rb[8], rb[9], r0, r1, r2, r3)
+            fc.estimator_predict4(fs, g0, g1, g2, a0, a1, a2, qa0, qa1, qa2, qa3, K)
             if step % gnss_div == 0:
-                for i in range(3):
-                    gnss[i] = rb[i] + S.gnss_noise[i] * row[9 + i]
-                fc.estimator_gnss(fs, gnss, K)
-            fc.control_step(fs, sp, alloc, gyro, K)
-        dyn.physics_step(ws, fs.thrust_cmd, fs.tilt_cmd, wind, (step + 1) * C.dt_s, C)
-    for i in range(3):
-        imu_out[i] = gyro[i]
-        imu_out[3 + i] = accel[i]
+                fc.estimator_gnss3(fs, rb[0] + S.gnss_noise[0] * row[9], rb[1] + S.gnss_noise[1] * row[10],
+                                   rb[2] + S.gnss_noise[2] * row[11], K)
+            fc.control_step_work(fs, sp, alloc, g0, g1, g2, K, ctrl_work)
+        dyn.physics_step_work(ws, fs.thrust_cmd, fs.tilt_cmd, wind, (step + 1) * C.dt_s, C, phys_work)
+    imu_out[0] = g0
+    imu_out[1] = g1
+    imu_out[2] = g2
+    imu_out[3] = a0
+    imu_out[4] = a1
+    imu_out[5] = a2
 
 
 def check_rates(where: str, physics_hz: int, **rates_hz: int) -> None:
@@ -135,6 +164,8 @@ class SimVehicle:
         # advance_kernel resolved for this vehicle's argument types on the first advance, and the objects it was for
         self._kernel = None
         self._kernel_state: tuple = ()
+        # the kernel's scratch and caches (the same numbers as a fresh one each call would give, only faster)
+        self._work = new_work(self.geometry.n)
         self._noise = np.empty((0, _NOISE_COLS))  # sensor noise drawn ahead, one row per control tick
         self._noise_next = 0
         self.wind_ned_m_s = np.zeros(3)
@@ -195,12 +226,12 @@ class SimVehicle:
                 and self.alloc is ks[4] and self.wind_ned_m_s is ks[7] and self.imu is ks[8] and self.C is ks[1]
                 and self.K is ks[5] and self.S is ks[6]):
             self._kernel(self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s, noise,
-                         n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu)
+                         n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu, self._work)
         else:  # through the dispatcher (first call, or an array replaced): it loads or compiles the kernel
             state = (self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s, self.imu)
-            args = (*state[:8], noise, n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu)
-            advance_kernel(*args)
-            self._kernel, self._kernel_state = compiled_entry(advance_kernel, args), state
+            args = (*state[:8], noise, n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu, self._work)
+            advance_kernel_work(*args)
+            self._kernel, self._kernel_state = compiled_entry(advance_kernel_work, args), state
         self.step_count += n_steps
 
     # ------------------------------------------------------------------ faults and reconfiguration
@@ -301,15 +332,16 @@ class SimVehicle:
     def update_modes(self, dt: float) -> None:
         """The flight computer's mode logic (take-off done, landing speed, land detector), every runner tick."""
         c = self.controller
-        if self.mode == FlightMode.VELOCITY:
+        mode = self.mode
+        if mode == FlightMode.VELOCITY:
             self.sp.yaw_rad[0] += self.sp.yaw_rate_rad_s[0] * dt
-        alt = -self.fs.pos_est[2]
-        if not self._airborne and self.mode != FlightMode.DISARMED and alt > 0.5:
+        alt = -self.fs.pos_est.item(2)
+        if not self._airborne and mode != FlightMode.DISARMED and alt > 0.5:
             self._airborne = True
-        if self.mode == FlightMode.TAKEOFF and abs(alt - self._takeoff_alt_m) < 0.3:
+        if mode == FlightMode.TAKEOFF and abs(alt - self._takeoff_alt_m) < 0.3:
             self.sp.limits[fc.L_CLIMB] = c["max_climb_m_s"]
             self._enter(FlightMode.POSITION)
-        elif self.mode == FlightMode.LAND:
+        elif mode == FlightMode.LAND:
             # height above the take-off point, from the estimate; slow down near the ground
             slow = alt < c["land_slow_alt_m"] + self.airframe["gear_height_m"]
             speed = c["land_slow_speed_m_s"] if slow else c["land_speed_m_s"]
@@ -317,8 +349,8 @@ class SimVehicle:
             self.sp.limits[fc.L_DESCENT] = speed
             # land detector: descent commanded, but no vertical motion and a low collective
             hover = self.K.mass_kg * self.K.gravity_m_s2
-            quiet = (abs(self.fs.vel_est[2]) < 0.3 * c["land_slow_speed_m_s"]
-                     and self.fs.collective_n[0] < 0.8 * hover and slow)
+            quiet = (abs(self.fs.vel_est.item(2)) < 0.3 * c["land_slow_speed_m_s"]
+                     and self.fs.collective_n.item(0) < 0.8 * hover and slow)
             self._land_quiet_s = self._land_quiet_s + dt if quiet else 0.0
             if self._land_quiet_s >= c["land_detect_time_s"]:
                 self.disarm()
@@ -328,7 +360,7 @@ class SimVehicle:
     # ------------------------------------------------------------------ what the world and the FC see
     def touchdown(self) -> TouchdownInfo | None:
         c = self.ws.contact
-        if c[dyn.C_TOUCHDOWNS] == 0.0:
+        if c.item(dyn.C_TOUCHDOWNS) == 0.0:
             return None
         return TouchdownInfo(float(c[dyn.C_TD_T]), (float(c[dyn.C_TD_X]), float(c[dyn.C_TD_Y])),
                              float(c[dyn.C_TD_VZ]), float(c[dyn.C_TD_VH]), float(c[dyn.C_TD_TILT]))
@@ -346,7 +378,7 @@ class SimVehicle:
 
     @property
     def rotor_strike(self) -> bool:
-        return bool(self.ws.contact[dyn.C_ROTOR_STRIKE])
+        return self.ws.contact.item(dyn.C_ROTOR_STRIKE) != 0.0
 
     @property
     def airborne(self) -> bool:
@@ -355,7 +387,7 @@ class SimVehicle:
 
     @property
     def on_ground(self) -> bool:
-        return bool(self.ws.contact[dyn.C_IN_CONTACT])
+        return self.ws.contact.item(dyn.C_IN_CONTACT) != 0.0
 
     @property
     def tilt_rad(self) -> float:
