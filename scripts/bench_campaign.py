@@ -59,10 +59,15 @@ def _spec(args, name: str, mode: str = "model", flights: int | None = None):
 
 
 def _warm() -> None:
-    """A worker's first flight pays for imports and loading the compiled kernels; pay it before timing."""
-    from onboard.sim.scenarios import run_scenario
+    """A worker's first flight pays for imports (the campaign row's modules, scipy among them), loading the compiled
+    kernels and the camera model's tables: about a second once per worker, which a campaign of thousands of flights
+    does not notice but 8 timed flights would. Pay it before timing, on the campaign's own path
+    (:func:`ftground.campaign.flight.fly`): a short fast-mode flight of the fault-landing scenario with a fault
+    identified, so that the fault handling and the landing loop have run too."""
+    from ftground.campaign.flight import fly
 
-    run_scenario("hover", duration_s=0.5)
+    fly({"flight_id": -1, "scenario": "pad-descent-fault", "seed": 1, "duration_s": 6.0, "camera_mode": "model",
+         "fault_rotor": 1, "fault_kind": "loss", "fault_at_s": 3.5})
 
 
 def throughput(args, workers: int, tmp: Path, mode: str = "model", flights: int | None = None) -> dict:

@@ -25,6 +25,13 @@ from ftground.campaign.store import Store, git_version
 SCHEDULER_RE = re.compile(r"(tcp|tls|inproc)://[A-Za-z0-9_.\-\[\]:]+:\d{1,5}")
 
 
+#: the local cluster's workers: no statistical profiler. A worker samples the stack of the flight it runs every 10 ms
+#: by default (for the dashboard, which a local campaign does not start); that takes the GIL from the flight 100 times
+#: a second and cost about 14 % more CPU per flight (measured: the same flights in a worker and in-process). Workers
+#: of a cluster a user brings take it from the environment: DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False.
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+
+
 class ClusterError(RuntimeError):
     """The cluster could not be started or reached (one line)."""
 
@@ -38,6 +45,7 @@ def check_scheduler_address(address: str) -> str:
 
 def connect(workers: int | None = None, scheduler: str | None = None, timeout_s: float = 20.0):
     """A Dask client: on ``scheduler``, or on a new local cluster of ``workers`` processes, one thread each."""
+    import dask
     from dask.distributed import Client, LocalCluster
 
     # the command says in one line what went wrong with the cluster; Dask's own tracebacks stay out of it
@@ -51,8 +59,9 @@ def connect(workers: int | None = None, scheduler: str | None = None, timeout_s:
             raise ClusterError(f"cannot reach the Dask scheduler at {scheduler} ({type(exc).__name__})") from None
     n = workers or 1
     try:
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR)
+        with dask.config.set(WORKER_CONFIG):  # the nannies hand their workers the config of their making
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   silence_logs=logging.ERROR)
     except (OSError, TimeoutError) as exc:
         raise ClusterError(f"cannot start a local Dask cluster of {n} workers ({exc})") from None
     return Client(cluster)

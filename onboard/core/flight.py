@@ -205,11 +205,18 @@ class FlightCore:
         """One FDI sample (:class:`onboard.links.FdiSample`) through the observer bank; reconfigure on identification."""
         if s.t_s > self.t_s:
             self.t_s = s.t_s
-        bank = self.bank
+        bank, bus = self.bank, self.bus
+        wanted = bus.wanted("fdi/status")
+        if not wanted and bank.decision.handled_rotor is not None:
+            # identified and the allocation switched: the decision is final (FdiBank.step changes nothing of it any
+            # more), so stepping the observers on would only keep their residuals for a listener on fdi/status, and
+            # there is none (a lockstep campaign flight: most of its samples come after the fault). Should one come,
+            # the observers restart from that sample (FdiBank.step resets an inactive bank).
+            bank.active = False
+            return
         if fdi_update(bank, self.link, s, self.event, self.reconfiguration) and not self.injected:
             self.false_alarms += 1
-        bus = self.bus
-        if bus.wanted("fdi/status"):
+        if wanted:
             bus.publish("fdi/status", bank.status())
 
     def observe(self, arrival_t_s: float, obs: PadObservation | None) -> None:

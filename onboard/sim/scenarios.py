@@ -36,7 +36,7 @@ from onboard.core.plan import FlightPlan, Waypoint, plan_from_mission
 from onboard.core.vision import PadVision
 from onboard.fdi.bank import FdiBank
 from onboard.flight.reconfig import table_from_airframe
-from onboard.flight.rotations import quat_to_euler
+from onboard.flight.rotations import quat_to_euler, tilt4, yaw4
 from onboard.msgs import FaultKind, FlightMode, FlightOutcome, FlightReport, Wind
 from onboard.params import ParamError, ParamSet
 from onboard.sim.link import SimFlightLink
@@ -169,14 +169,23 @@ def _from_segment_kept(pos: np.ndarray, a: np.ndarray, b: np.ndarray, seg: tuple
     """What :func:`_from_segment` computes, with the same operations (its dot products on the same arrays, the
     element-wise steps in floats, rounded alike), and the segment's own terms ``seg`` (from the last call: ``()``
     at first) kept while the segment stays: called on every runner tick and every sub-step after a fault."""
+    px, py, pz = pos.tolist()
+    ex, ey, ez, seg = _from_segment_floats(pos, px, py, pz, a, b, seg)
+    return np.array((ex, ey, ez)), seg
+
+
+def _from_segment_floats(pos: np.ndarray, px: float, py: float, pz: float, a: np.ndarray, b: np.ndarray,
+                         seg: tuple) -> tuple[float, float, float, tuple]:
+    """:func:`_from_segment_kept` for ``pos`` whose elements are ``px, py, pz``: the same operations, the vector
+    as three floats (every physics sub-step after a fault comes here directly)."""
     la, lb = a.tolist(), b.tolist()
     if not seg or seg[0] != la or seg[1] != lb:
         ab = b - a
         seg = (la, lb, ab, ab.tolist(), float(ab @ ab))
     _, _, ab, (abx, aby, abz), L2 = seg
     s = 0.0 if L2 == 0.0 else min(1.0, max(0.0, float((pos - a) @ ab) / L2))
-    (px, py, pz), (ax, ay, az) = pos.tolist(), la
-    return np.array((px - (ax + s * abx), py - (ay + s * aby), pz - (az + s * abz))), seg
+    ax, ay, az = la
+    return px - (ax + s * abx), py - (ay + s * aby), pz - (az + s * abz), seg
 
 
 @dataclass
@@ -224,11 +233,27 @@ class _AfterFault:
     max_yaw_rate_rad_s: float = 0.0
     max_tilt_rad: float = 0.0
 
+    def __post_init__(self) -> None:
+        self._z0 = float(self.pos_ned_m[2])
+
     def update(self, pos: np.ndarray, path_error: np.ndarray, yaw_rad: float, yaw_rate: float, tilt: float,
                descending: bool = False) -> None:
         if not descending:  # a landing loses height on purpose
             self.altitude_loss_m = max(self.altitude_loss_m, float(pos[2] - self.pos_ned_m[2]))
         ex, ey, ez = path_error.tolist()
+        self._maxima(ex, ey, ez, yaw_rad, yaw_rate, tilt)
+
+    def update_rb(self, rb: np.ndarray, flight: "_Flight", descending: bool) -> None:
+        """:meth:`update` from the rigid-body state ``rb`` (NED, m; quaternion; body rates) and ``flight``'s planned
+        path, with the same arithmetic on floats (:func:`onboard.flight.rotations.quat_to_euler`'s yaw and
+        :func:`~onboard.flight.rotations.tilt_angle_rad`): every physics sub-step after a fault comes here."""
+        px, py, pz, _, _, _, w, x, y, z, _, _, yaw_rate = rb[:13].tolist()
+        if not descending:
+            self.altitude_loss_m = max(self.altitude_loss_m, pz - self._z0)
+        ex, ey, ez = flight._path_error_floats(rb[0:3], px, py, pz)
+        self._maxima(ex, ey, ez, yaw4(w, x, y, z), yaw_rate, tilt4(w, x, y, z))
+
+    def _maxima(self, ex: float, ey: float, ez: float, yaw_rad: float, yaw_rate: float, tilt: float) -> None:
         self.max_drift_m = max(self.max_drift_m, math.hypot(ex, ey))
         self.max_error_m = max(self.max_error_m, math.sqrt(ex * ex + ey * ey + ez * ez))
         dyaw = abs((yaw_rad - self.yaw_rad + math.pi) % (2.0 * math.pi) - math.pi)
@@ -341,6 +366,19 @@ class _Flight:
         e, self._segment = _from_segment_kept(pos, a, b, self._segment)
         return e
 
+    def _path_error_floats(self, pos: np.ndarray, px: float, py: float, pz: float) -> tuple[float, float, float]:
+        """:meth:`_path_error` of ``pos`` (elements ``px, py, pz``) as three floats, with the same arithmetic."""
+        core = self.core
+        if core.landing_started:
+            a, b = core.prev_target, self.land_point
+        elif core.holding:
+            tx, ty, tz = core.target.tolist()
+            return px - tx, py - ty, pz - tz
+        else:
+            a, b = core.prev_target, core.target
+        ex, ey, ez, self._segment = _from_segment_floats(pos, px, py, pz, a, b, self._segment)
+        return ex, ey, ez
+
     # ------------------------------------------------------------------ the fault plan, every sub-tick
     def _faults_due(self) -> None:
         v = self.vehicle
@@ -412,9 +450,7 @@ class _Flight:
                     if core.bank is not None:
                         core.fdi(link.fdi_sample())
                     if self.after is not None and v.touchdown() is None:
-                        rb = v.ws.rb
-                        self.after.update(rb[0:3], self._path_error(rb[0:3]), quat_to_euler(rb[6:10])[2],
-                                          float(rb[12]), v.tilt_rad, descending=core.landing_started)
+                        self.after.update_rb(v.ws.rb, self, core.landing_started)
                 v.update_modes(v.block_steps * v.dt_s)
                 t = v.t_s
                 st = link.vehicle_state()
