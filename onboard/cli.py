@@ -266,13 +266,8 @@ def run(
     except OSError as exc:
         _fail(f"{exc.filename or sdir}: {exc.strerror or exc}")
     log_lock = threading.Lock()
-
-    def to_log(topic: str, msg) -> None:  # camera frames: the writer logs them only as foxglove images, thinned
-        with log_lock:
-            if not writer.closed:
-                writer.write(topic, msg)
-
-    bus.subscribe_all(to_log)
+    log_pump = _LogPump(writer, log_lock)
+    bus.subscribe_all(log_pump.put)  # camera frames: the writer logs them only as foxglove images, thinned
 
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
@@ -332,6 +327,7 @@ def run(
             th.start()
         for th in closers:
             th.join(max(0.0, t_closed - time.monotonic()))
+        log_pump.close()  # what was published so far is written
         with log_lock:
             try:  # the runner's own figures (frames, overruns, FDI latencies) for `ftground log summary`
                 writer.write_metadata("onboard.run.report", {"json": json.dumps(runner.report(), default=str)})
@@ -348,6 +344,74 @@ def run(
                       else "") + f"; log {log_path}")
     if runner.error is not None:
         raise typer.Exit(1)
+
+
+class _LogPump:
+    """The flight log written on a thread of its own: a bus subscriber only queues the message, so that no thread
+    that publishes (the control thread and the simulated world's, holding the flight core; the vision thread) waits
+    for the log's JSON, its Foxglove views or a chunk's compression (up to tens of ms on a loaded machine), nor holds
+    the bus for them. Messages are written in the order they were published. A write that fails stops the log
+    (said once on stderr); the runner flies on. The queue is bounded (``max_queued`` messages, most of a
+    minute of a flight's traffic): a writer that stalls (a hung disk) costs the log the messages that find it full, said once
+    on stderr and counted (``dropped``), never the runner's memory."""
+
+    MAX_QUEUED = 20_000
+
+    def __init__(self, writer, lock: threading.Lock, max_queued: int = MAX_QUEUED):
+        import queue
+
+        self.writer, self.lock = writer, lock
+        self._queue: queue.Queue = queue.Queue(maxsize=max_queued)
+        self._failed = False
+        self.dropped = 0
+        self._thread = threading.Thread(target=self._run, name="onboard-log", daemon=True)
+        self._thread.start()
+
+    def put(self, topic: str, msg) -> None:
+        import queue
+
+        try:
+            self._queue.put_nowait((topic, msg))
+        except queue.Full:
+            self.dropped += 1
+            if self.dropped == 1:
+                typer.echo(f"warning: the flight log is {self._queue.maxsize} messages behind (is the disk stalled?);"
+                           " messages are dropped from the log until it catches up", err=True)
+
+    def _run(self) -> None:
+        while (item := self._queue.get()) is not None:
+            self._write(item)
+
+    def _write(self, item) -> None:
+        if self._failed:
+            return
+        with self.lock:
+            if self.writer.closed:
+                return
+            try:
+                self.writer.write(*item)
+            except Exception as exc:  # noqa: BLE001 (a full disk must not stop the flight)
+                self._failed = True
+                typer.echo(f"warning: the flight log stopped: {type(exc).__name__}: {exc}", err=True)
+
+    def close(self, timeout_s: float = 2.0) -> None:
+        """Write what is queued (on the pump's thread, then here what came after), and stop the thread."""
+        import queue
+
+        try:
+            self._queue.put(None, timeout=timeout_s)
+        except queue.Full:
+            return  # the writer is stuck: the log is closed without the rest
+        self._thread.join(timeout_s)
+        if self._thread.is_alive():
+            return  # the writer is stuck (a hung disk): the log is closed without the rest
+        while True:
+            try:
+                item = self._queue.get_nowait()
+            except queue.Empty:
+                return
+            if item is not None:
+                self._write(item)
 
 
 def _mavsdk_runner(url, bus, cam, camera, pad, allow_faults, airframe, controller, fdi, landing, fc_mission):

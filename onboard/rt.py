@@ -15,9 +15,9 @@ As the paper describes and DESIGN.md section 9 asks:
   link's own thread where the link may be called from there (``calls_on_arrival``: the simulated
   world), so that no thread is woken 250 times a second, else on the control thread, woken for it;
 - each pad observation is stepped on at once (:meth:`FlightCore.landing_step`: the setpoint that
-  uses it is sent without waiting for the next telemetry), on the vision thread when the core is
-  free, else on the control thread as soon as its step ends. One lock keeps the core to one thread
-  at a time. The status says how far behind the vehicle clock the samples were taken and how long
+  uses it is sent without waiting for the next telemetry), on the vision thread as soon as the core is
+  free (it waits up to :data:`OBSERVATION_LOCK_WAIT_S` for the thread that holds it), else on the
+  control thread. One lock keeps the core to one thread at a time. The status says how far behind the vehicle clock the samples were taken and how long
   each stage from a frame's exposure to the setpoint took (API.md);
 - operator commands (typed, :mod:`onboard.commands`, from the API in other threads) are
   queued and carried out by the control thread, under the same lock.
@@ -73,6 +73,11 @@ LINK_LOST_S = 1.0
 #: within the 5 s of a SIGTERM (a simulated vehicle is flown down first)
 STOP_COMMAND_TIMEOUT_S = 2.0
 STOP_JOIN_TIMEOUT_S = 1.5
+
+#: the vision thread waits this long (s) for the flight core to step on an observation itself; a core held longer
+#: (the control thread blocked in the link) gets the observation from the control thread once it lets go. Handing it
+#: over at once whenever the core was busy cost a whole control tick more (the p95 of the ``estimate`` stage)
+OBSERVATION_LOCK_WAIT_S = 0.02
 
 #: the API's camera/frame topic: at most this many frames a second, reduced to this width
 CAMERA_TOPIC_HZ = 5.0
@@ -351,12 +356,13 @@ class Runner:
                         while len(self._stamps) > 64:
                             del self._stamps[next(iter(self._stamps))]
                 # the observation reaches the estimator now (the real processing time is the latency), and the
-                # landing loop steps on it at once: here when the core is free, else on the control thread as soon
-                # as it is (woken for it)
+                # landing loop steps on it at once: here as soon as the core is free (whoever holds it lets it go
+                # within a step: the world's thread after an FDI sample, the control thread after its tick, which
+                # steps on the observation itself before it lets go), else on the control thread (woken for it)
                 self.core.observe(self.link.vehicle_state().t_s, det.pad)
                 if det.pad is not None:
                     self._obs_seq += 1
-                    if self._core_lock.acquire(blocking=False):
+                    if self._core_lock.acquire(timeout=OBSERVATION_LOCK_WAIT_S):
                         try:
                             self._observation_step()
                         finally:
@@ -680,8 +686,8 @@ class Runner:
     def latency_stages_ms(self) -> dict | None:
         """The frames whose observations setpoints flew on, stage by stage (wall clock, ms; median, p95, count):
         ``exposure_to_ready`` (the camera: rendering, or encoding, the stream and decoding), ``detection`` (ready
-        to the pad found, the wait for the vision thread included), ``estimate`` (found to the control thread
-        taking it to the estimator), ``command`` (the estimator update, the controller step and the setpoint
+        to the pad found, the wait for the vision thread included), ``estimate`` (found to the landing loop
+        taking it to the estimator: the wait for the flight core), ``command`` (the estimator update, the controller step and the setpoint
         written to the link), and ``total`` (exposure to the setpoint sent)."""
         rows = list(self.stages_s)
         if not rows:

@@ -323,3 +323,30 @@ def test_flight_summary_of_a_log_without_a_report(tmp_path: Path) -> None:
     assert d["fdi"] == {"detected_t_s": 4.1, "identified_rotor": 3, "handled_rotor": 3}
     assert d["landing"]["phase"] == "disarm" and d["landing"]["retries"] == 1
     assert abs(d["landing"]["landing_error_m"] - math.hypot(0.0, 0.1)) < 1e-9  # ended at (2.0, 1.1), pad (2, 1)
+
+
+def test_the_runners_log_pump_keeps_order_and_bounds_its_queue_when_the_writer_stalls(tmp_path: Path) -> None:
+    """`onboard run` writes its log on a thread of its own; a writer that stalls (here: its lock held, as a hung disk
+    would hold it) costs the log the messages that find the queue full, never the runner's memory, and what was
+    queued is written in the order it was published once the writer goes on."""
+    import threading
+
+    from onboard.cli import _LogPump
+
+    path = tmp_path / "pump.mcap"
+    writer = FlightLogWriter(str(path), {"scenario": "stalled log"})
+    lock = threading.Lock()
+    lock.acquire()  # the stall: the pump's thread waits for the writer
+    pump = _LogPump(writer, lock, max_queued=10)
+    for i in range(50):
+        pump.put("sensors/imu", ImuSample(i * 0.005, (0.0, 0.0, float(i)), (0.0, 0.0, -9.81)))
+    # one message may be in the pump's hands (waiting on the lock), ten in the queue: the rest are dropped
+    assert 39 <= pump.dropped <= 40
+    lock.release()
+    pump.close(timeout_s=30.0)
+    with lock:
+        writer.close()
+    got = [int(m.gyro_frd_rad_s[2]) for _, m in read_log(path, ["sensors/imu"])]
+    assert len(got) == 50 - pump.dropped
+    # in the order they were published (which ones were dropped depends on when the pump's thread took the first)
+    assert got[0] == 0 and all(a < b for a, b in zip(got, got[1:]))

@@ -90,6 +90,7 @@ class SimCamera:
         self.pad = pad
         self.pad_pos_ne_m = np.array(pad_pos_ne_m, dtype=float)
         self.pad_yaw_rad = float(pad_yaw_rad)
+        self.ground_seed = int(ground_seed)  # a renderer elsewhere (another process) makes the same ground
         self._ground = _ground_texture(ground_seed)
         self._ground_tiled: np.ndarray | None = None  # made on the first frame (51 MB)
         self._pad_levels: dict[int, np.ndarray] = {}
