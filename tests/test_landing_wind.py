@@ -68,6 +68,60 @@ def test_calm_is_flown_on_vision_alone_and_wind_is_compensated():
     assert np.hypot(*fast) == pytest.approx(p["max_speed_h_m_s"])  # still bounded
 
 
+def _descending(c, t, rel, mean, age=0.0, failure=False):
+    return c.step(LandingInput(t, np.array(rel, float), age, np.zeros(3), True, failure, False, 0.0, np.zeros(2),
+                               np.array(mean, float)))
+
+
+def test_in_wind_a_lasting_offset_is_integrated_away_and_calm_flies_on_vision_alone():
+    """Below integral_height_m a steady horizontal error adds integral_gain_h_1_s2 x error x time to the setpoint
+    (toward the pad, bounded by integral_limit_m_s) once the steady disturbance reaches integral_min_accel_m_s2;
+    below that level (calm, where the other wind terms still weigh in a little) and after a rotor failure the
+    setpoint is exactly that of the controller without the integral; held while the end is dead-reckoned; gone at
+    the next alignment."""
+    p = LANDING
+    assert p["integral_gain_h_1_s2"] > 0.0 and 0.0 < p["integral_min_accel_m_s2"] < p["wind_full_accel_m_s2"]
+    h = min(p["integral_height_m"], p["handover_height_m"]) - 0.2
+    off = (0.02, -0.01, -h)  # 2 cm north, 1 cm west of the pad, descending
+    windy = (p["wind_full_accel_m_s2"], 0.0)
+    calm = (0.0, 0.99 * p["integral_min_accel_m_s2"])  # a calm landing's wind estimate: the wind weight is not 0
+    without = p.with_values(integral_gain_h_1_s2=0.0)
+    c_windy, c_calm, c_calm0 = LandingController(p), LandingController(p), LandingController(without)
+    c_fail, c_fail0 = LandingController(p), LandingController(without)
+    for c in (c_windy, c_calm, c_calm0, c_fail, c_fail0):
+        c.phase, c._t_start = LandingPhase.DESCEND, 0.0
+    plain = c_windy._horizontal(np.array(off))
+    k = 1.0 + p["wind_vel_feedback"]  # the velocity feedback scales the setpoint (the vehicle at rest here)
+    t = 0.0
+    for i in range(51):  # 1 s at 50 Hz: 50 steps of 0.02 s integrated
+        w = _descending(c_windy, t, off, windy)
+        q, q0 = _descending(c_calm, t, off, calm), _descending(c_calm0, t, off, calm)
+        assert np.array_equal(q.vel_ned_m_s, q0.vel_ned_m_s)  # calm: bit for bit without the integral
+        # a rotor failure (below the restart height: straight down) in a wind: no integral from then on
+        f, f0 = (_descending(c, t, (off[0], off[1], -0.5 * p["min_restart_height_m"]), windy, failure=i >= 10)
+                 for c in (c_fail, c_fail0))
+        if i >= 10:
+            assert np.array_equal(f.vel_ned_m_s, f0.vel_ned_m_s)  # the integral grown before it is gone
+        elif i == 9:
+            assert c_fail._int_h.any()
+        t += 0.02
+    assert not c_calm._int_h.any() and not c_fail._int_h.any()
+    ki = p["integral_gain_h_1_s2"]
+    assert w.vel_ned_m_s[:2] == pytest.approx(k * (plain - ki * 1.0 * np.array(off[:2])), rel=1e-6)
+    held = c_windy._int_h.copy()
+    low = (0.02, -0.01, -(p["final_height_m"] - 0.1))
+    _descending(c_windy, t, low, windy, age=p["lost_timeout_s"] + 0.1)  # dead-reckoned
+    assert np.array_equal(c_windy._int_h, held)
+    far = LandingController(p)
+    far.phase, far._t_start = LandingPhase.DESCEND, 0.0
+    for i in range(50):  # 1 s, 2 m off: the integral stops at its limit
+        _descending(far, i * 0.02, (2.0, 0.0, -h), windy)
+    assert far._int_h[0] == pytest.approx(-p["integral_limit_m_s"])
+    far.phase = LandingPhase.ALIGN
+    _descending(far, 1.0, (0.0, 0.0, -h), windy)
+    assert np.array_equal(far._int_h, np.zeros(2))
+
+
 def _final(c, t, rel):
     return c.step(LandingInput(t, np.array(rel, float), 0.0, np.zeros(3), True, False, False, 0.0))
 

@@ -30,8 +30,13 @@ below the lowest height the inner marker is seen at) is compensated by :meth:`La
 the velocity error the flight computer has not corrected yet is fed back ``wind_vel_feedback``
 times over (a gust shows in it before the vision sees the vehicle move), and the estimated gust
 acceleration (:mod:`onboard.landing.wind`) can be cancelled ahead of the flight computer's velocity
-loop (``wind_ff_gain``). Both are weighed by the steady disturbance the wind estimate sees (full
-from ``wind_full_accel_m_s2``), so that a calm landing is flown on vision alone.
+loop (``wind_ff_gain``). Below ``integral_height_m`` the horizontal error is also integrated into the setpoint
+(``integral_gain_h_1_s2``, bounded by ``integral_limit_m_s``, restarted at each alignment, held while the end is
+dead-reckoned): a gust's push that the flight computer's own, slower velocity integrator leaves for seconds would
+otherwise hold the vehicle off the pad by push / (outer gain x velocity gain). All three are weighed by the steady
+disturbance the wind estimate sees (full from ``wind_full_accel_m_s2``), so that a calm landing is flown on vision alone;
+the integral grows only from ``integral_min_accel_m_s2`` of it and never after a rotor failure, so that a calm landing
+(and a landing with a failed rotor, whose disturbance estimate the failure biases) flies exactly as without it.
 """
 
 from __future__ import annotations
@@ -101,6 +106,8 @@ class LandingController:
         self._failure_seen = False
         self._straight_down = False
         self._gated_s = 0.0  # time the final phase has waited for the tight alignment
+        self._int_h = np.zeros(2)  # the integral of the horizontal error (N, E; m/s), low down
+        self._rotor_failed = False  # a rotor failure in (or before) this landing: no integral (:meth:`_integrating`)
         self._last_dt = 0.0
         self._t_prev: float | None = None
 
@@ -143,6 +150,30 @@ class LandingController:
         vmax = p["max_speed_h_m_s"]
         return out * (vmax / n) if n > vmax else out
 
+    def _integrated(self, v_h: np.ndarray, rel: np.ndarray, height: float, dt: float, learn: bool,
+                    x: LandingInput) -> np.ndarray:
+        """``v_h`` (N, E) plus the integral of the horizontal error below ``integral_height_m``: the velocity by
+        which the flight computer keeps missing its setpoint while a gust pushes (its own velocity integrator is
+        slower). Weighed by the steady disturbance as the rest of the wind compensation (:meth:`wind_weight`) and
+        grown only where :meth:`_integrating` allows (not in calm). ``learn``: the error was measured (else the
+        integral is held: the dead-reckoned end). The integral starts from zero at each alignment (:meth:`step`)."""
+        p = self.p
+        if learn and self._integrating(x) and height <= p["integral_height_m"]:
+            lim = p["integral_limit_m_s"]
+            ki = p["integral_gain_h_1_s2"] * self.wind_weight(x)
+            self._int_h = np.clip(self._int_h - (ki * dt) * rel[:2], -lim, lim)
+        return v_h + self._int_h if self._int_h.any() else v_h
+
+    def _integrating(self, x: LandingInput) -> bool:
+        """Whether the integral of the horizontal error may grow: only in a wind, i.e. where the steady disturbance
+        reaches ``integral_min_accel_m_s2`` (a calm landing sees far less: its integral stays exactly zero), and
+        not after a rotor failure in this landing (the failure biases the disturbance estimate by about as much as
+        a 3 m/s wind, calm or not)."""
+        p = self.p
+        if self._rotor_failed or p["integral_gain_h_1_s2"] <= 0.0 or x.mean_disturbance_m_s2 is None:
+            return False
+        return float(np.hypot(*x.mean_disturbance_m_s2)) >= p["integral_min_accel_m_s2"]
+
     def _hold_z(self, height: float, target: float) -> float:
         """Down velocity that holds ``target`` height."""
         return float(np.clip(-self.p["gain_z_1_s"] * (target - height), -self.p["reacquire_speed_m_s"],
@@ -169,6 +200,7 @@ class LandingController:
         # a rotor failure during the landing
         if x.failure_detected and not self._failure_seen:
             self._failure_seen = True
+            self._rotor_failed, self._int_h = True, np.zeros(2)  # no integral after a failure (:meth:`_integrating`)
             self.record.aborts += 1
             if height is not None and height < p["min_restart_height_m"]:
                 self._straight_down = True  # no time to recover: keep going down, slowly
@@ -179,7 +211,8 @@ class LandingController:
         if self._straight_down:
             v = np.zeros(3)
             if have:
-                v[:2] = self._compensated(self._horizontal(x.rel_pos_ned_m), x)
+                v[:2] = self._compensated(self._integrated(self._horizontal(x.rel_pos_ned_m), x.rel_pos_ned_m,
+                                                           height, dt, True, x), x)
             v[2] = p["final_speed_m_s"]
             phase = LandingPhase.FINAL
             if height is not None and self._touched_down(height, x, dt):
@@ -206,7 +239,8 @@ class LandingController:
         if not have and height is not None and height < p["final_height_m"] and self.phase in (
                 LandingPhase.FINAL, LandingPhase.DESCEND, LandingPhase.HANDOVER):
             v = np.zeros(3)
-            v[:2] = self._compensated(self._horizontal(x.rel_pos_ned_m), x)
+            v[:2] = self._compensated(self._integrated(self._horizontal(x.rel_pos_ned_m), x.rel_pos_ned_m, height,
+                                                       dt, False, x), x)
             v[2] = p["final_speed_m_s"]
             if self.phase != LandingPhase.FINAL:
                 self._enter(LandingPhase.FINAL, t)
@@ -242,8 +276,9 @@ class LandingController:
         err = float(np.hypot(rel[0], rel[1]))
         radius = self.align_radius_m(height)
         v = np.zeros(3)
-        v[:2] = self._compensated(self._horizontal(rel), x)
         if self.phase == LandingPhase.ALIGN:
+            self._int_h = np.zeros(2)  # the integral starts over at each alignment
+            v[:2] = self._compensated(self._horizontal(rel), x)
             if self._hold_height_m is None:
                 self._hold_height_m = height
             v[2] = self._hold_z(height, self._hold_height_m)
@@ -253,6 +288,7 @@ class LandingController:
             return LandingOutput(LandingPhase.ALIGN, v)
 
         # descending: the speed shrinks with the height and with the alignment error
+        v[:2] = self._compensated(self._integrated(self._horizontal(rel), rel, height, dt, True, x), x)
         if height > p["final_height_m"]:
             speed = float(np.clip(p["descent_rate_1_s"] * height, p["min_descent_m_s"], p["max_descent_m_s"]))
         else:
@@ -309,7 +345,7 @@ class LandingController:
 
     def failure_handled_before_start(self) -> None:
         """The failure FDI reports was handled before this landing began: no abort for it."""
-        self._failure_seen = True
+        self._failure_seen = self._rotor_failed = True
 
 
 def bounded(v: np.ndarray, max_h: float, max_up: float, max_down: float) -> np.ndarray:

@@ -22,6 +22,14 @@ params:
     description: "Averaging time of the steady part of the disturbance (the wind's drag, which the flight computer's integrator trims)."}
   wind_full_accel_m_s2: {value: 0.3, unit: m/s^2, min: 0.0, max: 10.0,
     description: "Steady disturbance (drag per unit mass; about 0.3 m/s^2 in a 3 m/s wind for the F550) from which the wind compensation applies in full; below it in proportion, so that a calm landing is flown on vision alone. 0: always in full."}
+  integral_gain_h_1_s2: {value: 3.0, unit: 1/s^2, min: 0.0, max: 10.0,
+    description: "Wind compensation: below integral_height_m the horizontal error is also integrated into the setpoint (commanded speed per metre-second of error): the push of a gust that the flight computer's own, slower velocity integrator has not trimmed yet. Weighed, as the other wind terms, by the steady disturbance (in full from wind_full_accel_m_s2), so a calm landing flies on vision alone; at 3 it brought bench_landing's 3 m/s median from 1.88 to 1.48 cm and p95 from 3.19 to 2.93 cm (model mode, 20 seeds). 0: off."}
+  integral_min_accel_m_s2: {value: 0.1, unit: m/s^2, min: 0.0, max: 10.0,
+    description: "Steady disturbance (the wind estimate's mean, drag per unit mass) from which the integral of the horizontal error (integral_gain_h_1_s2) may grow; below it, and after a rotor failure in the landing, it stays as it is (zero in calm). Measured below 2.5 m in bench_landing's flights: calm 0.001-0.082, 3 m/s 0.12-0.63, 6 m/s about 1.3 m/s^2. 0: whenever the wind weight is not zero."}
+  integral_height_m: {value: 2.5, unit: m, min: 0.0, max: 20.0,
+    description: "Height below which the horizontal error is integrated (integral_gain_h_1_s2); the integral starts from zero at each alignment and is held, not grown, while the end is dead-reckoned."}
+  integral_limit_m_s: {value: 0.3, unit: m/s, min: 0.0, max: 2.0,
+    description: "Largest speed, each horizontal axis (north, east), that the integral of the horizontal error may add to the setpoint."}
   gain_z_1_s: {value: 1.0, unit: 1/s, min: 0.05, max: 5.0,
     description: "Vertical gain while holding a height (align, abort, re-acquire)."}
   align_radius_m: {value: 0.05, unit: m, min: 0.005, max: 2.0,
