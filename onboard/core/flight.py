@@ -203,21 +203,31 @@ class FlightCore:
 
     def fdi(self, s) -> None:
         """One FDI sample (:class:`onboard.links.FdiSample`) through the observer bank; reconfigure on identification."""
+        if self.fdi_final():
+            self.fdi_time(s.t_s)
+            return
         if s.t_s > self.t_s:
             self.t_s = s.t_s
         bank, bus = self.bank, self.bus
         wanted = bus.wanted("fdi/status")
-        if not wanted and bank.decision.handled_rotor is not None:
-            # identified and the allocation switched: the decision is final (FdiBank.step changes nothing of it any
-            # more), so stepping the observers on would only keep their residuals for a listener on fdi/status, and
-            # there is none (a lockstep campaign flight: most of its samples come after the fault). Should one come,
-            # the observers restart from that sample (FdiBank.step resets an inactive bank).
-            bank.active = False
-            return
         if fdi_update(bank, self.link, s, self.event, self.reconfiguration) and not self.injected:
             self.false_alarms += 1
         if wanted:
             bus.publish("fdi/status", bank.status())
+
+    def fdi_final(self) -> bool:
+        """Whether :meth:`fdi` takes only the time of a sample now: identified and the allocation switched, the
+        decision is final (FdiBank.step changes nothing of it any more), so stepping the observers on would only keep
+        their residuals for a listener on fdi/status, and there is none (a lockstep campaign flight: most of its
+        samples come after the fault). Should one come, the observers restart from that sample (FdiBank.step resets
+        an inactive bank). A lockstep world then hands :meth:`fdi_time` the time instead of building the sample."""
+        return self.bank.decision.handled_rotor is not None and not self.bus.wanted("fdi/status")
+
+    def fdi_time(self, t_s: float) -> None:
+        """What :meth:`fdi` does with a sample at ``t_s`` while :meth:`fdi_final` holds."""
+        if t_s > self.t_s:
+            self.t_s = t_s
+        self.bank.active = False
 
     def observe(self, arrival_t_s: float, obs: PadObservation | None) -> None:
         """A processed frame (``obs`` None: no pad in it) reaches the landing loop at ``arrival_t_s`` (vehicle clock).
@@ -268,7 +278,9 @@ class FlightCore:
         vel = np.array(st.vel_ned_m_s)
         self.loop.predict(st.t_s, vel, np.array(st.q_ned_frd))
         detected, handled = self.fdi_flags()
-        self.loop.control(st.t_s, vel, float(np.linalg.norm(st.omega_frd_rad_s)), detected, handled)
+        w = np.array(st.omega_frd_rad_s, dtype=float)
+        # float(np.linalg.norm(w)) as numpy computes it (the same dot, the same square root), without its overhead
+        self.loop.control(st.t_s, vel, math.sqrt(w.dot(w)), detected, handled)
 
     def _publish_setpoint(self, t_s: float) -> None:
         sp = self.loop.last_setpoint_ned_m_s

@@ -50,6 +50,13 @@ from onboard.msgs import LandingPhase
 from onboard.params import ParamSet
 
 
+def _clip(x: float, lo: float, hi: float) -> float:
+    """``np.clip`` of one float, exactly as numpy makes it (``x`` kept where it equals a bound, the signs of zeros
+    included; NaN anywhere gives NaN), without a ufunc call at every controller step."""
+    m = lo if x < lo else x
+    m = hi if m > hi else m
+    return m if (lo == lo and hi == hi) else math.nan
+
 
 @dataclass(frozen=True)
 class LandingInput:
@@ -176,8 +183,8 @@ class LandingController:
 
     def _hold_z(self, height: float, target: float) -> float:
         """Down velocity that holds ``target`` height."""
-        return float(np.clip(-self.p["gain_z_1_s"] * (target - height), -self.p["reacquire_speed_m_s"],
-                             self.p["max_descent_m_s"]))
+        return float(_clip(-self.p["gain_z_1_s"] * (target - height), -self.p["reacquire_speed_m_s"],
+                           self.p["max_descent_m_s"]))
 
     # ------------------------------------------------------------------ the machine
     def step(self, x: LandingInput) -> LandingOutput:
@@ -290,7 +297,7 @@ class LandingController:
         # descending: the speed shrinks with the height and with the alignment error
         v[:2] = self._compensated(self._integrated(self._horizontal(rel), rel, height, dt, True, x), x)
         if height > p["final_height_m"]:
-            speed = float(np.clip(p["descent_rate_1_s"] * height, p["min_descent_m_s"], p["max_descent_m_s"]))
+            speed = float(_clip(p["descent_rate_1_s"] * height, p["min_descent_m_s"], p["max_descent_m_s"]))
         else:
             speed = p["final_speed_m_s"]
         if height <= p["final_height_m"] and self._final_gate(height):
@@ -354,5 +361,5 @@ def bounded(v: np.ndarray, max_h: float, max_up: float, max_down: float) -> np.n
     n = math.hypot(out[0], out[1])
     if n > max_h:
         out[:2] *= max_h / n
-    out[2] = float(np.clip(out[2], -max_up, max_down))
+    out[2] = float(_clip(float(out[2]), -max_up, max_down))
     return out

@@ -77,8 +77,8 @@ class LandingLoop:
             if self.estimator.update(obs.t_s, obs.t_cam_pad_m, self.camera.R_b_c, self.camera.t_b_c_m):
                 self.last_obs_t = obs.t_s
                 self.last_inner = any(i in self._inner_ids for i in obs.marker_ids)
-        rel = self.estimator.position_ned_m
-        self.samples.append((t, None if rel is None else rel.copy()))
+        rel = self.estimator.position_ned_m  # a copy already: the sample keeps it, nothing below writes into it
+        self.samples.append((t, rel))
         if not self.active or self.done:
             return
         x = LandingInput(t, rel, math.inf if self.last_obs_t is None else t - self.last_obs_t, vel_ned_m_s,

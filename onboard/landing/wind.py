@@ -25,16 +25,22 @@ import numpy as np
 from onboard.constants import GRAVITY_M_S2
 
 
-def thrust_accel_h(q_ned_frd: np.ndarray) -> np.ndarray:
-    """Horizontal (north, east) acceleration of a thrust that holds the vertical, m/s^2, at attitude ``q_ned_frd``."""
-    w, x, y, z = (float(c) for c in q_ned_frd)
+def _thrust_accel_ne(w: float, x: float, y: float, z: float) -> tuple[float, float]:
+    """:func:`thrust_accel_h` on plain floats (the same operations in the same order)."""
     n = w * w + x * x + y * y + z * z
     s = 2.0 / n
     # third column of R_ned_frd (body z, "down", in NED)
-    bz = np.array([s * (x * z + w * y), s * (y * z - w * x), 1.0 - s * (x * x + y * y)])
-    if bz[2] < 0.2:  # beyond about 78 deg of tilt the balance assumption means nothing
-        return np.zeros(2)
-    return -bz[:2] * (GRAVITY_M_S2 / bz[2])
+    bz2 = 1.0 - s * (x * x + y * y)
+    if bz2 < 0.2:  # beyond about 78 deg of tilt the balance assumption means nothing
+        return 0.0, 0.0
+    k = GRAVITY_M_S2 / bz2
+    return -(s * (x * z + w * y)) * k, -(s * (y * z - w * x)) * k
+
+
+def thrust_accel_h(q_ned_frd: np.ndarray) -> np.ndarray:
+    """Horizontal (north, east) acceleration of a thrust that holds the vertical, m/s^2, at attitude ``q_ned_frd``."""
+    w, x, y, z = (float(c) for c in q_ned_frd)
+    return np.array(_thrust_accel_ne(w, x, y, z))
 
 
 class DisturbanceEstimator:
@@ -48,31 +54,51 @@ class DisturbanceEstimator:
         self.mean_time_s = float(mean_time_s)
         self.min_dt_s = float(min_dt_s)
         self.max_dt_s = float(max_dt_s)
-        self.fast = np.zeros(2)
-        self.mean = np.zeros(2)
+        # the state as plain floats (north, east): the update runs at every telemetry sample, and on 2-vectors
+        # float arithmetic is numpy's elementwise arithmetic, bit for bit, without its per-operation overhead
+        self._fast = (0.0, 0.0)
+        self._mean = (0.0, 0.0)
         self.samples = 0
         self._t: float | None = None
-        self._v: np.ndarray | None = None
+        self._v: tuple[float, float] | None = None
+
+    @property
+    def fast(self) -> np.ndarray:
+        """The low-passed disturbance (gusts included), NED north and east, m/s^2."""
+        return np.array(self._fast)
+
+    @property
+    def mean(self) -> np.ndarray:
+        """The steady part of the disturbance (the wind's drag per unit mass), NED north and east, m/s^2."""
+        return np.array(self._mean)
 
     def update(self, t_s: float, vel_ned_m_s: np.ndarray, q_ned_frd: np.ndarray) -> None:
         """One telemetry sample: time (s), the flight computer's velocity (NED, m/s) and attitude."""
-        v = np.asarray(vel_ned_m_s, dtype=float)[:2]
-        if not (math.isfinite(t_s) and np.all(np.isfinite(v)) and np.all(np.isfinite(q_ned_frd))):
+        vn, ve = float(vel_ned_m_s[0]), float(vel_ned_m_s[1])
+        w, x, y, z = (float(c) for c in q_ned_frd)
+        if not (math.isfinite(t_s) and math.isfinite(vn) and math.isfinite(ve) and math.isfinite(w)
+                and math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             return
         if self._t is not None:
             dt = t_s - self._t
             if dt < self.min_dt_s:
                 return
             if dt <= self.max_dt_s:
-                raw = (v - self._v) / dt - thrust_accel_h(q_ned_frd)
+                an, ae = _thrust_accel_ne(w, x, y, z)
+                raw_n = (vn - self._v[0]) / dt - an
+                raw_e = (ve - self._v[1]) / dt - ae
                 a = dt * self.bandwidth_rad_s / (1.0 + dt * self.bandwidth_rad_s)
-                self.fast = self.fast + a * (raw - self.fast)
+                fn, fe = self._fast
+                fn, fe = fn + a * (raw_n - fn), fe + a * (raw_e - fe)
+                self._fast = (fn, fe)
                 b = min(1.0, dt / self.mean_time_s)
-                self.mean = self.mean + b * (self.fast - self.mean)
+                mn, me = self._mean
+                self._mean = (mn + b * (fn - mn), me + b * (fe - me))
                 self.samples += 1
-        self._t, self._v = float(t_s), v.copy()
+        self._t, self._v = float(t_s), (vn, ve)
 
     @property
     def gust(self) -> np.ndarray:
         """The part of the disturbance the flight computer's integrator has not trimmed yet (m/s^2)."""
-        return self.fast - self.mean
+        (fn, fe), (mn, me) = self._fast, self._mean
+        return np.array([fn - mn, fe - me])

@@ -202,9 +202,16 @@ def pad_in_camera(camera: CameraModel, pad_ne_m, rb: np.ndarray) -> tuple[np.nda
     return R_nc.T @ (origin - p_cam), R_nc.T @ R_np
 
 
+def _norm(a: np.ndarray) -> float:
+    """``float(np.linalg.norm(a))`` of a float vector as numpy computes it (the same dot, the same square root),
+    without the call's overhead: every frame comes here."""
+    a = a.ravel(order="K")
+    return math.sqrt(a.dot(a))
+
+
 def view_geometry(t_cam_pad: np.ndarray, R_cam_pad: np.ndarray) -> tuple[float, float]:
     """(range m, view angle deg): camera to pad centre, and the angle of that line from the pad's normal."""
-    rng = float(np.linalg.norm(t_cam_pad))
+    rng = _norm(t_cam_pad)
     normal = R_cam_pad[:, 2]  # pad +z (toward the sky) in the camera frame
     cosang = float(-(t_cam_pad @ normal)) / max(rng, 1e-9)
     return rng, math.degrees(math.acos(max(-1.0, min(1.0, cosang))))
@@ -333,9 +340,12 @@ class ModelVision:
     def spoil(self, pts: np.ndarray, sigma: float, shift: float, grow_bias: float, grow: float) -> np.ndarray:
         """A marker's true image points (its four corners first) moved by the measured noise: one shift and one
         growth for the marker, independent noise for each point."""
-        centre = pts[:4].mean(axis=0)
-        cu, cv = centre.tolist()
-        radius = sum(math.sqrt((u - cu) ** 2 + (v - cv) ** 2) for u, v in pts[:4].tolist()) / 4.0
+        corners = pts[:4].tolist()
+        (u0, v0), (u1, v1), (u2, v2), (u3, v3) = corners
+        # numpy's mean over the four rows, pts[:4].mean(axis=0): added in order, divided by the count
+        cu, cv = (u0 + u1 + u2 + u3) / 4.0, (v0 + v1 + v2 + v3) / 4.0
+        centre = np.array((cu, cv))
+        radius = sum(math.sqrt((u - cu) ** 2 + (v - cv) ** 2) for u, v in corners) / 4.0
         g = grow_bias + grow * self.rng.standard_normal()
         d = self.rng.normal(0.0, shift, 2)
         return pts + d + (g / max(radius, 1e-9)) * (pts - centre) + self.rng.normal(0.0, sigma, pts.shape)
@@ -358,9 +368,9 @@ class ModelVision:
             return None
         R = cv2.Rodrigues(rvec)[0]
         proj, _ = cv2.projectPoints(obj, rvec, tvec, cam.K, cam.dist)
-        err = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
-        return PadObservation(t_s, tuple(float(v) for v in t), tuple(dcm_to_quat(R).tolist()), ids,
-                              float(np.linalg.norm(t)), err, mode)
+        sq = np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1)
+        err = math.sqrt(float(np.add.reduce(sq)) / len(sq))  # np.sqrt(np.mean(sq)): the same sum, the same division
+        return PadObservation(t_s, tuple(t.tolist()), tuple(dcm_to_quat(R).tolist()), ids, _norm(t), err, mode)
 
 
 def model_camera(camera: CameraModel, pad: PadLayout, pad_ne_m, rng: np.random.Generator, degradation: str = "mild",

@@ -448,7 +448,10 @@ class _Flight:
                         self._faults_due()
                     v.advance(self.sub_steps)
                     if core.bank is not None:
-                        core.fdi(link.fdi_sample())
+                        if core.fdi_final():  # the sample would change nothing but the core's clock
+                            core.fdi_time(v.imu_t_s)
+                        else:
+                            core.fdi(link.fdi_sample())
                     if self.after is not None and v.touchdown() is None:
                         self.after.update_rb(v.ws.rb, self, core.landing_started)
                 v.update_modes(v.block_steps * v.dt_s)

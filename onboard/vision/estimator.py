@@ -93,6 +93,9 @@ PAPER_GAIN_DEFAULT = 0.2
 #: chi-square quantile, 3 degrees of freedom, 99.9 %: the default outlier gate
 CHI2_3DOF_999 = 16.266
 
+_EYE3 = np.eye(3)
+_EYE3.flags.writeable = False  # shared by every filter: built once, not at every predict and update
+
 
 # --------------------------------------------------------------------------- helpers
 
@@ -119,7 +122,7 @@ def quat_slerp(q0: np.ndarray, q1: np.ndarray, f: float) -> np.ndarray:
     else:
         th = math.acos(d)
         q = (math.sin((1.0 - f) * th) * q0 + math.sin(f * th) * q1) / math.sin(th)
-    return q / np.linalg.norm(q)
+    return q / _norm(q)
 
 
 def vehicle_minus_pad_ned_m(t_cam_pad_m: np.ndarray, R_ned_frd: np.ndarray, R_b_c: np.ndarray,
@@ -143,6 +146,13 @@ class PadRelativeEstimate:
     t_s: float
     pos_ned_m: np.ndarray
     cov_ned_m2: np.ndarray | None
+
+
+def _norm(a: np.ndarray) -> float:
+    """``float(np.linalg.norm(a))`` of a float vector, computed as numpy does it (the same dot, the same square
+    root) without the call's overhead: the per-tick paths call it at every sample."""
+    a = a.ravel(order="K")
+    return math.sqrt(a.dot(a))
 
 
 def _vec(x, n: int, name: str) -> np.ndarray:
@@ -169,8 +179,10 @@ class _Base:
         v = _vec(vel_ned_m_s, 3, "vel_ned_m_s")
         q = _vec(q_ned_frd, 4, "q_ned_frd")
         t = float(t_s)
-        n = float(np.linalg.norm(q))
-        if not (math.isfinite(t) and np.all(np.isfinite(v)) and math.isfinite(n) and n > 1e-9) or \
+        n = _norm(q)
+        v0, v1, v2 = v.tolist()
+        if not (math.isfinite(t) and math.isfinite(v0) and math.isfinite(v1) and math.isfinite(v2)
+                and math.isfinite(n) and n > 1e-9) or \
                 (self._t is not None and t <= self._t):
             self._stats["bad_predict"] += 1
             return None
@@ -184,9 +196,10 @@ class _Base:
             raise ValueError(f"R_b_c must be 3 x 3, got shape {R.shape}")
         tb = None if t_b_c_m is None else _vec(t_b_c_m, 3, "t_b_c_m")
         t = float(obs_t_image_s)
-        ok = (math.isfinite(t) and np.all(np.isfinite(t_cam)) and np.all(np.isfinite(R))
-              and (tb is None or np.all(np.isfinite(tb))) and float(np.linalg.norm(t_cam)) > 0.0
-              and self._q is not None)
+        c0, c1, c2 = t_cam.tolist()
+        ok = (math.isfinite(t) and math.isfinite(c0) and math.isfinite(c1) and math.isfinite(c2)
+              and bool(np.isfinite(R).all()) and (tb is None or bool(np.isfinite(tb).all()))
+              and _norm(t_cam) > 0.0 and self._q is not None)
         if not ok:
             self._stats["rejected_invalid"] += 1
             return None
@@ -430,7 +443,7 @@ class KalmanEstimator(_Base):
             d = self._hd[-1] + step
             if self._p is not None:
                 self._p = self._p + step
-                self._P = self._P + (self.q_m2_s * dt) * np.eye(3)
+                self._P = self._P + (self.q_m2_s * dt) * _EYE3
         self._t, self._v, self._q = t, v, q
         self._ht.append(t)
         self._hq.append(q)
@@ -467,8 +480,8 @@ class KalmanEstimator(_Base):
         y = vehicle_minus_pad_ned_m(t_cam, quat_to_dcm(q_use), R_bc, tb)
         # motion of the vehicle since the image was taken (NED m)
         moved = self._hd[-1] - d_img if self.compensate_position else np.zeros(3)
-        sig = self.measurement_sigma_m(float(np.linalg.norm(t_cam)))
-        Rm = (sig * sig) * np.eye(3)
+        sig = self.measurement_sigma_m(_norm(t_cam))
+        Rm = (sig * sig) * _EYE3
 
         if self._p is None:                              # first fix
             self._p = y + moved
@@ -486,7 +499,7 @@ class KalmanEstimator(_Base):
             return self._rejected(t_img, y, d_img, moved, Rm)
 
         K = self._P @ S_inv
-        I_K = np.eye(3) - K
+        I_K = _EYE3 - K
         self._p = self._p + K @ nu
         P = I_K @ self._P @ I_K.T + K @ Rm @ K.T         # Joseph form
         self._P = 0.5 * (P + P.T)
@@ -502,7 +515,7 @@ class KalmanEstimator(_Base):
         if self._streak:
             t0, a0, R0 = self._streak[-1]
             e = anchor - a0
-            C = R0 + Rm + (self.q_m2_s * abs(t_img - t0)) * np.eye(3)
+            C = R0 + Rm + (self.q_m2_s * abs(t_img - t0)) * _EYE3
             if float(e @ np.linalg.solve(C, e)) > self.gate_chi2:
                 self._streak.clear()
         self._streak.append((t_img, anchor, Rm))
