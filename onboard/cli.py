@@ -353,9 +353,15 @@ class _LogPump:
     the bus for them. Messages are written in the order they were published. A write that fails stops the log
     (said once on stderr); the runner flies on. The queue is bounded (``max_queued`` messages, most of a
     minute of a flight's traffic): a writer that stalls (a hung disk) costs the log the messages that find it full, said once
-    on stderr and counted (``dropped``), never the runner's memory."""
+    on stderr and counted (``dropped``), never the runner's memory.
+
+    ``fdi/status`` (one message per FDI sample, 250 Hz on a flight computer's link) is logged at most
+    ``FDI_STATUS_LOG_HZ`` of vehicle time, and always where its decision (detected, identified rotor, handled rotor)
+    differs from the sample before, or its clock went back (a restarted flight computer): the log keeps every
+    decision at its own sample, and the residuals at 50 Hz. Every other topic is logged whole."""
 
     MAX_QUEUED = 20_000
+    FDI_STATUS_LOG_HZ = 50.0  # Hz of vehicle time
 
     def __init__(self, writer, lock: threading.Lock, max_queued: int = MAX_QUEUED):
         import queue
@@ -364,12 +370,17 @@ class _LogPump:
         self._queue: queue.Queue = queue.Queue(maxsize=max_queued)
         self._failed = False
         self.dropped = 0
+        self._fdi_period_s = 1.0 / self.FDI_STATUS_LOG_HZ
+        self._fdi_logged_t = -math.inf  # vehicle time of the last fdi/status logged
+        self._fdi_decision: tuple | None = None  # the decision of the last fdi/status seen
         self._thread = threading.Thread(target=self._run, name="onboard-log", daemon=True)
         self._thread.start()
 
     def put(self, topic: str, msg) -> None:
         import queue
 
+        if topic == "fdi/status" and not self._fdi_due(msg):
+            return
         try:
             self._queue.put_nowait((topic, msg))
         except queue.Full:
@@ -377,6 +388,17 @@ class _LogPump:
             if self.dropped == 1:
                 typer.echo(f"warning: the flight log is {self._queue.maxsize} messages behind (is the disk stalled?);"
                            " messages are dropped from the log until it catches up", err=True)
+
+    def _fdi_due(self, st) -> bool:
+        """Whether this fdi/status is logged (the class docstring); called on the publisher's thread (the bus
+        serialises its publishers)."""
+        decision = (st.detected, st.detected_rotor, st.handled_rotor)
+        changed, self._fdi_decision = decision != self._fdi_decision, decision
+        t = st.t_s
+        if changed or t - self._fdi_logged_t >= self._fdi_period_s - 1e-9 or t < self._fdi_logged_t:
+            self._fdi_logged_t = t
+            return True
+        return False
 
     def _run(self) -> None:
         while (item := self._queue.get()) is not None:

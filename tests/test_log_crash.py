@@ -350,3 +350,43 @@ def test_the_runners_log_pump_keeps_order_and_bounds_its_queue_when_the_writer_s
     assert len(got) == 50 - pump.dropped
     # in the order they were published (which ones were dropped depends on when the pump's thread took the first)
     assert got[0] == 0 and all(a < b for a, b in zip(got, got[1:]))
+
+
+def test_the_runners_log_keeps_fdi_status_at_50_hz_and_every_decision(tmp_path: Path) -> None:
+    """`onboard run` logs fdi/status (one a FDI sample, 250 Hz) at 50 Hz of vehicle time, and every sample whose
+    decision differs from the one before (detection, identification, handling each at its own sample, not up to
+    20 ms late) and the first after the flight computer's clock went back; other topics are logged whole."""
+    import threading
+
+    from onboard.cli import _LogPump
+    from onboard.msgs import FdiStatus
+
+    path = tmp_path / "fdi.mcap"
+    writer = FlightLogWriter(str(path), {"scenario": "fdi thinning"})
+    lock = threading.Lock()
+    pump = _LogPump(writer, lock)
+
+    def status(t: float, i: int) -> FdiStatus:
+        rotor = 3 if i >= 313 else None
+        return FdiStatus(t, i >= 301, rotor, 3 if i >= 327 else None, (float(i),) + (0.0,) * 6, (1.0,) + (0.0,) * 6)
+
+    for i in range(500):  # 2 s at 250 Hz; detected at sample 301 (t 1.204 s), identified 313, handled 327
+        pump.put("fdi/status", status(i * 0.004, i))
+        pump.put("sensors/imu", ImuSample(i * 0.004, (0.0, 0.0, float(i)), (0.0, 0.0, -9.81)))
+    for i in range(10):  # the flight computer restarted: its clock starts again
+        pump.put("fdi/status", status(0.5 + i * 0.004, 1000 + i))
+    pump.close(timeout_s=30.0)
+    with lock:
+        writer.close()
+    fdi = [m for _, m in read_log(path, ["fdi/status"])]
+    samples = [int(m.residuals[0]) for m in fdi]
+    assert len(list(read_log(path, ["sensors/imu"]))) == 500
+    first = [i for i in samples if i < 1000]  # (the log reads in log time: the restarted clock's lie among them)
+    fdi = [m for m in fdi if m.residuals[0] < 1000]
+    for i in (301, 313, 327):  # each change of the decision at its own sample
+        assert i in first
+    assert [m.detected for m in fdi] == [i >= 301 for i in first]
+    periodic = [i for i in first if i not in (301, 313, 327)]
+    assert periodic[0] == 0 and 95 <= len(periodic) <= 101
+    assert max(b - a for a, b in zip(first, first[1:])) <= 5  # never more than 20 ms (5 samples) between two
+    assert [i for i in samples if i >= 1000] == [1000, 1005]  # after the restart: at once, then 50 Hz again

@@ -23,6 +23,9 @@ class PadVision:
     def __init__(self, pad: PadLayout, camera: CameraModel):
         self.pad, self.camera = pad, camera
         self.detector = PadDetector(pad, camera)
+        # quat_to_dcm is compiled code (numba): loaded here, not on the first frame (a runner without the simulator
+        # would otherwise pay numba's first load, about 2 s of CPU, in the vision thread as its camera starts)
+        quat_to_dcm(np.array([1.0, 0.0, 0.0, 0.0]))
 
     def detect(self, image: np.ndarray, t_s: float, q_ned_frd):
         """The detection (:class:`onboard.vision.detector.Detection`) in ``image`` exposed at ``t_s`` (s)."""

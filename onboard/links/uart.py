@@ -92,6 +92,10 @@ class _LinkEnd:
             port = self.port
             try:
                 data = port.read(port.in_waiting or 1)
+                if len(data) == 1:  # the first byte of a burst woke the read: what came with it, in the same feed
+                    more = port.in_waiting
+                    if more:
+                        data += port.read(more)
             except (serial.SerialException, OSError) as exc:
                 if self._stop.is_set():
                     return

@@ -120,7 +120,11 @@ class _RenderProcess:
             raise
         finally:
             os.close(fd)
-        self._ready = False  # the child's "ready" is awaited by the first render (it starts in a few seconds)
+        try:  # the camera is on before the flight: its first frame comes at once, as a powered-up camera's
+            self._await_ready()
+        except BaseException:
+            self._kill()
+            raise
 
     def _await_ready(self) -> None:
         try:
@@ -133,7 +137,6 @@ class _RenderProcess:
                                f"(exit status {self._proc.poll()})") from exc
         if reply != b"ready":
             raise RuntimeError(f"the simulated camera's rendering process failed: {reply.decode(errors='replace')}")
-        self._ready = True
 
     def render(self, rb: np.ndarray, pad_ne_m) -> np.ndarray | None:
         """The frame of rigid-body state ``rb`` with the pad at ``pad_ne_m``; None with the camera at the ground
@@ -141,13 +144,6 @@ class _RenderProcess:
         with self._lock:
             if self._closed:
                 return None
-            if not self._ready:
-                try:
-                    self._await_ready()
-                except RuntimeError:
-                    if self._closed:
-                        return None
-                    raise
             req = np.concatenate([np.asarray(rb, float)[:13], np.asarray(pad_ne_m, float)[:2]])
             try:
                 self._conn.send_bytes(req.tobytes())
@@ -200,6 +196,12 @@ def _render_child(fd: int, frame_fd: int) -> None:
         image = np.ndarray((cam.height, cam.width), np.uint8, buffer=shared)
         sim_camera = SimCamera(cam, init["pad"], pad_yaw_rad=init["pad_yaw_rad"], ground_seed=init["ground_seed"])
         degradation, rng = init["degradation"], init["rng"]
+        # the first frame builds the tiled ground (about 50 MB): done here, at the parent's priority and before
+        # "ready", on a generator of its own (the frames' generator is not drawn on), so the flight's first frame
+        # costs what every other frame does
+        warm = np.zeros(13)
+        warm[2], warm[6] = -10.0, 1.0  # 10 m above the origin, level
+        _render(sim_camera, warm, degradation, np.random.default_rng(0))
         os.nice(init["nice"])
     except Exception as exc:  # noqa: BLE001 (said to the parent, which raises it)
         conn.send_bytes(f"{type(exc).__name__}: {exc}".encode())
