@@ -173,7 +173,7 @@ def run(
             _fail(f"--api-hostname {name!r} is not a host name (letters, digits, dots and dashes; no port)")
     from onboard.api import ApiServer, create_app, is_local_address
     from onboard.mission import MissionError, load_mission, validate
-    from onboard.log import FlightLogWriter
+    from onboard.log import FlightLogWriter, LogPump
     from onboard.commands import CommandError, StartMission, UploadMission
     from onboard.sim.realtime import build_sim_runner
     from onboard.sources.opencv import CameraSourceError
@@ -266,7 +266,7 @@ def run(
     except OSError as exc:
         _fail(f"{exc.filename or sdir}: {exc.strerror or exc}")
     log_lock = threading.Lock()
-    log_pump = _LogPump(writer, log_lock)
+    log_pump = LogPump(writer, log_lock)
     bus.subscribe_all(log_pump.put)  # camera frames: the writer logs them only as foxglove images, thinned
 
     stop = threading.Event()
@@ -344,96 +344,6 @@ def run(
                       else "") + f"; log {log_path}")
     if runner.error is not None:
         raise typer.Exit(1)
-
-
-class _LogPump:
-    """The flight log written on a thread of its own: a bus subscriber only queues the message, so that no thread
-    that publishes (the control thread and the simulated world's, holding the flight core; the vision thread) waits
-    for the log's JSON, its Foxglove views or a chunk's compression (up to tens of ms on a loaded machine), nor holds
-    the bus for them. Messages are written in the order they were published. A write that fails stops the log
-    (said once on stderr); the runner flies on. The queue is bounded (``max_queued`` messages, most of a
-    minute of a flight's traffic): a writer that stalls (a hung disk) costs the log the messages that find it full, said once
-    on stderr and counted (``dropped``), never the runner's memory.
-
-    ``fdi/status`` (one message per FDI sample, 250 Hz on a flight computer's link) is logged at most
-    ``FDI_STATUS_LOG_HZ`` of vehicle time, and always where its decision (detected, identified rotor, handled rotor)
-    differs from the sample before, or its clock went back (a restarted flight computer): the log keeps every
-    decision at its own sample, and the residuals at 50 Hz. Every other topic is logged whole."""
-
-    MAX_QUEUED = 20_000
-    FDI_STATUS_LOG_HZ = 50.0  # Hz of vehicle time
-
-    def __init__(self, writer, lock: threading.Lock, max_queued: int = MAX_QUEUED):
-        import queue
-
-        self.writer, self.lock = writer, lock
-        self._queue: queue.Queue = queue.Queue(maxsize=max_queued)
-        self._failed = False
-        self.dropped = 0
-        self._fdi_period_s = 1.0 / self.FDI_STATUS_LOG_HZ
-        self._fdi_logged_t = -math.inf  # vehicle time of the last fdi/status logged
-        self._fdi_decision: tuple | None = None  # the decision of the last fdi/status seen
-        self._thread = threading.Thread(target=self._run, name="onboard-log", daemon=True)
-        self._thread.start()
-
-    def put(self, topic: str, msg) -> None:
-        import queue
-
-        if topic == "fdi/status" and not self._fdi_due(msg):
-            return
-        try:
-            self._queue.put_nowait((topic, msg))
-        except queue.Full:
-            self.dropped += 1
-            if self.dropped == 1:
-                typer.echo(f"warning: the flight log is {self._queue.maxsize} messages behind (is the disk stalled?);"
-                           " messages are dropped from the log until it catches up", err=True)
-
-    def _fdi_due(self, st) -> bool:
-        """Whether this fdi/status is logged (the class docstring); called on the publisher's thread (the bus
-        serialises its publishers)."""
-        decision = (st.detected, st.detected_rotor, st.handled_rotor)
-        changed, self._fdi_decision = decision != self._fdi_decision, decision
-        t = st.t_s
-        if changed or t - self._fdi_logged_t >= self._fdi_period_s - 1e-9 or t < self._fdi_logged_t:
-            self._fdi_logged_t = t
-            return True
-        return False
-
-    def _run(self) -> None:
-        while (item := self._queue.get()) is not None:
-            self._write(item)
-
-    def _write(self, item) -> None:
-        if self._failed:
-            return
-        with self.lock:
-            if self.writer.closed:
-                return
-            try:
-                self.writer.write(*item)
-            except Exception as exc:  # noqa: BLE001 (a full disk must not stop the flight)
-                self._failed = True
-                typer.echo(f"warning: the flight log stopped: {type(exc).__name__}: {exc}", err=True)
-
-    def close(self, timeout_s: float = 2.0) -> None:
-        """Write what is queued (on the pump's thread, then here what came after), and stop the thread."""
-        import queue
-
-        try:
-            self._queue.put(None, timeout=timeout_s)
-        except queue.Full:
-            return  # the writer is stuck: the log is closed without the rest
-        self._thread.join(timeout_s)
-        if self._thread.is_alive():
-            return  # the writer is stuck (a hung disk): the log is closed without the rest
-        while True:
-            try:
-                item = self._queue.get_nowait()
-            except queue.Empty:
-                return
-            if item is not None:
-                self._write(item)
 
 
 def _mavsdk_runner(url, bus, cam, camera, pad, allow_faults, airframe, controller, fdi, landing, fc_mission):

@@ -331,13 +331,13 @@ def test_the_runners_log_pump_keeps_order_and_bounds_its_queue_when_the_writer_s
     queued is written in the order it was published once the writer goes on."""
     import threading
 
-    from onboard.cli import _LogPump
+    from onboard.log import LogPump
 
     path = tmp_path / "pump.mcap"
     writer = FlightLogWriter(str(path), {"scenario": "stalled log"})
     lock = threading.Lock()
     lock.acquire()  # the stall: the pump's thread waits for the writer
-    pump = _LogPump(writer, lock, max_queued=10)
+    pump = LogPump(writer, lock, max_queued=10)
     for i in range(50):
         pump.put("sensors/imu", ImuSample(i * 0.005, (0.0, 0.0, float(i)), (0.0, 0.0, -9.81)))
     # one message may be in the pump's hands (waiting on the lock), ten in the queue: the rest are dropped
@@ -358,13 +358,13 @@ def test_the_runners_log_keeps_fdi_status_at_50_hz_and_every_decision(tmp_path: 
     20 ms late) and the first after the flight computer's clock went back; other topics are logged whole."""
     import threading
 
-    from onboard.cli import _LogPump
+    from onboard.log import LogPump
     from onboard.msgs import FdiStatus
 
     path = tmp_path / "fdi.mcap"
     writer = FlightLogWriter(str(path), {"scenario": "fdi thinning"})
     lock = threading.Lock()
-    pump = _LogPump(writer, lock)
+    pump = LogPump(writer, lock)
 
     def status(t: float, i: int) -> FdiStatus:
         rotor = 3 if i >= 313 else None

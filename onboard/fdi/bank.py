@@ -340,7 +340,7 @@ class FdiBank:
     @property
     def threshold_rad_s(self) -> float:
         """Detection threshold now: the fixed one plus what model error would explain (adaptive)."""
-        return self._threshold + float(self.st.model_doubt[0])
+        return self._threshold + self.st.model_doubt.item(0)
 
     def step(self, t_s: float, gyro_frd_rad_s: np.ndarray, thrust_cmd_n: np.ndarray, tilt_cmd_rad: np.ndarray,
              airborne: bool, altitude_m: float) -> FdiDecision:
@@ -398,7 +398,7 @@ class FdiBank:
         else:
             self._candidate, self._candidate_s = None, 0.0
         if d.detected_t_s is None:
-            self._above_s = self._above_s + dt if r0 > self._threshold + st.model_doubt.item(0) else 0.0
+            self._above_s = self._above_s + dt if r0 > self.threshold_rad_s else 0.0
             if self._above_s >= self._detect_persistence_s - 1e-9:
                 d.detected_t_s = t_s
                 self._quiet_s = 0.0

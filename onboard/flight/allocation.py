@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from onboard.flight.geometry import same_float
-from onboard.flight.jit import kernel
+from onboard.flight.jit import kernel, nan_scratch
 
 #: weights of the rows [tau_x, tau_y, tau_z, f_z] after normalisation: yaw is given up first
 PRIORITY = np.array([1.0, 1.0, 0.001, 1.0])
@@ -81,9 +81,7 @@ def alloc_work_size(nr: int, n: int) -> int:
 @njit(cache=True)
 def new_alloc_work(nr: int, n: int) -> np.ndarray:
     """A scratch array for :func:`allocate_kernel_work`, its caches empty."""
-    work = np.empty(_offsets(nr, n)[-1])
-    work[:] = np.nan
-    return work
+    return nan_scratch(_offsets(nr, n)[-1])
 
 
 @kernel

@@ -14,9 +14,19 @@ the same expressions), so results are the same bit for bit.
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 
 def kernel(fn):
     """Compile ``fn`` as an allocation-free kernel (see the module's docstring); cached like every njit here."""
     return njit(cache=True, _nrt=False)(fn)
+
+
+@njit(cache=True)
+def nan_scratch(size: int) -> np.ndarray:
+    """A kernel's scratch array of ``size`` floats, every entry NaN: its cache keys say "never computed"
+    (a NaN equals nothing, :func:`onboard.flight.geometry.same_float`)."""
+    work = np.empty(size)
+    work[:] = np.nan
+    return work

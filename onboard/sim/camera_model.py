@@ -39,6 +39,7 @@ from onboard.flight.rotations import dcm_to_quat, quat_to_dcm
 from onboard.msgs import PadObservation, PadTruth
 from onboard.sim.lockstep_camera import DEGRADATIONS, Blinding
 from onboard.vision.camera import CameraModel
+from onboard.vision.estimator import vec_norm
 from onboard.vision.pad import PadLayout, marker_cells
 
 CAMERA_MODES = ("rendered", "model")
@@ -202,16 +203,9 @@ def pad_in_camera(camera: CameraModel, pad_ne_m, rb: np.ndarray) -> tuple[np.nda
     return R_nc.T @ (origin - p_cam), R_nc.T @ R_np
 
 
-def _norm(a: np.ndarray) -> float:
-    """``float(np.linalg.norm(a))`` of a float vector as numpy computes it (the same dot, the same square root),
-    without the call's overhead: every frame comes here."""
-    a = a.ravel(order="K")
-    return math.sqrt(a.dot(a))
-
-
 def view_geometry(t_cam_pad: np.ndarray, R_cam_pad: np.ndarray) -> tuple[float, float]:
     """(range m, view angle deg): camera to pad centre, and the angle of that line from the pad's normal."""
-    rng = _norm(t_cam_pad)
+    rng = vec_norm(t_cam_pad)
     normal = R_cam_pad[:, 2]  # pad +z (toward the sky) in the camera frame
     cosang = float(-(t_cam_pad @ normal)) / max(rng, 1e-9)
     return rng, math.degrees(math.acos(max(-1.0, min(1.0, cosang))))
@@ -370,7 +364,7 @@ class ModelVision:
         proj, _ = cv2.projectPoints(obj, rvec, tvec, cam.K, cam.dist)
         sq = np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1)
         err = math.sqrt(float(np.add.reduce(sq)) / len(sq))  # np.sqrt(np.mean(sq)): the same sum, the same division
-        return PadObservation(t_s, tuple(t.tolist()), tuple(dcm_to_quat(R).tolist()), ids, _norm(t), err, mode)
+        return PadObservation(t_s, tuple(t.tolist()), tuple(dcm_to_quat(R).tolist()), ids, vec_norm(t), err, mode)
 
 
 def model_camera(camera: CameraModel, pad: PadLayout, pad_ne_m, rng: np.random.Generator, degradation: str = "mild",

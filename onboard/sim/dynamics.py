@@ -21,7 +21,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from onboard.flight.jit import kernel
+from onboard.flight.jit import kernel, nan_scratch
 from onboard.flight.geometry import (rotor_axes_cached, rotor_axes_frd, rotor_wrench6,  # noqa: F401 (re-exported)
                                      rotor_wrench_frd)
 from onboard.flight.rotations import quat_to_dcm9
@@ -118,9 +118,7 @@ def physics_work_size(n_rotors: int) -> int:
 @njit(cache=True)
 def new_physics_work(n_rotors: int) -> np.ndarray:
     """A scratch array for :func:`physics_step_work`, its cached rotor axes marked stale (NaN keys)."""
-    work = np.empty(physics_work_size(n_rotors))
-    work[:] = np.nan
-    return work
+    return nan_scratch(physics_work_size(n_rotors))
 
 
 @kernel

@@ -21,7 +21,7 @@ from numba import njit
 
 from onboard.fdi.bank import compiled_entry
 from onboard.flight import control as fc
-from onboard.flight.jit import kernel
+from onboard.flight.jit import kernel, nan_scratch
 from onboard.flight.geometry import FailureState, RotorGeometry, rotor_index
 from onboard.flight.rotations import quat_from_rotvec4, quat_mul4, tilt_angle_rad
 from onboard.msgs import (AllocationStatus, FlightMode, ImuSample, MotorCommands, MotorThrusts,
@@ -57,9 +57,7 @@ def work_size(n_rotors: int) -> int:
 @njit(cache=True)
 def new_work(n_rotors: int) -> np.ndarray:
     """A fresh scratch array for :func:`advance_kernel_work` (its caches empty)."""
-    work = np.empty(work_size(n_rotors))
-    work[:] = np.nan
-    return work
+    return nan_scratch(work_size(n_rotors))
 
 
 @kernel

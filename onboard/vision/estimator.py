@@ -99,6 +99,13 @@ _EYE3.flags.writeable = False  # shared by every filter: built once, not at ever
 
 # --------------------------------------------------------------------------- helpers
 
+def vec_norm(a: np.ndarray) -> float:
+    """``float(np.linalg.norm(a))`` of a float vector, computed as numpy does it (the same dot, the same square
+    root) without the call's overhead: the per-tick and per-frame paths call it at every sample."""
+    a = a.ravel(order="K")
+    return math.sqrt(a.dot(a))
+
+
 def quat_to_dcm(q: np.ndarray) -> np.ndarray:
     """``R_ned_frd`` of ``q_ned_frd`` (w, x, y, z; normalised here), numpy twin of ``onboard.flight.rotations``."""
     w, x, y, z = (float(c) for c in q)
@@ -122,7 +129,7 @@ def quat_slerp(q0: np.ndarray, q1: np.ndarray, f: float) -> np.ndarray:
     else:
         th = math.acos(d)
         q = (math.sin((1.0 - f) * th) * q0 + math.sin(f * th) * q1) / math.sin(th)
-    return q / _norm(q)
+    return q / vec_norm(q)
 
 
 def vehicle_minus_pad_ned_m(t_cam_pad_m: np.ndarray, R_ned_frd: np.ndarray, R_b_c: np.ndarray,
@@ -146,13 +153,6 @@ class PadRelativeEstimate:
     t_s: float
     pos_ned_m: np.ndarray
     cov_ned_m2: np.ndarray | None
-
-
-def _norm(a: np.ndarray) -> float:
-    """``float(np.linalg.norm(a))`` of a float vector, computed as numpy does it (the same dot, the same square
-    root) without the call's overhead: the per-tick paths call it at every sample."""
-    a = a.ravel(order="K")
-    return math.sqrt(a.dot(a))
 
 
 def _vec(x, n: int, name: str) -> np.ndarray:
@@ -179,7 +179,7 @@ class _Base:
         v = _vec(vel_ned_m_s, 3, "vel_ned_m_s")
         q = _vec(q_ned_frd, 4, "q_ned_frd")
         t = float(t_s)
-        n = _norm(q)
+        n = vec_norm(q)
         v0, v1, v2 = v.tolist()
         if not (math.isfinite(t) and math.isfinite(v0) and math.isfinite(v1) and math.isfinite(v2)
                 and math.isfinite(n) and n > 1e-9) or \
@@ -199,7 +199,7 @@ class _Base:
         c0, c1, c2 = t_cam.tolist()
         ok = (math.isfinite(t) and math.isfinite(c0) and math.isfinite(c1) and math.isfinite(c2)
               and bool(np.isfinite(R).all()) and (tb is None or bool(np.isfinite(tb).all()))
-              and _norm(t_cam) > 0.0 and self._q is not None)
+              and vec_norm(t_cam) > 0.0 and self._q is not None)
         if not ok:
             self._stats["rejected_invalid"] += 1
             return None
@@ -480,7 +480,7 @@ class KalmanEstimator(_Base):
         y = vehicle_minus_pad_ned_m(t_cam, quat_to_dcm(q_use), R_bc, tb)
         # motion of the vehicle since the image was taken (NED m)
         moved = self._hd[-1] - d_img if self.compensate_position else np.zeros(3)
-        sig = self.measurement_sigma_m(_norm(t_cam))
+        sig = self.measurement_sigma_m(vec_norm(t_cam))
         Rm = (sig * sig) * _EYE3
 
         if self._p is None:                              # first fix
