@@ -101,3 +101,24 @@ def test_the_shipped_model_says_where_it_came_from():
     assert set(prov["degradations"]) == {"clean", "mild", "random"}
     assert prov["pad"]["markers"] and prov["camera"]["name"] == sr305_camera().name
     assert all(v["markers_in_view"] > 100 for v in prov["samples"].values())
+
+
+def test_the_compiled_projection_sees_what_opencvs_projection_sees():
+    """visible_markers projects every pad point in one compiled call: the same markers, the same pad points and
+    OpenCV's pixels (to rounding) as projecting marker by marker through cv2.projectPoints."""
+    cam, pad = sr305_camera(), PadLayout()
+    vis = cm.ModelVision(pad, cam, cm.load_noise().table("mild"), np.random.default_rng(0))
+    rng = np.random.default_rng(3)
+    seen_any = with_grid = 0
+    for _ in range(150):
+        rb = _rb(rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(0.5, 15), rng.normal(0, 8), rng.normal(0, 8),
+                 rng.uniform(-180, 180))
+        t_cp, R_cp = cm.pad_in_camera(cam, (0.0, 0.0), rb)
+        got, want = vis.visible_markers(t_cp, R_cp), vis._visible_opencv(t_cp, R_cp)
+        assert got.keys() == want.keys()
+        for mid, (px, obj) in got.items():
+            assert np.array_equal(obj, want[mid][1])
+            assert np.abs(px - want[mid][0]).max() < 1e-9
+            with_grid += len(obj) > 4
+        seen_any += bool(got)
+    assert seen_any > 50 and with_grid > 20

@@ -18,9 +18,10 @@ and spoiled the way the detector was measured to spoil them on rendered frames
   in the file for the record).
 
 The pose then comes from those points exactly as the detector's pose step makes it: every marker's four
-corners and, where a cell spans at least 6 px, its X-junction grid corners, ``SOLVEPNP_IPPE`` with the
-planar ambiguity resolved by the pad normal expected from the attitude estimate, polished with
-``solvePnPRefineLM`` (:meth:`ModelVision.pose`). Range: distance from the camera to the pad centre (m);
+corners and, where a cell spans at least 6 px, its X-junction grid corners, IPPE (compiled; OpenCV's
+``SOLVEPNP_IPPE`` candidates) with the
+planar ambiguity resolved by the pad normal expected from the attitude estimate, polished on all points
+(:func:`onboard.vision.pnp.planar_pose`, the detector's own pose step; :meth:`ModelVision.pose`). Range: distance from the camera to the pad centre (m);
 view angle: between the pad's normal and the line of sight from the pad centre to the camera (degrees).
 """
 
@@ -31,7 +32,6 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from onboard.files import InputFileError, load_yaml, read_input_text
@@ -41,6 +41,7 @@ from onboard.sim.lockstep_camera import DEGRADATIONS, Blinding
 from onboard.vision.camera import CameraModel
 from onboard.vision.estimator import vec_norm
 from onboard.vision.pad import PadLayout, marker_cells
+from onboard.vision.pnp import distortion12, planar_pose, project_kernel
 
 CAMERA_MODES = ("rendered", "model")
 NOISE_FILE = Path(__file__).resolve().parent.parent / "params" / "camera_noise.yaml"
@@ -192,15 +193,21 @@ def pad_points(pad: PadLayout) -> dict[int, tuple[np.ndarray, np.ndarray, np.nda
     return out
 
 
-def pad_in_camera(camera: CameraModel, pad_ne_m, rb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+#: pad frame (east-north-up, top to north) to NED
+_R_NED_PAD = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+def pad_in_camera(camera: CameraModel, pad_ne_m, rb: np.ndarray,
+                  R_nb: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Truth: the pad origin in the camera frame (m) and ``R_cam_pad``, for a pad laid top to north (pad frame
-    east-north-up), as :class:`onboard.sim.camera.SimCamera` lays it, seen from rigid-body state ``rb``."""
-    R_nb = quat_to_dcm(rb[6:10])
+    east-north-up), as :class:`onboard.sim.camera.SimCamera` lays it, seen from rigid-body state ``rb``
+    (``R_nb``: its attitude as a matrix, where the caller has it already)."""
+    if R_nb is None:
+        R_nb = quat_to_dcm(rb[6:10])
     p_cam = rb[0:3] + R_nb @ camera.t_b_c_m
     R_nc = R_nb @ camera.R_b_c
     origin = np.array([pad_ne_m[0], pad_ne_m[1], 0.0])
-    R_np = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-    return R_nc.T @ (origin - p_cam), R_nc.T @ R_np
+    return R_nc.T @ (origin - p_cam), R_nc.T @ _R_NED_PAD
 
 
 def view_geometry(t_cam_pad: np.ndarray, R_cam_pad: np.ndarray) -> tuple[float, float]:
@@ -252,7 +259,7 @@ class ModelCamera:
         R_nb = quat_to_dcm(rb[6:10])
         if -(rb[2] + (R_nb @ self.camera.t_b_c_m)[2]) <= 0.01:
             return None  # the camera is at the ground
-        t_cp, R_cp = pad_in_camera(self.camera, self.pad_ne_m, rb)
+        t_cp, R_cp = pad_in_camera(self.camera, self.pad_ne_m, rb, R_nb)
         return ModelFrame(t, t_cp, R_cp)
 
 
@@ -262,6 +269,21 @@ class ModelVision:
     def __init__(self, pad: PadLayout, camera: CameraModel, table: NoiseTable, rng: np.random.Generator):
         self.pad, self.camera, self.table, self.rng = pad, camera, table, rng
         self.points = pad_points(pad)
+        # every marker's corners and grid corners one after the other in one array, projected in one call a
+        # frame (onboard.vision.pnp.project_kernel) into buffers kept here; each marker's pad points as the
+        # pose step takes them (read-only: every detection hands the same arrays on)
+        spans, stack, k = [], [], 0
+        for mid, (corners, grid, _) in self.points.items():
+            both = np.concatenate([corners, grid])
+            both.setflags(write=False)
+            spans.append((mid, k, len(grid), corners, both))
+            stack.append(both)
+            k += len(both)
+        self._spans = tuple(spans)
+        self._stack = np.ascontiguousarray(np.concatenate(stack)) if stack else np.empty((0, 3))
+        self._cam_buf, self._px_buf = np.empty((k, 3)), np.empty((k, 2))
+        self._K = np.ascontiguousarray(camera.K, dtype=np.float64)
+        self._d = distortion12(camera.dist)
         self._roles = {m.marker_id: m.role for m in pad.markers}
         self._min_side_px = 2.0 * pad.cell_counts  # the detector's smallest marker it believes
         self._found_last = False
@@ -269,30 +291,21 @@ class ModelVision:
     def visible_markers(self, t_cam_pad: np.ndarray, R_cam_pad: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         """The markers wholly in the image and big enough to decode: id -> (image points, pad points), true.
 
-        Every frame comes here, so the points in front of the camera are projected in one call (each point is
-        projected on its own, so the pixels are those of a call per marker) and the checks are made on floats."""
+        Every frame comes here, so every pad point is projected in one compiled call (each point on its own:
+        ``cv2.projectPoints``' formula, its pixels to rounding) and the checks are made on floats."""
         cam = self.camera
-        Rt = R_cam_pad.T
-        ahead, parts = [], []
-        for mid, (corners, grid, _) in self.points.items():
-            c_cam = corners @ Rt + t_cam_pad
-            if c_cam[:, 2].min() <= 0.01:
-                continue
-            ahead.append((mid, corners, grid, len(grid)))
-            parts.append(c_cam)
-            if len(grid):
-                parts.append(grid @ Rt + t_cam_pad)
-        if not ahead:
-            return {}
-        px_all = cam.project(np.concatenate(parts) if len(parts) > 1 else parts[0])
+        if self._d is None:  # a tilted sensor: OpenCV's projection, marker by marker
+            return self._visible_opencv(t_cam_pad, R_cam_pad)
+        xyz, pix = self._cam_buf, self._px_buf
+        project_kernel(self._stack, np.ascontiguousarray(R_cam_pad, dtype=np.float64),
+                       np.ascontiguousarray(t_cam_pad, dtype=np.float64), self._K, self._d, xyz, pix)
+        zs = xyz[:, 2].tolist()
         out = {}
         lo, hi_u, hi_v = EDGE_MARGIN_PX, cam.width - 1 - EDGE_MARGIN_PX, cam.height - 1 - EDGE_MARGIN_PX
-        k = 0
-        for mid, corners, grid, n_grid in ahead:
-            px = px_all[k:k + 4]
-            gpx = px_all[k + 4:k + 4 + n_grid]
-            k += 4 + n_grid
-            (u0, v0), (u1, v1), (u2, v2), (u3, v3) = px.tolist()
+        for mid, k, n_grid, corners, both in self._spans:
+            if min(zs[k], zs[k + 1], zs[k + 2], zs[k + 3]) <= 0.01:
+                continue
+            (u0, v0), (u1, v1), (u2, v2), (u3, v3) = pix[k:k + 4].tolist()
             if (min(u0, u1, u2, u3) < lo or min(v0, v1, v2, v3) < lo
                     or max(u0, u1, u2, u3) > hi_u or max(v0, v1, v2, v3) > hi_v):
                 continue
@@ -301,11 +314,32 @@ class ModelVision:
                     + math.sqrt((u2 - u3) ** 2 + (v2 - v3) ** 2) + math.sqrt((u3 - u0) ** 2 + (v3 - v0) ** 2)) / 4.0
             if side < self._min_side_px:
                 continue
-            pts, obj = px, corners
             if side / self.pad.cell_counts >= GRID_MIN_CELL_PX and n_grid:
-                pts = np.concatenate([px, gpx])
-                obj = np.concatenate([corners, grid])
-            out[mid] = (pts, obj)
+                out[mid] = (pix[k:k + 4 + n_grid].copy(), both)
+            else:
+                out[mid] = (pix[k:k + 4].copy(), corners)
+        return out
+
+    def _visible_opencv(self, t_cam_pad: np.ndarray, R_cam_pad: np.ndarray) -> dict:
+        """:meth:`visible_markers` through ``cv2.projectPoints`` (the tilted sensor's 14 coefficients)."""
+        cam = self.camera
+        out = {}
+        lo, hi_u, hi_v = EDGE_MARGIN_PX, cam.width - 1 - EDGE_MARGIN_PX, cam.height - 1 - EDGE_MARGIN_PX
+        for mid, _, n_grid, corners, both in self._spans:
+            c_cam = corners @ R_cam_pad.T + t_cam_pad
+            if c_cam[:, 2].min() <= 0.01:
+                continue
+            px_all = cam.project(both @ R_cam_pad.T + t_cam_pad)
+            px = px_all[:4]
+            if px[:, 0].min() < lo or px[:, 1].min() < lo or px[:, 0].max() > hi_u or px[:, 1].max() > hi_v:
+                continue
+            side = float(np.mean(np.linalg.norm(px - np.roll(px, -1, axis=0), axis=1)))
+            if side < self._min_side_px:
+                continue
+            if side / self.pad.cell_counts >= GRID_MIN_CELL_PX and n_grid:
+                out[mid] = (px_all, both)
+            else:
+                out[mid] = (px.copy(), corners)
         return out
 
     def detect(self, frame: ModelFrame, t_s: float, q_ned_frd) -> ModelDetection:
@@ -346,25 +380,14 @@ class ModelVision:
 
     def pose(self, img: np.ndarray, obj: np.ndarray, ids: tuple[int, ...], t_s: float,
              normal_cam: np.ndarray | None, mode: str) -> PadObservation | None:
-        """The pad's pose from image points and their pad-frame points, as the detector's pose step makes it
-        (IPPE, the solution facing ``normal_cam``, then Levenberg-Marquardt); None behind the camera."""
-        cam = self.camera
-        _, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, img, cam.K, cam.dist, flags=cv2.SOLVEPNP_IPPE)
-        if normal_cam is None or len(rvecs) < 2:
-            k = int(np.argmin(np.ravel(errs))) if len(rvecs) > 1 else 0
-        else:
-            k = int(np.argmax([float(cv2.Rodrigues(r)[0][:, 2] @ normal_cam) for r in rvecs]))
-        rvec, tvec = rvecs[k], tvecs[k]
-        if len(obj) > 4:
-            rvec, tvec = cv2.solvePnPRefineLM(obj, img, cam.K, cam.dist, rvec.copy(), tvec.copy())
-        t = tvec.ravel()
-        if t[2] <= 0.0:
+        """The pad's pose from image points and their pad-frame points by the detector's own pose step
+        (:func:`onboard.vision.pnp.planar_pose`); None where it gives none or behind the camera."""
+        pose = planar_pose(obj, img, self.camera.K, self.camera.dist, normal_cam)
+        if pose is None or pose.t[2] <= 0.0:
             return None
-        R = cv2.Rodrigues(rvec)[0]
-        proj, _ = cv2.projectPoints(obj, rvec, tvec, cam.K, cam.dist)
-        sq = np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1)
-        err = math.sqrt(float(np.add.reduce(sq)) / len(sq))  # np.sqrt(np.mean(sq)): the same sum, the same division
-        return PadObservation(t_s, tuple(t.tolist()), tuple(dcm_to_quat(R).tolist()), ids, vec_norm(t), err, mode)
+        t = pose.t
+        return PadObservation(t_s, tuple(t.tolist()), tuple(dcm_to_quat(pose.R).tolist()), ids, vec_norm(t),
+                              pose.rms_px, mode)
 
 
 def model_camera(camera: CameraModel, pad: PadLayout, pad_ne_m, rng: np.random.Generator, degradation: str = "mild",

@@ -20,7 +20,9 @@ Strategy (facts measured with OpenCV 5.1 are in ``shared/notes/vision-facts.md``
   data cells is read while the inner is too small to decode;
 - corners refined to sub-pixel; pose per marker with ``SOLVEPNP_IPPE_SQUARE``, the
   planar ambiguity resolved with the pad normal expected from the vehicle's attitude
-  when given; the pad's pose from all corners seen together (``SOLVEPNP_IPPE``).
+  when given; the pad's pose from all corners seen together (IPPE, compiled: OpenCV's ``SOLVEPNP_IPPE``
+  candidates; polished on all points:
+  :func:`onboard.vision.pnp.planar_pose`, the pose step the measured camera model shares).
 
 Only the pad's own ids are accepted, so other markers in view are ignored.
 Frames: OpenCV camera frame; pad frame in :mod:`onboard.vision.pad`.
@@ -39,6 +41,7 @@ from onboard.flight.rotations import dcm_to_quat
 from onboard.msgs import MarkerObservation, PadObservation
 from onboard.vision.camera import CameraModel
 from onboard.vision.pad import PadLayout, aruco_dictionary, marker_cells
+from onboard.vision.pnp import choose, planar_pose
 
 
 @dataclass(frozen=True)
@@ -245,7 +248,7 @@ class PadDetector:
         if quads:
             result.markers = [self._marker_pose(mid, q, t_s, expected_normal_cam) for mid, q in quads.items()]
             result.pad = self._pad_pose(image, quads, t_s, expected_normal_cam, mode)
-            if result.pad.t_cam_pad_m[2] <= 0.0:  # behind the camera: not a real pose
+            if result.pad is None or result.pad.t_cam_pad_m[2] <= 0.0:  # none, or behind the camera: not a real pose
                 result.pad = None
                 result.markers = []
                 quads = {}
@@ -757,25 +760,20 @@ class PadDetector:
         return pts.reshape(4, 2).astype(np.float64)
 
     # ------------------------------------------------------------------ pose
-    def _choose(self, rvecs, tvecs, errs, normal: np.ndarray | None) -> int:
-        if normal is None or len(rvecs) < 2:
-            return int(np.argmin(np.ravel(errs))) if len(rvecs) > 1 else 0
-        score = [float(cv2.Rodrigues(r)[0][:, 2] @ normal) for r in rvecs]
-        return int(np.argmax(score))
-
     def _marker_pose(self, mid: int, quad: np.ndarray, t_s: float, normal: np.ndarray | None) -> MarkerObservation:
         spec = self._ids[mid]
         n, rvecs, tvecs, errs = cv2.solvePnPGeneric(spec.object_points_m(), quad, self.camera.K, self.camera.dist,
                                                     flags=cv2.SOLVEPNP_IPPE_SQUARE)
-        k = self._choose(rvecs, tvecs, errs, normal)
+        k = choose(rvecs, errs, normal)
         R = cv2.Rodrigues(rvecs[k])[0]
         return MarkerObservation(t_s, mid, spec.size_m, tuple((float(x), float(y)) for x, y in quad),
                                  tuple(float(v) for v in tvecs[k].ravel()), tuple(dcm_to_quat(R).tolist()),
                                  float(np.ravel(errs)[k]))
 
     def _pad_pose(self, image: np.ndarray, quads: dict[int, np.ndarray], t_s: float, normal: np.ndarray | None,
-                  mode: str) -> PadObservation:
-        """Pose of the pad from every refined grid corner of every marker seen (``SOLVEPNP_IPPE``).
+                  mode: str) -> PadObservation | None:
+        """Pose of the pad from every refined grid corner of every marker seen (:func:`onboard.vision.pnp.planar_pose`:
+        IPPE, the solution facing ``normal``, polished on all points); None where no pose follows.
 
         The four outer corners alone give the pose too (IPPE_SQUARE), but the marker's
         inner cell corners are many more points at known places: using them all cuts
@@ -788,15 +786,9 @@ class PadDetector:
             obj_pts.append(xyz)
         img = np.concatenate(img_pts)
         obj = np.concatenate(obj_pts)
-        n, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, img, self.camera.K, self.camera.dist,
-                                                    flags=cv2.SOLVEPNP_IPPE)
-        k = self._choose(rvecs, tvecs, errs, normal)
-        rvec, tvec = rvecs[k], tvecs[k]
-        if len(obj) > 4:  # polish both unknowns on all points (IPPE is a closed form on the homography)
-            rvec, tvec = cv2.solvePnPRefineLM(obj, img, self.camera.K, self.camera.dist, rvec.copy(), tvec.copy())
-        R = cv2.Rodrigues(rvec)[0]
-        t = tvec.ravel()
-        proj, _ = cv2.projectPoints(obj, rvec, tvec, self.camera.K, self.camera.dist)
-        err = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
-        return PadObservation(t_s, tuple(float(v) for v in t), tuple(dcm_to_quat(R).tolist()),
-                              tuple(sorted(quads)), float(np.linalg.norm(t)), err, mode)
+        pose = planar_pose(obj, img, self.camera.K, self.camera.dist, normal)  # the one pose step
+        if pose is None:
+            return None
+        t = pose.t
+        return PadObservation(t_s, tuple(float(v) for v in t), tuple(dcm_to_quat(pose.R).tolist()),
+                              tuple(sorted(quads)), float(np.linalg.norm(t)), pose.rms_px, mode)
