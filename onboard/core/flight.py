@@ -275,12 +275,11 @@ class FlightCore:
     def _loop_step(self, st: VehicleState) -> None:
         """The landing loop on ``st``: predict the estimator, apply the observations due, one controller step."""
         self._loop_t = st.t_s
-        vel = np.array(st.vel_ned_m_s)
-        self.loop.predict(st.t_s, vel, np.array(st.q_ned_frd))
+        vel = st.vel_ned_m_s  # tuples of floats: the estimator checks them (one place), the loop reads them as floats
+        self.loop.predict(st.t_s, vel, st.q_ned_frd)
         detected, handled = self.fdi_flags()
-        w = np.array(st.omega_frd_rad_s, dtype=float)
-        # float(np.linalg.norm(w)) as numpy computes it (the same dot, the same square root), without its overhead
-        self.loop.control(st.t_s, vel, math.sqrt(w.dot(w)), detected, handled)
+        # the body-rate magnitude from omega, computed by the controller only where it needs it (after an abort)
+        self.loop.control(st.t_s, vel, None, detected, handled, st.omega_frd_rad_s)
 
     def _publish_setpoint(self, t_s: float) -> None:
         sp = self.loop.last_setpoint_ned_m_s

@@ -84,6 +84,44 @@ class LandingOutput:
     disarm: bool = False
 
 
+def _level(mean) -> float | None:
+    """The steady disturbance's magnitude (m/s^2) as numpy's hypot gives it; None without an estimate."""
+    return None if mean is None else float(np.hypot(float(mean[0]), float(mean[1])))
+
+
+def _floats(a) -> tuple | None:
+    if a is None:
+        return None
+    return tuple(a.tolist()) if type(a) is np.ndarray else tuple(float(c) for c in a)
+
+
+class _In:
+    """A :class:`LandingInput` as the controller's step uses it: plain floats, tuples for the vectors, and the
+    steady disturbance's magnitude computed once (the landing loop builds it directly at every tick)."""
+
+    __slots__ = ("t", "rel", "age", "vel", "inner", "detected", "handled", "_rate", "gust", "level", "omega")
+
+    def __init__(self, t, rel, age, vel, inner, detected, handled, rate, gust, level, omega=None):
+        self.t, self.rel, self.age, self.vel, self.inner = t, rel, age, vel, inner
+        self.detected, self.handled, self._rate, self.gust, self.level = detected, handled, rate, gust, level
+        self.omega = omega
+
+    @property
+    def rate(self) -> float:
+        """The body-rate magnitude, rad/s: given, or ``float(np.linalg.norm(omega))`` as numpy computes it (the same
+        dot, the same square root), only where a step needs it (a recovery after an abort)."""
+        if self._rate is None:
+            w = np.array(self.omega, dtype=float)
+            self._rate = math.sqrt(w.dot(w))
+        return self._rate
+
+    @classmethod
+    def of(cls, x: LandingInput) -> "_In":
+        return cls(x.t_s, _floats(x.rel_pos_ned_m), x.observation_age_s, _floats(x.vel_ned_m_s), x.inner_seen,
+                   x.failure_detected, x.failure_handled, x.rate_norm_rad_s, _floats(x.gust_m_s2),
+                   _level(x.mean_disturbance_m_s2))
+
+
 @dataclass
 class LandingRecord:
     """What happened, for the flight report."""
@@ -100,7 +138,7 @@ class LandingController:
     """The landing state machine; call :meth:`step` at a fixed rate."""
 
     def __init__(self, params: ParamSet):
-        self.p = params
+        self.p = params  # (the property below keeps ``_v``, its values, with it)
         self.phase = LandingPhase.ALIGN
         self.record = LandingRecord()
         self._t_phase = 0.0
@@ -113,10 +151,25 @@ class LandingController:
         self._failure_seen = False
         self._straight_down = False
         self._gated_s = 0.0  # time the final phase has waited for the tight alignment
-        self._int_h = np.zeros(2)  # the integral of the horizontal error (N, E; m/s), low down
+        self._int = (0.0, 0.0)  # the integral of the horizontal error (N, E; m/s), low down
         self._rotor_failed = False  # a rotor failure in (or before) this landing: no integral (:meth:`_integrating`)
         self._last_dt = 0.0
         self._t_prev: float | None = None
+
+    @property
+    def _int_h(self) -> np.ndarray:
+        """The integral of the horizontal error (N, E; m/s) as an array (the state is the float pair ``_int``)."""
+        return np.array(self._int, dtype=float)
+
+    @property
+    def p(self) -> ParamSet:
+        """The landing parameters; replacing them takes effect from the next step."""
+        return self._p
+
+    @p.setter
+    def p(self, params: ParamSet) -> None:
+        self._p = params
+        self._v = params.values  # read at every step: the plain mapping, without ParamSet's lookup
 
     # ------------------------------------------------------------------ helpers
     def _enter(self, phase: LandingPhase, t: float) -> None:
@@ -126,36 +179,57 @@ class LandingController:
         self._t_phase = t
 
     def align_radius_m(self, height_m: float) -> float:
-        return self.p["align_radius_m"] + self.p["align_radius_per_height"] * max(height_m, 0.0)
+        p = self._v
+        return p["align_radius_m"] + p["align_radius_per_height"] * max(height_m, 0.0)
 
     def _horizontal(self, rel: np.ndarray) -> np.ndarray:
         """Velocity toward the pad (N, E), proportional and bounded."""
-        v = -self.p["gain_h_1_s"] * rel[:2]
-        n = float(np.hypot(v[0], v[1]))
-        vmax = self.p["max_speed_h_m_s"]
-        return v * (vmax / n) if n > vmax else v
+        return np.array(self._horizontal_f(float(rel[0]), float(rel[1])))
+
+    def _horizontal_f(self, r0: float, r1: float) -> tuple[float, float]:
+        """:meth:`_horizontal` on floats (numpy's elementwise operations, in the same order)."""
+        g = -self._v["gain_h_1_s"]
+        v0, v1 = g * r0, g * r1
+        n = float(np.hypot(v0, v1))  # libm's hypot, as numpy's: math.hypot rounds differently
+        vmax = self._v["max_speed_h_m_s"]
+        if n > vmax:
+            k = vmax / n
+            return v0 * k, v1 * k
+        return v0, v1
 
     def wind_weight(self, x: LandingInput) -> float:
         """How much of the wind compensation applies (0..1): the steady disturbance over ``wind_full_accel_m_s2``."""
-        if x.mean_disturbance_m_s2 is None:
+        return self._wind_weight_f(_level(x.mean_disturbance_m_s2))
+
+    def _wind_weight_f(self, level: float | None) -> float:
+        """:meth:`wind_weight` of the steady disturbance's magnitude ``level`` (m/s^2, None: no estimate)."""
+        if level is None:
             return 0.0
-        full = self.p["wind_full_accel_m_s2"]
-        level = float(np.hypot(*x.mean_disturbance_m_s2))
+        full = self._v["wind_full_accel_m_s2"]
         return 1.0 if full <= 0.0 else min(1.0, level / full)
 
     def _compensated(self, v_h: np.ndarray, x: LandingInput) -> np.ndarray:
         """The horizontal setpoint ``v_h`` (N, E) with the wind compensation: the velocity error the flight
         computer has not corrected yet, fed back, and the estimated gust acceleration, cancelled ahead of it."""
-        k = self.wind_weight(x)
+        return np.array(self._compensated_f(float(v_h[0]), float(v_h[1]), _In.of(x)))
+
+    def _compensated_f(self, h0: float, h1: float, x: "_In") -> tuple[float, float]:
+        """:meth:`_compensated` on floats (the same operations in the same order)."""
+        k = self._wind_weight_f(x.level)
         if k <= 0.0:
-            return v_h
-        p = self.p
-        out = v_h + (k * p["wind_vel_feedback"]) * (v_h - x.vel_ned_m_s[:2])
-        if x.gust_m_s2 is not None:
-            out = out - (k * p["wind_ff_gain"] / p["fc_vel_gain_1_s"]) * x.gust_m_s2
-        n = float(np.hypot(out[0], out[1]))
+            return h0, h1
+        p = self._v
+        c = k * p["wind_vel_feedback"]
+        o0, o1 = h0 + c * (h0 - x.vel[0]), h1 + c * (h1 - x.vel[1])
+        if x.gust is not None:
+            g = k * p["wind_ff_gain"] / p["fc_vel_gain_1_s"]
+            o0, o1 = o0 - g * x.gust[0], o1 - g * x.gust[1]
+        n = float(np.hypot(o0, o1))
         vmax = p["max_speed_h_m_s"]
-        return out * (vmax / n) if n > vmax else out
+        if n > vmax:
+            f = vmax / n
+            return o0 * f, o1 * f
+        return o0, o1
 
     def _integrated(self, v_h: np.ndarray, rel: np.ndarray, height: float, dt: float, learn: bool,
                     x: LandingInput) -> np.ndarray:
@@ -164,32 +238,48 @@ class LandingController:
         slower). Weighed by the steady disturbance as the rest of the wind compensation (:meth:`wind_weight`) and
         grown only where :meth:`_integrating` allows (not in calm). ``learn``: the error was measured (else the
         integral is held: the dead-reckoned end). The integral starts from zero at each alignment (:meth:`step`)."""
-        p = self.p
-        if learn and self._integrating(x) and height <= p["integral_height_m"]:
+        return np.array(self._integrated_f(float(v_h[0]), float(v_h[1]), float(rel[0]), float(rel[1]), height, dt,
+                                           learn, _In.of(x)))
+
+    def _integrated_f(self, h0: float, h1: float, r0: float, r1: float, height: float, dt: float, learn: bool,
+                      x: "_In") -> tuple[float, float]:
+        """:meth:`_integrated` on floats (the same operations in the same order)."""
+        p = self._v
+        if learn and self._integrating_f(x.level) and height <= p["integral_height_m"]:
             lim = p["integral_limit_m_s"]
-            ki = p["integral_gain_h_1_s2"] * self.wind_weight(x)
-            self._int_h = np.clip(self._int_h - (ki * dt) * rel[:2], -lim, lim)
-        return v_h + self._int_h if self._int_h.any() else v_h
+            ki = p["integral_gain_h_1_s2"] * self._wind_weight_f(x.level)
+            c = ki * dt
+            i0, i1 = self._int
+            self._int = (_clip(i0 - c * r0, -lim, lim), _clip(i1 - c * r1, -lim, lim))
+        i0, i1 = self._int
+        return (h0 + i0, h1 + i1) if (i0 or i1) else (h0, h1)
 
     def _integrating(self, x: LandingInput) -> bool:
         """Whether the integral of the horizontal error may grow: only in a wind, i.e. where the steady disturbance
         reaches ``integral_min_accel_m_s2`` (a calm landing sees far less: its integral stays exactly zero), and
         not after a rotor failure in this landing (the failure biases the disturbance estimate by about as much as
         a 3 m/s wind, calm or not)."""
-        p = self.p
-        if self._rotor_failed or p["integral_gain_h_1_s2"] <= 0.0 or x.mean_disturbance_m_s2 is None:
+        return self._integrating_f(_level(x.mean_disturbance_m_s2))
+
+    def _integrating_f(self, level: float | None) -> bool:
+        p = self._v
+        if self._rotor_failed or p["integral_gain_h_1_s2"] <= 0.0 or level is None:
             return False
-        return float(np.hypot(*x.mean_disturbance_m_s2)) >= p["integral_min_accel_m_s2"]
+        return level >= p["integral_min_accel_m_s2"]
 
     def _hold_z(self, height: float, target: float) -> float:
         """Down velocity that holds ``target`` height."""
-        return float(_clip(-self.p["gain_z_1_s"] * (target - height), -self.p["reacquire_speed_m_s"],
-                           self.p["max_descent_m_s"]))
+        p = self._v
+        return float(_clip(-p["gain_z_1_s"] * (target - height), -p["reacquire_speed_m_s"], p["max_descent_m_s"]))
 
     # ------------------------------------------------------------------ the machine
     def step(self, x: LandingInput) -> LandingOutput:
-        p = self.p
-        t = x.t_s
+        return self._step(_In.of(x))
+
+    def _step(self, x: "_In") -> LandingOutput:
+        """:meth:`step` on the input as floats (:class:`_In`); the horizontal parts as (north, east) float pairs."""
+        p = self._v
+        t = x.t
         dt = 0.0 if self._t_prev is None else t - self._t_prev
         self._t_prev = t
         if self._t_start is None:
@@ -201,13 +291,14 @@ class LandingController:
         if self.record.fallback is not None:
             return LandingOutput(self.phase, None if p["fallback"] == "land" else np.zeros(3))
 
-        have = x.rel_pos_ned_m is not None and x.observation_age_s <= p["lost_timeout_s"]
-        height = None if x.rel_pos_ned_m is None else -float(x.rel_pos_ned_m[2])
+        rel = x.rel
+        have = rel is not None and x.age <= p["lost_timeout_s"]
+        height = None if rel is None else -rel[2]
 
         # a rotor failure during the landing
-        if x.failure_detected and not self._failure_seen:
+        if x.detected and not self._failure_seen:
             self._failure_seen = True
-            self._rotor_failed, self._int_h = True, np.zeros(2)  # no integral after a failure (:meth:`_integrating`)
+            self._rotor_failed, self._int = True, (0.0, 0.0)  # no integral after a failure (:meth:`_integrating`)
             self.record.aborts += 1
             if height is not None and height < p["min_restart_height_m"]:
                 self._straight_down = True  # no time to recover: keep going down, slowly
@@ -216,44 +307,42 @@ class LandingController:
                 self._steady_s = 0.0
                 self._enter(LandingPhase.ABORT, t)
         if self._straight_down:
-            v = np.zeros(3)
+            h0 = h1 = 0.0
             if have:
-                v[:2] = self._compensated(self._integrated(self._horizontal(x.rel_pos_ned_m), x.rel_pos_ned_m,
-                                                           height, dt, True, x), x)
-            v[2] = p["final_speed_m_s"]
+                h0, h1 = self._compensated_f(*self._integrated_f(*self._horizontal_f(rel[0], rel[1]), rel[0], rel[1],
+                                                                 height, dt, True, x), x)
             phase = LandingPhase.FINAL
-            if height is not None and self._touched_down(height, x, dt):
+            if height is not None and self._touched_down(height, x.vel, dt):
                 return self._touchdown(t)
             if self.phase != phase:
                 self._enter(phase, t)
-            return LandingOutput(phase, v)
+            return LandingOutput(phase, np.array((h0, h1, p["final_speed_m_s"]), dtype=float))
         if self.phase == LandingPhase.ABORT:
-            v = np.zeros(3)
+            h0 = h1 = vz = 0.0
             if height is not None:
-                v[2] = self._hold_z(height, self._climb_to_m)
+                vz = self._hold_z(height, self._climb_to_m)
                 if have:
-                    v[:2] = self._horizontal(x.rel_pos_ned_m) * 0.5
-            steady = x.failure_handled and x.rate_norm_rad_s < 0.3
+                    h0, h1 = self._horizontal_f(rel[0], rel[1])
+                    h0, h1 = h0 * 0.5, h1 * 0.5
+            steady = x.handled and x.rate < 0.3
             self._steady_s = self._steady_s + dt if steady else 0.0
             if self._steady_s >= p["recover_time_s"]:
                 self.record.restarts += 1
                 self._aligned_s = 0.0
                 self._enter(LandingPhase.ALIGN, t)
-            return LandingOutput(LandingPhase.ABORT, v)
+            return LandingOutput(LandingPhase.ABORT, np.array((h0, h1, vz), dtype=float))
 
         # near the pad the inner marker leaves the frame before touchdown: that is not a lost
         # target; finish on the estimate (dead-reckoned with the flight computer's velocity)
         if not have and height is not None and height < p["final_height_m"] and self.phase in (
                 LandingPhase.FINAL, LandingPhase.DESCEND, LandingPhase.HANDOVER):
-            v = np.zeros(3)
-            v[:2] = self._compensated(self._integrated(self._horizontal(x.rel_pos_ned_m), x.rel_pos_ned_m, height,
-                                                       dt, False, x), x)
-            v[2] = p["final_speed_m_s"]
+            h0, h1 = self._compensated_f(*self._integrated_f(*self._horizontal_f(rel[0], rel[1]), rel[0], rel[1],
+                                                             height, dt, False, x), x)
             if self.phase != LandingPhase.FINAL:
                 self._enter(LandingPhase.FINAL, t)
-            if self._touched_down(height, x, dt):
+            if self._touched_down(height, x.vel, dt):
                 return self._touchdown(t)
-            return LandingOutput(LandingPhase.FINAL, v)
+            return LandingOutput(LandingPhase.FINAL, np.array((h0, h1, p["final_speed_m_s"]), dtype=float))
         # lost target: hold, then climb to re-acquire, then the fallback
         if not have:
             if self.phase not in (LandingPhase.HOLD, LandingPhase.REACQUIRE):
@@ -265,74 +354,75 @@ class LandingController:
                 self.record.retries += 1
                 self._climb_to_m = (self._hold_height_m or 0.0) + p["reacquire_climb_m"]
                 self._enter(LandingPhase.REACQUIRE, t)
-            v = np.zeros(3)
+            vz = 0.0
             if self.phase == LandingPhase.REACQUIRE:
                 climbed_enough = height is not None and height >= (self._climb_to_m or 0.0) - 0.05
-                v[2] = 0.0 if climbed_enough else -p["reacquire_speed_m_s"]
+                vz = 0.0 if climbed_enough else -p["reacquire_speed_m_s"]
                 if t - self._t_phase > p["reacquire_climb_m"] / p["reacquire_speed_m_s"] + 3.0:
                     self._hold_height_m = height
                     self._enter(LandingPhase.HOLD, t)  # nothing from up there either: count another retry
-            return LandingOutput(self.phase, v)
+            return LandingOutput(self.phase, np.array((0.0, 0.0, vz), dtype=float))
         if self.phase in (LandingPhase.HOLD, LandingPhase.REACQUIRE):
             self._aligned_s = 0.0
             self._enter(LandingPhase.ALIGN, t)
         if t - self._t_start > p["max_landing_s"]:
             return self._fallback(t)
 
-        rel = x.rel_pos_ned_m
-        err = float(np.hypot(rel[0], rel[1]))
+        r0, r1 = rel[0], rel[1]
+        err = float(np.hypot(r0, r1))
         radius = self.align_radius_m(height)
-        v = np.zeros(3)
         if self.phase == LandingPhase.ALIGN:
-            self._int_h = np.zeros(2)  # the integral starts over at each alignment
-            v[:2] = self._compensated(self._horizontal(rel), x)
+            self._int = (0.0, 0.0)  # the integral starts over at each alignment
+            h0, h1 = self._compensated_f(*self._horizontal_f(r0, r1), x)
             if self._hold_height_m is None:
                 self._hold_height_m = height
-            v[2] = self._hold_z(height, self._hold_height_m)
+            vz = self._hold_z(height, self._hold_height_m)
             self._aligned_s = self._aligned_s + dt if err < radius else 0.0
             if self._aligned_s >= p["align_time_s"]:
                 self._enter(LandingPhase.DESCEND, t)
-            return LandingOutput(LandingPhase.ALIGN, v)
+            return LandingOutput(LandingPhase.ALIGN, np.array((h0, h1, vz), dtype=float))
 
         # descending: the speed shrinks with the height and with the alignment error
-        v[:2] = self._compensated(self._integrated(self._horizontal(rel), rel, height, dt, True, x), x)
-        if height > p["final_height_m"]:
+        h0, h1 = self._compensated_f(*self._integrated_f(*self._horizontal_f(r0, r1), r0, r1, height, dt, True, x), x)
+        final_h = p["final_height_m"]
+        if height > final_h:
             speed = float(_clip(p["descent_rate_1_s"] * height, p["min_descent_m_s"], p["max_descent_m_s"]))
         else:
             speed = p["final_speed_m_s"]
-        if height <= p["final_height_m"] and self._final_gate(height):
+        if height <= final_h and self._final_gate(height):
             radius = p["final_align_radius_m"]  # time the touchdown: go down the last metres while aligned
         stop = p["stop_error_factor"] * radius
-        v[2] = speed * max(0.0, 1.0 - max(0.0, err - radius) / max(stop - radius, 1e-6))
-        if v[2] < speed and height <= p["final_height_m"]:
+        vz = float(speed * max(0.0, 1.0 - max(0.0, err - radius) / max(stop - radius, 1e-6)))
+        if vz < speed and height <= final_h:
             self._gated_s += dt
-        if height <= p["final_height_m"]:
+        if height <= final_h:
             phase = LandingPhase.FINAL
-        elif height <= p["handover_height_m"] and not x.inner_seen:
+        elif height <= p["handover_height_m"] and not x.inner:
             phase = LandingPhase.HANDOVER
         else:
             phase = LandingPhase.DESCEND
         if phase != self.phase:
             self._enter(phase, t)
-        if self._touched_down(height, x, dt):
+        if self._touched_down(height, x.vel, dt):
             return self._touchdown(t)
         self._hold_height_m = height
-        return LandingOutput(phase, v)
+        return LandingOutput(phase, np.array((h0, h1, vz), dtype=float))
 
     def _final_gate(self, height: float) -> bool:
         """Whether the final phase waits for the tight alignment ``final_align_radius_m`` at ``height``: above
         ``final_commit_height_m`` (and the touchdown height), for at most ``final_gate_max_s`` in all."""
-        p = self.p
+        p = self._v
         return (p["final_align_radius_m"] > 0.0 and height > max(p["final_commit_height_m"], p["touchdown_height_m"])
                 and self._gated_s < p["final_gate_max_s"])
 
-    def _touched_down(self, height: float, x: LandingInput, dt: float) -> bool:
-        """Near the pad and the descent has stalled for ``touchdown_time_s``."""
-        if height < self.p["touchdown_height_m"] and abs(x.vel_ned_m_s[2]) < 0.1:
+    def _touched_down(self, height: float, vel_ned_m_s, dt: float) -> bool:
+        """Near the pad and the descent (``vel_ned_m_s``: the flight computer's velocity) has stalled for
+        ``touchdown_time_s``."""
+        if height < self._v["touchdown_height_m"] and abs(vel_ned_m_s[2]) < 0.1:
             self._stalled_s += dt
         else:
             self._stalled_s = 0.0
-        return self._stalled_s >= self.p["touchdown_time_s"]
+        return self._stalled_s >= self._v["touchdown_time_s"]
 
     def _touchdown(self, t: float) -> LandingOutput:
         self.record.touchdown_t_s = t
@@ -353,6 +443,15 @@ class LandingController:
     def failure_handled_before_start(self) -> None:
         """The failure FDI reports was handled before this landing began: no abort for it."""
         self._failure_seen = self._rotor_failed = True
+
+
+def bounded_f(v0: float, v1: float, v2: float, max_h: float, max_up: float, max_down: float) -> tuple:
+    """:func:`bounded` on floats (the same operations): the bounded (north, east, down) setpoint, m/s."""
+    n = math.hypot(v0, v1)
+    if n > max_h:
+        k = max_h / n
+        v0, v1 = v0 * k, v1 * k
+    return v0, v1, float(_clip(v2, -max_up, max_down))
 
 
 def bounded(v: np.ndarray, max_h: float, max_up: float, max_down: float) -> np.ndarray:

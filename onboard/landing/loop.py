@@ -15,7 +15,7 @@ from collections import deque
 
 import numpy as np
 
-from onboard.landing.controller import LandingController, LandingInput, bounded
+from onboard.landing.controller import LandingController, _In, bounded_f
 from onboard.landing.wind import DisturbanceEstimator
 from onboard.msgs import LandingStatus, PadObservation
 from onboard.params import ParamSet
@@ -61,29 +61,40 @@ class LandingLoop:
                 self.detections += 1
                 self._pending.append((arrival_t_s, obs))
 
-    def predict(self, t: float, vel_ned_m_s: np.ndarray, q_ned_frd: np.ndarray) -> None:
-        """A new vehicle state of the flight computer: the estimator's prediction and the wind estimate."""
+    def predict(self, t: float, vel_ned_m_s, q_ned_frd) -> None:
+        """A new vehicle state of the flight computer: the estimator's prediction and the wind estimate.
+
+        ``vel_ned_m_s`` (NED m/s) and ``q_ned_frd`` (w, x, y, z): arrays or tuples of floats."""
         self.estimator.predict(t, vel_ned_m_s, q_ned_frd)
         self.wind.update(t, vel_ned_m_s, q_ned_frd)
 
-    def control(self, t: float, vel_ned_m_s: np.ndarray, rate_norm_rad_s: float, fdi_detected: bool,
-                fdi_handled: bool) -> None:
-        """Apply the observations due by ``t``, then (when active) one controller step sent to the link."""
-        with self._lock:
-            due = []
-            while self._pending and self._pending[0][0] <= t + 1e-9:
-                due.append(self._pending.popleft()[1])
-        for obs in due:
-            if self.estimator.update(obs.t_s, obs.t_cam_pad_m, self.camera.R_b_c, self.camera.t_b_c_m):
-                self.last_obs_t = obs.t_s
-                self.last_inner = any(i in self._inner_ids for i in obs.marker_ids)
+    def control(self, t: float, vel_ned_m_s, rate_norm_rad_s: float | None, fdi_detected: bool,
+                fdi_handled: bool, omega_frd_rad_s=None) -> None:
+        """Apply the observations due by ``t``, then (when active) one controller step sent to the link.
+
+        The body-rate magnitude (rad/s) is ``rate_norm_rad_s``, or (None) that of ``omega_frd_rad_s`` (FRD, rad/s),
+        computed only if the controller's step needs it."""
+        pending = self._pending
+        if pending and pending[0][0] <= t + 1e-9:
+            with self._lock:
+                due = []
+                while pending and pending[0][0] <= t + 1e-9:
+                    due.append(pending.popleft()[1])
+            est, cam = self.estimator, self.camera
+            for obs in due:
+                if est.update(obs.t_s, obs.t_cam_pad_m, cam.R_b_c, cam.t_b_c_m):
+                    self.last_obs_t = obs.t_s
+                    self.last_inner = any(i in self._inner_ids for i in obs.marker_ids)
         rel = self.estimator.position_ned_m  # a copy already: the sample keeps it, nothing below writes into it
         self.samples.append((t, rel))
         if not self.active or self.done:
             return
-        x = LandingInput(t, rel, math.inf if self.last_obs_t is None else t - self.last_obs_t, vel_ned_m_s,
-                         self.last_inner, fdi_detected, fdi_handled, rate_norm_rad_s, self.wind.gust, self.wind.mean)
-        out = self.controller.step(x)
+        (fn, fe), (mn, me) = self.wind._fast, self.wind._mean  # the gust and the steady part, as wind.gust/.mean
+        vel = tuple(vel_ned_m_s.tolist()) if type(vel_ned_m_s) is np.ndarray else vel_ned_m_s
+        x = _In(t, None if rel is None else tuple(rel.tolist()),
+                math.inf if self.last_obs_t is None else t - self.last_obs_t, vel, self.last_inner, fdi_detected,
+                fdi_handled, rate_norm_rad_s, (fn - mn, fe - me), float(np.hypot(mn, me)), omega_frd_rad_s)
+        out = self.controller._step(x)
         self.last_phase = out.phase
         if out.disarm:
             self.link.disarm(after_landing=True)
@@ -92,7 +103,8 @@ class LandingLoop:
             self.link.land()
             self.done = True
         elif out.vel_ned_m_s is not None:
-            self.last_setpoint_ned_m_s = bounded(out.vel_ned_m_s, *self.fc_limits)
+            v0, v1, v2 = out.vel_ned_m_s.tolist()
+            self.last_setpoint_ned_m_s = np.array(bounded_f(v0, v1, v2, *self.fc_limits))
             self.link.set_velocity(self.last_setpoint_ned_m_s)
         if self.bus is not None and self.bus.wanted("landing/status"):
             err = None if rel is None else float(math.hypot(rel[0], rel[1]))

@@ -162,25 +162,39 @@ def _vec(x, n: int, name: str) -> np.ndarray:
     return a
 
 
+def _floats(x, n: int, name: str) -> tuple:
+    """``tuple(_vec(x, n, name).tolist())``, without the array where ``x`` is a tuple of floats already."""
+    if type(x) is tuple and len(x) == n == 3:
+        a, b, c = x
+        if type(a) is float and type(b) is float and type(c) is float:
+            return x
+    return tuple(_vec(x, n, name).tolist())
+
+
 class _Base:
     """Bookkeeping shared by both modes: the latest sample, input checks, counters."""
 
     def __init__(self) -> None:
         self._p: np.ndarray | None = None
         self._t: float | None = None          # time of the latest accepted predict sample, s
-        self._v: np.ndarray | None = None     # its velocity, NED m/s
+        self._v: tuple | None = None          # its velocity, NED m/s (3 floats)
         self._q: np.ndarray | None = None     # its attitude q_ned_frd (unit)
         self._stats = {"accepted": 0, "rejected_outliers": 0, "rejected_stale": 0, "rejected_future": 0,
                        "rejected_invalid": 0, "resets": 0, "bad_predict": 0}
+        self._mount_key = None   # the camera mounting last checked (:meth:`_check_mount`)
+        self._mount_src = (None, None)
+        self._mount = None
 
     # inputs -------------------------------------------------------------------
     def _check_predict(self, t_s, vel_ned_m_s, q_ned_frd):
-        """Return ``(t, v, unit q)``, or ``None`` (counted) for a non-finite or non-increasing sample."""
-        v = _vec(vel_ned_m_s, 3, "vel_ned_m_s")
+        """Return ``(t, v, unit q)``, or ``None`` (counted) for a non-finite or non-increasing sample.
+
+        ``v`` is a tuple of 3 floats, ``q`` a float array of 4 (``q / |q|`` as numpy divides it)."""
+        v = _floats(vel_ned_m_s, 3, "vel_ned_m_s")
         q = _vec(q_ned_frd, 4, "q_ned_frd")
         t = float(t_s)
         n = vec_norm(q)
-        v0, v1, v2 = v.tolist()
+        v0, v1, v2 = v
         if not (math.isfinite(t) and math.isfinite(v0) and math.isfinite(v1) and math.isfinite(v2)
                 and math.isfinite(n) and n > 1e-9) or \
                 (self._t is not None and t <= self._t):
@@ -188,28 +202,41 @@ class _Base:
             return None
         return t, v, q / n
 
-    def _check_obs(self, obs_t_image_s, t_cam_pad_m, R_b_c, t_b_c_m):
-        """Return ``(t_img, t_cam, R_b_c, t_b_c or None)``, or ``None`` (counted as invalid)."""
-        t_cam = _vec(t_cam_pad_m, 3, "t_cam_pad_m")
+    def _check_mount(self, R_b_c, t_b_c_m):
+        """``(R_b_c, t_b_c or None)`` as float arrays, or ``None`` when not finite. The camera's mounting is the same
+        objects at every observation (a :class:`~onboard.vision.camera.CameraModel`'s, checked where it is made):
+        the check runs once per pair of objects, not at every frame."""
+        key = (id(R_b_c), id(t_b_c_m))
+        if self._mount_key == key and self._mount_src[0] is R_b_c and self._mount_src[1] is t_b_c_m:
+            return self._mount
         R = np.asarray(R_b_c, dtype=float)
         if R.shape != (3, 3):
             raise ValueError(f"R_b_c must be 3 x 3, got shape {R.shape}")
         tb = None if t_b_c_m is None else _vec(t_b_c_m, 3, "t_b_c_m")
+        mount = (R, tb) if (bool(np.isfinite(R).all()) and (tb is None or bool(np.isfinite(tb).all()))) else None
+        if type(R_b_c) is np.ndarray and (t_b_c_m is None or type(t_b_c_m) is np.ndarray):
+            # only arrays are kept (they are the objects the check saw); a list could be refilled in place
+            self._mount_key, self._mount_src, self._mount = key, (R_b_c, t_b_c_m), mount
+        return mount
+
+    def _check_obs(self, obs_t_image_s, t_cam_pad_m, R_b_c, t_b_c_m):
+        """Return ``(t_img, t_cam, R_b_c, t_b_c or None)``, or ``None`` (counted as invalid)."""
+        t_cam = _vec(t_cam_pad_m, 3, "t_cam_pad_m")
+        mount = self._check_mount(R_b_c, t_b_c_m)
         t = float(obs_t_image_s)
         c0, c1, c2 = t_cam.tolist()
         ok = (math.isfinite(t) and math.isfinite(c0) and math.isfinite(c1) and math.isfinite(c2)
-              and bool(np.isfinite(R).all()) and (tb is None or bool(np.isfinite(tb).all()))
-              and vec_norm(t_cam) > 0.0 and self._q is not None)
+              and mount is not None and vec_norm(t_cam) > 0.0 and self._q is not None)
         if not ok:
             self._stats["rejected_invalid"] += 1
             return None
-        return t, t_cam, R, tb
+        return t, t_cam, mount[0], mount[1]
 
     # outputs ------------------------------------------------------------------
     @property
     def position_ned_m(self) -> np.ndarray | None:
         """Vehicle minus pad, NED m, at the latest ``predict`` time; ``None`` before the first accepted observation."""
-        return None if self._p is None else self._p.copy()
+        return None if self._p is None else np.array(self._p, dtype=float)
 
     @property
     def covariance(self) -> np.ndarray | None:
@@ -225,7 +252,8 @@ class _Base:
         if self._p is None:
             return None
         cov = self.covariance
-        return PadRelativeEstimate(float(self._t) if self._t is not None else float("nan"), self._p.copy(), cov)
+        return PadRelativeEstimate(float(self._t) if self._t is not None else float("nan"),
+                                   np.array(self._p, dtype=float), cov)
 
     @property
     def stats(self) -> dict:
@@ -287,7 +315,7 @@ class PaperEstimator(_Base):
         else:
             dt = 0.0 if self._t is None else t - self._t
         if self._p is not None:
-            self._p = self._p + v * dt
+            self._p = self._p + np.array(v) * dt
         self._t, self._v, self._q = t, v, q
 
     def update(self, obs_t_image_s: float, t_cam_pad_m, R_b_c: np.ndarray,
@@ -377,11 +405,11 @@ class KalmanEstimator(_Base):
         self.future_tolerance_s = float(future_tolerance_s)
         self.compensate_attitude = bool(compensate_attitude)
         self.compensate_position = bool(compensate_position)
-        self._P: np.ndarray | None = None
-        # history: time (s), attitude (unit q_ned_frd), odometer D(t) = int v dt (NED m)
+        self._P: list[float] | None = None   # 3 x 3, row by row
+        # history: time (s), attitude (unit q_ned_frd), odometer D(t) = int v dt (NED m, 3 floats)
         self._ht: list[float] = []
         self._hq: list[np.ndarray] = []
-        self._hd: list[np.ndarray] = []
+        self._hd: list[tuple] = []
         self._streak: list[tuple[float, np.ndarray, np.ndarray]] = []   # (t_img, y - D(t_img), R_meas)
         #: Kalman gain (3 x 3) of the latest accepted update, for diagnostics
         self.last_gain: np.ndarray | None = None
@@ -396,19 +424,19 @@ class KalmanEstimator(_Base):
     @property
     def covariance(self) -> np.ndarray | None:
         """Covariance of ``position_ned_m`` (3 x 3, m^2); ``None`` before the first accepted observation."""
-        return None if self._P is None else self._P.copy()
+        return None if self._P is None else np.array(self._P).reshape(3, 3)
 
     def initialize(self, pos_ned_m: np.ndarray, cov_ned_m2: np.ndarray) -> None:
         """Set the state (NED m) and its covariance (3 x 3, m^2) at the latest ``predict`` time."""
         P = np.asarray(cov_ned_m2, dtype=float)
         if P.shape != (3, 3):
             raise ValueError(f"cov_ned_m2 must be 3 x 3, got {P.shape}")
-        self._p = _vec(pos_ned_m, 3, "pos_ned_m").copy()
-        self._P = 0.5 * (P + P.T)
+        self._p = _floats(pos_ned_m, 3, "pos_ned_m")
+        self._P = (0.5 * (P + P.T)).ravel().tolist()
         self._streak.clear()
 
     # history -------------------------------------------------------------------
-    def _interp(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+    def _interp(self, t: float) -> tuple[np.ndarray, tuple]:
         """Attitude (unit q) and odometer (NED m) at ``t`` within the history (linear in D, slerp in q)."""
         ht = self._ht
         if t >= ht[-1]:
@@ -421,10 +449,15 @@ class KalmanEstimator(_Base):
             else:
                 hi = mid
         f = (t - ht[lo]) / (ht[hi] - ht[lo])
-        d = self._hd[lo] + f * (self._hd[hi] - self._hd[lo])
+        (a0, a1, a2), (b0, b1, b2) = self._hd[lo], self._hd[hi]
+        d = (a0 + f * (b0 - a0), a1 + f * (b1 - a1), a2 + f * (b2 - a2))
         return quat_slerp(self._hq[lo], self._hq[hi], f), d
 
     # predict / update ----------------------------------------------------------------
+    # The state, the odometer and the velocity are tuples of floats and the covariance a list of 9 (row by row):
+    # elementwise float arithmetic is numpy's elementwise arithmetic, bit for bit, without its per-operation
+    # overhead at every tick. The matrix products and the inverse of an update stay numpy's (BLAS and LAPACK
+    # round their sums their own way, with fused multiply-adds).
     def predict(self, t_s: float, vel_ned_m_s, q_ned_frd) -> None:
         """Propagate ``p`` to ``t_s`` with the velocity (trapezoidal since the previous sample) and store the sample.
 
@@ -436,25 +469,32 @@ class KalmanEstimator(_Base):
             return
         t, v, q = s
         if self._t is None:
-            d = np.zeros(3)
+            d = (0.0, 0.0, 0.0)
         else:
             dt = t - self._t
-            step = 0.5 * (self._v + v) * dt
-            d = self._hd[-1] + step
+            (u0, u1, u2), (v0, v1, v2) = self._v, v
+            s0, s1, s2 = 0.5 * (u0 + v0) * dt, 0.5 * (u1 + v1) * dt, 0.5 * (u2 + v2) * dt
+            d0, d1, d2 = self._hd[-1]
+            d = (d0 + s0, d1 + s1, d2 + s2)
             if self._p is not None:
-                self._p = self._p + step
-                self._P = self._P + (self.q_m2_s * dt) * _EYE3
+                p0, p1, p2 = self._p
+                self._p = (p0 + s0, p1 + s1, p2 + s2)
+                c = self.q_m2_s * dt    # P + c I: the off-diagonal terms plus c * 0.0 = 0.0
+                P = self._P
+                self._P = [P[0] + c, P[1] + 0.0, P[2] + 0.0, P[3] + 0.0, P[4] + c, P[5] + 0.0, P[6] + 0.0,
+                           P[7] + 0.0, P[8] + c]
         self._t, self._v, self._q = t, v, q
         self._ht.append(t)
         self._hq.append(q)
         self._hd.append(d)
         # keep the newest sample at or before t - history_s (so that time can still be interpolated)
         cut = t - self.history_s
-        n = 0
-        while n + 1 < len(self._ht) and self._ht[n + 1] <= cut:
-            n += 1
-        if n:
-            del self._ht[:n], self._hq[:n], self._hd[:n]
+        ht = self._ht
+        if len(ht) > 1 and ht[1] <= cut:
+            n = 1
+            while n + 1 < len(ht) and ht[n + 1] <= cut:
+                n += 1
+            del ht[:n], self._hq[:n], self._hd[:n]
 
     def update(self, obs_t_image_s: float, t_cam_pad_m, R_b_c: np.ndarray,
                t_b_c_m: np.ndarray | None = None) -> bool:
@@ -477,41 +517,49 @@ class KalmanEstimator(_Base):
             return False
         q_img, d_img = self._interp(t_img)
         q_use = q_img if self.compensate_attitude else self._q
-        y = vehicle_minus_pad_ned_m(t_cam, quat_to_dcm(q_use), R_bc, tb)
+        y0, y1, y2 = vehicle_minus_pad_ned_m(t_cam, quat_to_dcm(q_use), R_bc, tb).tolist()
         # motion of the vehicle since the image was taken (NED m)
-        moved = self._hd[-1] - d_img if self.compensate_position else np.zeros(3)
+        if self.compensate_position:
+            (e0, e1, e2), (i0, i1, i2) = self._hd[-1], d_img
+            m0, m1, m2 = e0 - i0, e1 - i1, e2 - i2
+        else:
+            m0 = m1 = m2 = 0.0
         sig = self.measurement_sigma_m(vec_norm(t_cam))
-        Rm = (sig * sig) * _EYE3
+        r = sig * sig                                    # Rm = r I
 
         if self._p is None:                              # first fix
-            self._p = y + moved
-            self._P = Rm.copy()
+            self._p = (y0 + m0, y1 + m1, y2 + m2)
+            self._P = [r, 0.0, 0.0, 0.0, r, 0.0, 0.0, 0.0, r]
             self._stats["accepted"] += 1
             return True
 
-        nu = y - (self._p - moved)                       # innovation at the image time
-        S = self._P + Rm
-        S_inv = np.linalg.inv(S)
+        p0, p1, p2 = self._p
+        nu = np.array((y0 - (p0 - m0), y1 - (p1 - m1), y2 - (p2 - m2)))   # innovation at the image time
+        Pl = self._P
+        S_inv = np.linalg.inv(np.array([Pl[0] + r, Pl[1] + 0.0, Pl[2] + 0.0, Pl[3] + 0.0, Pl[4] + r, Pl[5] + 0.0,
+                                Pl[6] + 0.0, Pl[7] + 0.0, Pl[8] + r]).reshape(3, 3))
         nis = float(nu @ S_inv @ nu)
         self.last_nis = nis
         if nis > self.gate_chi2:
             self._stats["rejected_outliers"] += 1
-            return self._rejected(t_img, y, d_img, moved, Rm)
+            return self._rejected(t_img, (y0, y1, y2), d_img, (m0, m1, m2), r * _EYE3)
 
-        K = self._P @ S_inv
+        P0 = np.array(Pl).reshape(3, 3)
+        Rm = r * _EYE3
+        K = P0 @ S_inv
         I_K = _EYE3 - K
-        self._p = self._p + K @ nu
-        P = I_K @ self._P @ I_K.T + K @ Rm @ K.T         # Joseph form
-        self._P = 0.5 * (P + P.T)
+        k0, k1, k2 = (K @ nu).tolist()
+        self._p = (p0 + k0, p1 + k1, p2 + k2)
+        P = I_K @ P0 @ I_K.T + K @ Rm @ K.T              # Joseph form
+        self._P = (0.5 * (P + P.T)).ravel().tolist()
         self.last_gain = K
         self._streak.clear()
         self._stats["accepted"] += 1
         return True
 
-    def _rejected(self, t_img: float, y: np.ndarray, d_img: np.ndarray, moved: np.ndarray,
-                  Rm: np.ndarray) -> bool:
+    def _rejected(self, t_img: float, y: tuple, d_img: tuple, moved: tuple, Rm: np.ndarray) -> bool:
         """Count a gated-out observation toward a reset; reset when ``reset_after`` agree in a row."""
-        anchor = y - d_img   # p(t) = anchor + D(t) if this measurement is right (pad-fixed, NED m)
+        anchor = np.array(y) - np.array(d_img)   # p(t) = anchor + D(t) if this measurement is right (pad-fixed, NED m)
         if self._streak:
             t0, a0, R0 = self._streak[-1]
             e = anchor - a0
@@ -521,8 +569,8 @@ class KalmanEstimator(_Base):
         self._streak.append((t_img, anchor, Rm))
         if len(self._streak) < self.reset_after:
             return False
-        self._p = y + moved
-        self._P = Rm.copy()
+        self._p = tuple((np.array(y) + np.array(moved)).tolist())
+        self._P = Rm.ravel().tolist()
         self._streak.clear()
         self._stats["resets"] += 1
         return True
