@@ -12,6 +12,14 @@ the lockstep loop and the rest, as shares of the profiled time (the profiler inf
 Python parts against the compiled ones). Prints progress on stderr and, as its last line,
 one JSON object.
 
+Why the figures come in two modes on a loaded machine (measured): the bench pins itself to one CPU,
+so another busy process on that CPU takes a share of the wall clock (``cpu_share_of_wall``: the flight's thread
+CPU time over its wall time, 0.3-0.8 then, 1.0 alone); and the machine itself runs slower at times, seen in the
+thread CPU time of a fixed pure-Python loop timed before every flight (``probe_ms``: 62-68 ms in the fast mode,
+up to 135 ms in the slow one, with the flights' CPU-time factors following it). Garbage collection is not it
+(``gc_collections``: about one young collection per flight, under 2 ms), nor numba's dispatcher (the kernels are
+called through their resolved overloads). Compare figures whose ``probe_ms`` and ``cpu_share_of_wall`` agree.
+
     nice -n 5 .venv/bin/python scripts/bench_sim.py [--runs 5] [--profile]
 """
 
@@ -19,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import gc
 import json
 import os
 import platform
@@ -28,6 +37,15 @@ import time
 
 TARGET = 250.0
 TARGET_FDI = 120.0
+
+
+def _probe_ms() -> float:
+    """Thread CPU time (ms) of a fixed pure-Python loop: how fast the machine runs Python just now."""
+    c0 = time.thread_time()
+    x = 0
+    for i in range(1_000_000):
+        x += i
+    return (time.thread_time() - c0) * 1e3
 
 
 def main() -> None:
@@ -48,16 +66,23 @@ def main() -> None:
     warm_s = time.perf_counter() - t0
     print(f"warm-up (import, kernel load/compile, one flight): {warm_s:.1f} s", file=sys.stderr)
     rtf, sim_s, wall_s, rtf_fdi, cpu_rtf, cpu_rtf_fdi = [], [], [], [], [], []
+    probes, shares, gcs = [], [], []
     for seed in range(1, args.runs + 1):
+        probes.append(_probe_ms())
+        g0 = sum(st["collections"] for st in gc.get_stats())
         c0 = time.thread_time()
         r = run_scenario(scn, seed=seed)
         cpu_rtf_fdi.append(r.sim_duration_s / (time.thread_time() - c0))
+        shares.append((time.thread_time() - c0) / r.wall_s)
+        gcs.append(sum(st["collections"] for st in gc.get_stats()) - g0)
         rtf_fdi.append(r.realtime_factor)
         print(f"seed {seed} with the bank: {r.sim_duration_s:.1f} s sim in {r.wall_s * 1e3:.0f} ms = "
               f"{r.realtime_factor:.0f}x", file=sys.stderr)
+        probes.append(_probe_ms())
         c0 = time.thread_time()
         r = run_scenario(scn, seed=seed, fdi_enabled=False)
         cpu_rtf.append(r.sim_duration_s / (time.thread_time() - c0))
+        shares.append((time.thread_time() - c0) / r.wall_s)
         if r.outcome.value != "landed":
             raise SystemExit(f"benchmark flight with seed {seed} did not land: {r.outcome.value}")
         rtf.append(r.realtime_factor)
@@ -90,6 +115,11 @@ def main() -> None:
         "cpu_realtime_factor_median": round(statistics.median(cpu_rtf), 1),
         "with_fdi_cpu_realtime_factor_median": round(statistics.median(cpu_rtf_fdi), 1),
         "profile_shares": profile,
+        # the two modes (module docstring): the machine's speed before each flight, and the CPU's share of the wall
+        "probe_ms_min": round(min(probes), 1),
+        "probe_ms_max": round(max(probes), 1),
+        "cpu_share_of_wall_min": round(min(shares), 3),
+        "gc_collections_max": max(gcs),
         "loadavg_1min": round(os.getloadavg()[0], 2),
         "physics_rate_hz": warm.extra["physics_rate_hz"],
         "control_rate_hz": warm.extra["control_rate_hz"],

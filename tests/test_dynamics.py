@@ -267,3 +267,44 @@ def test_an_airborne_start_hovers_where_it_starts_with_the_flight_computer_holdi
     assert np.allclose(v.ws.thrust_n, AIRFRAME["mass_kg"] * G / 6, rtol=0.05)
     with pytest.raises(ValueError, match="airborne start"):
         SimVehicle(AIRFRAME, params.load("controller"), SIM, np.random.default_rng(4), start_ned_m=(0.0, 0.0, -0.3))
+
+
+def test_a_recorded_advance_shows_what_single_sub_steps_show_and_stops_at_a_trigger_altitude():
+    """The lockstep world's sub-steps in one call: each record row is what the vehicle showed after advancing
+    that far alone (the FDI sample's gyro and commands, the estimate's height, the truth, the touchdowns), bit
+    for bit, and the call stops after the first row that finds the vehicle descending at or below the height."""
+    from onboard.sim.vehicle import SimVehicle
+
+    controller = params.load("controller")
+    single, batched = (SimVehicle(AIRFRAME, controller, SIM, np.random.default_rng(7)) for _ in range(2))
+    block, sub = single.block_steps, 2
+    n = single.geometry.n
+    stops = []
+    for v in (single, batched):
+        v.takeoff(3.0)
+        v.wind_ned_m_s[:] = (2.0, 1.0, 0.0)
+    for tick in range(400):
+        if tick == 200:
+            single.land()
+            batched.land()
+        rows = []
+        for _ in range(block // sub):
+            single.advance(sub)
+            s = single
+            rows.append(np.concatenate((s.imu[:3], s.fs.thrust_cmd, s.fs.tilt_cmd, s.fs.pos_est[2:3], s.ws.rb,
+                                        s.ws.contact[dyn.C_TOUCHDOWNS:dyn.C_TOUCHDOWNS + 1])))
+        rec = batched.advance_recorded(block, sub, stop_below_m=2.0)
+        first = next((j for j, r in enumerate(rows) if -r[4 + 2 * n + 2] <= 2.0 and r[4 + 2 * n + 5] > 0.0), None)
+        assert rec.shape[0] == (block // sub if first is None else first + 1)
+        if first is not None:  # stopped there; the rest of the tick singly
+            stops.append(tick)
+            batched.advance(block - rec.shape[0] * sub)
+        assert np.array_equal(rec, np.array(rows[:rec.shape[0]]))
+        for v in (single, batched):
+            v.update_modes(block * v.dt_s)
+    assert any(t > 200 for t in stops) and not any(20 < t < 200 for t in stops)  # on the way down, not up
+    assert single.step_count == batched.step_count
+    for a, b in zip((*single.ws, *single.fs, single.imu), (*batched.ws, *batched.fs, batched.imu)):
+        assert np.array_equal(a, b)
+    with pytest.raises(ValueError, match="record every 3"):
+        batched.advance_recorded(block, 3)

@@ -231,3 +231,101 @@ def test_the_bank_gives_the_same_residuals_whatever_the_sample_types():
     a, b = banks
     assert np.array_equal(a.residuals, b.residuals) and a.decision == b.decision
     assert np.array_equal(a.st.omega_hat, b.st.omega_hat) and a.decision.detected_t_s is not None
+
+
+def test_no_sample_but_the_last_of_the_free_ones_identifies_a_rotor():
+    """``samples_before_decision`` bounds how many samples a world may make before feeding any: fed a rotor
+    failure sample by sample, the bank never identifies (nor detects) before the last sample of a bound taken
+    when the previous one ran out."""
+    fdi = params.load("fdi")
+    rng = np.random.default_rng(3)
+    hover = AIRFRAME["mass_kg"] * 9.80665 / 6
+    bank = FdiBank(AIRFRAME, fdi)
+    free, bounds = 0, []
+    for k in range(400):
+        if free == 0:
+            free = bank.samples_before_decision(5)
+            bounds.append(free)
+        roll = 0.0 if k < 200 else 0.05 * (k - 200)  # rotor 1's loss rolls the vehicle from sample 200
+        gyro = rng.normal(0.0, 0.002, 3) + (roll, 0.0, 0.0)
+        before = (bank.decision.detected_t_s, bank.decision.identified_rotor)
+        bank.step(0.004 * k, gyro, hover + rng.normal(0.0, 0.1, 6), np.zeros(6), True, 10.0)
+        free -= 1
+        if free > 0:  # not the last of its bound: nothing decided
+            assert (bank.decision.detected_t_s, bank.decision.identified_rotor) == before
+    assert bank.decision.detected_t_s is not None and bank.decision.identified_rotor is not None
+    assert 5 in bounds and 1 in bounds and bank.samples_before_decision(5) == 5  # decided: free again
+
+
+def test_a_lockstep_flight_is_the_same_with_its_sub_steps_in_one_call_or_each_alone(monkeypatch):
+    """The lockstep world advances several sub-steps in one compiled call when no sample among them but the last
+    can reconfigure the vehicle and no fault can fall due before it; sub-step by sub-step is the same flight
+    (a fault by time and one by height, each detected, identified and recovered from)."""
+    from dataclasses import replace
+
+    from onboard.core.flight import FlightCore
+    from onboard.msgs import to_dict
+    from onboard.sim.scenarios import SCENARIOS
+
+    descent = replace(SCENARIOS["pad-descent-fault"], precision_landing=False, duration_s=8.0)
+    flights = [("fault-hover", dict(duration_s=5.0, faults=[FaultPlan(rotor=3, at_t_s=2.0)]))] + [
+        (descent, dict(faults=[FaultPlan(rotor=5, below_alt_m=h)])) for h in (7.0, 6.99, 6.98)]  # at any sub-step
+
+    def reports():
+        out = []
+        for scn, kw in flights:
+            d = to_dict(run_scenario(scn, seed=4, **kw))
+            d.pop("wall_s")
+            d.pop("realtime_factor")
+            out.append(d)
+        return out
+
+    batched = reports()
+    monkeypatch.setattr(FlightCore, "fdi_free_samples", lambda self, limit: 1)  # every sub-step alone
+    alone = reports()
+    assert [d["fdi"]["identified_rotor"] for d in batched] == [3, 5, 5, 5]
+    assert batched == alone
+
+
+def test_quiet_samples_in_one_call_decide_as_each_alone():
+    """``step_quiet`` takes the leading samples that change nothing but the observers in one compiled call, and
+    leaves the decision on a loud one (residual at or above onset) to ``decide_stepped``: the same residuals,
+    candidates, persistence counts and decisions as :meth:`FdiBank.step` on each, through bumps that rise above
+    onset without a detection and then a rotor failure."""
+    from onboard.fdi.bank import FdiSampleBlock
+    from onboard.links import FdiSample
+
+    fdi = params.load("fdi")
+    rng = np.random.default_rng(11)
+    hover = AIRFRAME["mass_kg"] * 9.80665 / 6
+    alone, chunked = FdiBank(AIRFRAME, fdi), FdiBank(AIRFRAME, fdi)
+    samples = []
+    for k in range(900):
+        bump = 0.2 if k % 97 in (40, 41) else 0.0  # short bumps: above onset, even the threshold, undetected
+        roll = 0.0 if k < 800 else 0.05 * (k - 800)  # then a failure
+        gyro = rng.normal(0.0, 0.002, 3) + (roll + bump, 0.0, 0.0)
+        samples.append(FdiSample(0.004 * k, gyro, hover + rng.normal(0.0, 0.1, 6), np.zeros(6), k > 5, 10.0))
+    seen = {"loud": 0, "quiet_after_loud": 0}
+    was_loud = False
+    for i in range(0, len(samples), 3):
+        part = samples[i:i + 3]
+        for s in part:
+            alone.step(s.t_s, s.gyro_frd_rad_s, s.thrust_cmd_n, s.tilt_cmd_rad, s.airborne, s.altitude_m)
+        assert len({s.airborne for s in part}) == 1
+        block = FdiSampleBlock([s.t_s for s in part], np.array([s.gyro_frd_rad_s for s in part]),
+                               np.array([s.thrust_cmd_n for s in part]), np.array([s.tilt_cmd_rad for s in part]),
+                               part[0].airborne, [s.altitude_m for s in part])
+        taken, loud = chunked.step_quiet(block)
+        if loud:
+            chunked.decide_stepped()
+            seen["loud"] += 1
+        elif taken and was_loud:
+            seen["quiet_after_loud"] += 1
+        was_loud = loud or (not taken and alone.residuals[0] >= alone._onset)
+        for s in part[taken:]:
+            chunked.step(s.t_s, s.gyro_frd_rad_s, s.thrust_cmd_n, s.tilt_cmd_rad, s.airborne, s.altitude_m)
+        assert np.array_equal(alone.residuals, chunked.residuals) and alone.decision == chunked.decision
+        assert (alone._above_s, alone._candidate, alone._candidate_s, alone.active, alone.t_s) == \
+            (chunked._above_s, chunked._candidate, chunked._candidate_s, chunked.active, chunked.t_s)
+    assert alone.decision.identified_rotor is not None and alone.decision.withdrawn == 0
+    assert seen["loud"] >= 3 and seen["quiet_after_loud"] >= 3  # both hand-overs were taken

@@ -30,13 +30,13 @@ from onboard.commands import (Abort, ClearFault, Command, CommandError, Hold, In
                               SetLandingParams, StartMission, UploadMission)
 from onboard.core.fence import FenceGuard
 from onboard.core.plan import FlightPlan, Leg, heading_error_rad, plan_from_mission, plan_legs, return_legs
-from onboard.fdi.bank import FdiBank
+from onboard.fdi.bank import FdiBank, FdiSampleBlock
 from onboard.fdi.handling import fdi_update
 from onboard.flight.geometry import FailureState
 from onboard.flight.reconfig import table_from_airframe
 from onboard.flight.rotations import quat_to_euler
 from onboard.landing.loop import LandingLoop
-from onboard.links import refuse_fault_kind
+from onboard.links import FdiSample, refuse_fault_kind
 from onboard.mission import LocalPosition, MissionError, describe, global_to_local
 from onboard.mission.fence import return_destination
 from onboard.msgs import (Event, FaultEvent, FdiStatus, FlightMode, MissionWaypoints, PadObservation,
@@ -215,6 +215,28 @@ class FlightCore:
         if wanted:
             bus.publish("fdi/status", bank.status())
 
+    def fdi_block(self, block: FdiSampleBlock) -> None:
+        """:meth:`fdi` on each sample of ``block`` (oldest first), the leading ones that change nothing but the
+        observers in one compiled call (``FdiBank.step_quiet``); the same numbers, decisions and events."""
+        bank = self.bank
+        taken = 0
+        if not self.fdi_final() and not self.bus.wanted("fdi/status"):
+            taken, loud = bank.step_quiet(block)
+            if taken:
+                t = block.t_s[taken - 1]
+                if t > self.t_s:
+                    self.t_s = t
+                if loud and fdi_update(bank, self.link, self._block_sample(block, taken - 1), self.event,
+                                       self.reconfiguration, stepped=True) and not self.injected:
+                    self.false_alarms += 1
+        for j in range(taken, len(block)):
+            self.fdi(self._block_sample(block, j))
+
+    @staticmethod
+    def _block_sample(b: FdiSampleBlock, j: int) -> FdiSample:
+        return FdiSample(b.t_s[j], b.gyro_frd_rad_s[j], b.thrust_cmd_n[j], b.tilt_cmd_rad[j], b.airborne,
+                         b.altitude_m[j])
+
     def fdi_final(self) -> bool:
         """Whether :meth:`fdi` takes only the time of a sample now: identified and the allocation switched, the
         decision is final (FdiBank.step changes nothing of it any more), so stepping the observers on would only keep
@@ -222,6 +244,12 @@ class FlightCore:
         samples come after the fault). Should one come, the observers restart from that sample (FdiBank.step resets
         an inactive bank). A lockstep world then hands :meth:`fdi_time` the time instead of building the sample."""
         return self.bank.decision.handled_rotor is not None and not self.bus.wanted("fdi/status")
+
+    def fdi_free_samples(self, limit: int) -> int:
+        """How many FDI samples (1 to ``limit``) may be made before :meth:`fdi` is handed any: none but the last of
+        them can bring an identification and so reconfigure the link (``FdiBank.samples_before_decision``); ``limit``
+        without a bank. A lockstep world advances that many sub-steps in one call."""
+        return limit if self.bank is None else self.bank.samples_before_decision(limit)
 
     def fdi_time(self, t_s: float) -> None:
         """What :meth:`fdi` does with a sample at ``t_s`` while :meth:`fdi_final` holds."""

@@ -281,6 +281,36 @@ def fdi_step(st, gyro: np.ndarray, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray,
         st.last_tilt_cmd[i] = tilt_cmd[i]
 
 
+class FdiSampleBlock:
+    """Consecutive FDI samples as columns (oldest first): what ``k`` :class:`onboard.links.FdiSample` hold, with
+    the gyro (k, 3) rad/s and the thrust (k, n) N and tilt (k, n) rad commands as rows of arrays, the times (s) and
+    altitudes (m) as lists of floats, ``airborne`` one flag for them all (``onboard.core.FlightCore.fdi_block``)."""
+
+    __slots__ = ("t_s", "gyro_frd_rad_s", "thrust_cmd_n", "tilt_cmd_rad", "airborne", "altitude_m")
+
+    def __init__(self, t_s: list, gyro_frd_rad_s: np.ndarray, thrust_cmd_n: np.ndarray, tilt_cmd_rad: np.ndarray,
+                 airborne: bool, altitude_m: list):
+        self.t_s, self.gyro_frd_rad_s, self.thrust_cmd_n = t_s, gyro_frd_rad_s, thrust_cmd_n
+        self.tilt_cmd_rad, self.airborne, self.altitude_m = tilt_cmd_rad, airborne, altitude_m
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+
+@kernel
+def fdi_steps_quiet(st, gyro: np.ndarray, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray, m: int, onset: float,
+                    K) -> int:
+    """:func:`fdi_step` on the first ``m`` samples in the rows of ``gyro``, ``thrust_cmd`` and ``tilt_cmd`` while
+    nothing is detected, each anchored as ``FdiBank.step`` anchors it (the nominal residual below ``onset``,
+    rad/s); stops after the first that leaves the nominal residual at or above ``onset``. Returns the samples
+    stepped."""
+    for j in range(m):
+        fdi_step(st, gyro[j], thrust_cmd[j], tilt_cmd[j], st.residual[0] < onset, K)
+        if st.residual[0] >= onset:
+            return j + 1
+    return m
+
+
 @dataclass
 class FdiDecision:
     """What the bank has concluded so far (times in s on the vehicle clock, rotors 1..n)."""
@@ -322,7 +352,9 @@ class FdiBank:
         # each period's inputs are copied into these (always the same arrays, so fdi_step is called through its
         # resolved overload, :func:`compiled_entry`, once the dispatcher has run it on them)
         self._in = (np.zeros(3), np.zeros(self.n), np.zeros(self.n))
+        self._shape_n = (self.n,)
         self._fdi_step = None
+        self._fdi_steps = None  # fdi_steps_quiet resolved, as _fdi_step
 
     @classmethod
     def check_rates(cls, fdi: ParamSet, physics_hz: int, runner_hz: int, control_hz: int) -> None:
@@ -351,9 +383,9 @@ class FdiBank:
             self.active = False
             return self.decision
         g_in, f_in, a_in = self._in
-        if (type(gyro_frd_rad_s) is np.ndarray and type(thrust_cmd_n) is np.ndarray and type(tilt_cmd_rad) is np.ndarray
-                and gyro_frd_rad_s.shape == g_in.shape and thrust_cmd_n.shape == f_in.shape
-                and tilt_cmd_rad.shape == a_in.shape):
+        nd = np.ndarray
+        if (type(gyro_frd_rad_s) is nd and type(thrust_cmd_n) is nd and type(tilt_cmd_rad) is nd
+                and gyro_frd_rad_s.shape == (3,) and thrust_cmd_n.shape == tilt_cmd_rad.shape == self._shape_n):
             g_in[:] = gyro_frd_rad_s  # the same values as np.ascontiguousarray(..., dtype=float) gives
             f_in[:] = thrust_cmd_n
             a_in[:] = tilt_cmd_rad
@@ -371,12 +403,18 @@ class FdiBank:
         st = self.st
         anchor = d.detected_t_s is None and st.residual.item(0) < self._onset
         if own and self._fdi_step is not None:
-            self._fdi_step(self.st, gyro, thrust, tilt, anchor, self.K)
+            self._fdi_step(st, gyro, thrust, tilt, anchor, self.K)
         else:
-            args = (self.st, gyro, thrust, tilt, anchor, self.K)
+            args = (st, gyro, thrust, tilt, anchor, self.K)
             fdi_step(*args)
             if own:
                 self._fdi_step = compiled_entry(fdi_step, args)
+        return self._decide(t_s)
+
+    def _decide(self, t_s: float) -> FdiDecision:
+        """The decision of :meth:`step` on the residuals of the sample at ``t_s`` just stepped."""
+        d = self.decision
+        st = self.st
         if d.identified_rotor is not None:
             return d  # decided: the residuals keep coming for the plots, nothing else changes
         dt = self._dt_s
@@ -413,6 +451,58 @@ class FdiBank:
             d.withdrawn += 1
             self._above_s = 0.0
         return d
+
+    def step_quiet(self, block: "FdiSampleBlock") -> tuple[int, bool]:
+        """Feed the leading samples of ``block`` in one compiled call while they change nothing but the observers:
+        the bank running, nothing detected, and the nominal residual below onset after each (what :meth:`step`
+        would then decide is only "no candidate, nothing above the threshold", as the onset is below the
+        threshold). Returns ``(taken, loud)``: how many samples were stepped, and whether the last of them left the
+        residual at or above onset, its decision not yet made: the caller then makes it with
+        :meth:`decide_stepped` and feeds the rest to :meth:`step`. The same numbers as :meth:`step` on each."""
+        d = self.decision
+        if not self.active or d.detected_t_s is not None or not block.airborne:
+            return 0, False
+        m = 0
+        lowest = self._min_altitude_m
+        for alt in block.altitude_m:
+            if not alt >= lowest:
+                break
+            m += 1
+        if m == 0:
+            return 0, False
+        args = (self.st, block.gyro_frd_rad_s, block.thrust_cmd_n, block.tilt_cmd_rad, m, self._onset, self.K)
+        if self._fdi_steps is not None:
+            taken = self._fdi_steps(*args)
+        else:
+            taken = fdi_steps_quiet(*args)
+            self._fdi_steps = compiled_entry(fdi_steps_quiet, args)
+        loud = self.st.residual.item(0) >= self._onset
+        if taken > 1 or not loud:  # what step decided on each quiet one
+            self._candidate, self._candidate_s = None, 0.0
+            self._above_s = 0.0
+        self.t_s = block.t_s[taken - 1]
+        return taken, loud
+
+    def decide_stepped(self) -> FdiDecision:
+        """The decision on the last sample :meth:`step_quiet` stepped when it reported it loud."""
+        return self._decide(self.t_s)
+
+    def samples_before_decision(self, limit: int) -> int:
+        """How many samples (1 to ``limit``) the bank can be fed from now on with none but the last of them able to
+        identify a rotor: a caller may make that many before it feeds any (the identification, which switches the
+        allocation, can only act after them). Detection precedes identification and needs the nominal residual
+        above its threshold for ``detect_persistence_s``, counted as :meth:`step` counts it; once detected, one."""
+        d = self.decision
+        if d.identified_rotor is not None:
+            return limit
+        if d.detected_t_s is not None:
+            return 1
+        above, dt, needed = self._above_s, self._dt_s, self._detect_persistence_s - 1e-9
+        for j in range(1, limit):
+            above = above + dt  # the most :meth:`step` can count after j more samples
+            if above >= needed:
+                return j
+        return limit
 
     def mark_handled(self, rotor: int, t_s: float) -> None:
         """The allocation has switched to the failure state of ``rotor``."""

@@ -15,16 +15,19 @@ from onboard.flight.geometry import FailureState
 
 
 def fdi_update(bank: FdiBank, link, s, event: Callable[[str, str], None],
-               table: dict[int, FailureState]) -> bool:
+               table: dict[int, FailureState], stepped: bool = False) -> bool:
     """Feed one FDI sample to ``bank``; on identification reconfigure ``link`` (lockstep, runner and SITL).
 
     ``event(kind, text)`` hears of detection, withdrawal, identification and reconfiguration.
     ``table`` (rotor -> failure state) is the reconfiguration table: the airframe's
     (:func:`onboard.flight.reconfig.table_from_airframe`); a rotor missing from it is switched off without a tilt.
-    Returns True when this sample brought the detection.
+    Returns True when this sample brought the detection. With ``stepped`` the bank has already stepped its
+    observers on ``s`` (``FdiBank.step_quiet`` reported it loud): only its decision is made here.
     """
-    before = (bank.decision.detected_t_s, bank.decision.identified_rotor, bank.decision.withdrawn)
-    d = bank.step(s.t_s, s.gyro_frd_rad_s, s.thrust_cmd_n, s.tilt_cmd_rad, s.airborne, s.altitude_m)
+    d0 = bank.decision
+    before = (d0.detected_t_s, d0.identified_rotor, d0.withdrawn)
+    d = bank.decide_stepped() if stepped else bank.step(s.t_s, s.gyro_frd_rad_s, s.thrust_cmd_n, s.tilt_cmd_rad,
+                                                        s.airborne, s.altitude_m)
     detected = d.detected_t_s is not None and before[0] is None
     if detected:
         event("fdi", f"failure detected (nominal residual {bank.residuals[0]:.3f} rad/s)")

@@ -7,6 +7,7 @@ wraps it with the world's lock and the stream of FDI samples.
 from __future__ import annotations
 
 from onboard.commands import ClearFault, InjectFault
+from onboard.fdi.bank import FdiSampleBlock
 from onboard.flight.geometry import FailureState, N_ROTORS
 from onboard.links import FdiSample, LinkCapabilities
 from onboard.msgs import FaultEvent, FdiStatus, ImuSample, MotorCommands, VehicleState
@@ -21,6 +22,7 @@ class SimFlightLink:
 
     def __init__(self, vehicle: SimVehicle):
         self.vehicle = vehicle
+        self._n = vehicle.geometry.n
 
     def vehicle_state(self) -> VehicleState:
         return self.vehicle.estimate()
@@ -36,6 +38,17 @@ class SimFlightLink:
         # copies: a sample must not change when the vehicle advances
         return FdiSample(v.imu_t_s, v.imu[:3].copy(), v.fs.thrust_cmd.copy(), v.fs.tilt_cmd.copy(), v.airborne,
                          float(-v.fs.pos_est[2]))
+
+    def fdi_sample_block(self, rec, every: int) -> FdiSampleBlock:
+        """The samples :meth:`fdi_sample` gave after each row of ``rec``, the record the vehicle's last advance just
+        made (:meth:`SimVehicle.advance_recorded` with a row every ``every`` physics steps), as one block: views of
+        the record, which is fresh and never written again, so the samples do not change when the vehicle advances."""
+        v = self.vehicle
+        n = self._n
+        dt, rows = v.dt_s, rec.shape[0]
+        step = v.step_count - (rows - 1) * every - v.ctrl_div  # the newest IMU sample's step after the first row
+        return FdiSampleBlock([(step + j * every) * dt for j in range(rows)], rec[:, 0:3], rec[:, 3:3 + n],
+                              rec[:, 3 + n:3 + 2 * n], v.airborne, (-rec[:, 3 + 2 * n]).tolist())
 
     def fdi_samples(self) -> list[FdiSample]:
         """In lockstep the world hands each sample to the core itself (:meth:`fdi_sample`): none queued here."""

@@ -350,6 +350,7 @@ class _Flight:
         self.pending = list(scn.faults)
         self.after: _AfterFault | None = None
         self._segment: tuple = ()  # the path error's last segment (a, b as lists, b - a as an array and a list, |b - a|^2)
+        self._rec_rb = 4 + 2 * v.geometry.n  # where the truth's rigid-body state starts in a vehicle record row
 
     def _path_error(self, pos: np.ndarray) -> np.ndarray:
         """Vector (NED, m) from the planned path to ``pos``: the held point, the nearest point of the leg,
@@ -382,10 +383,11 @@ class _Flight:
     # ------------------------------------------------------------------ the fault plan, every sub-tick
     def _faults_due(self) -> None:
         v = self.vehicle
-        alt = -float(v.ws.rb[2])  # height of the centre of mass above the take-off point (CONVENTIONS.md)
+        rb = v.ws.rb
+        alt = -rb.item(2)  # height of the centre of mass above the take-off point (CONVENTIONS.md)
         for plan in list(self.pending):
             due = (plan.at_t_s is not None and v.t_s >= plan.at_t_s - 1e-9) or (
-                plan.below_alt_m is not None and v.airborne and v.ws.rb[5] > 0.0 and alt <= plan.below_alt_m)
+                plan.below_alt_m is not None and v.airborne and rb.item(5) > 0.0 and alt <= plan.below_alt_m)
             if not due:
                 continue
             self.pending.remove(plan)
@@ -394,6 +396,44 @@ class _Flight:
             if self.after is None:
                 yaw = quat_to_euler(v.ws.rb[6:10])[2]
                 self.after = _AfterFault(v.t_s, v.ws.rb[0:3].copy(), yaw, during_landing=self.core.landing_started)
+
+    def _fault_bounds(self, k: int) -> tuple[int, float]:
+        """For up to ``k`` sub-steps in one call with faults pending: how many may go (a fault due by time at the
+        start of a later one ends them before it) and the altitude (m) below which the call must stop to check
+        the faults (``SimVehicle.advance_recorded``); the same tests :meth:`_faults_due` makes at each start."""
+        v, sub = self.vehicle, self.sub_steps
+        stop_below_m = -math.inf
+        for plan in self.pending:
+            if plan.at_t_s is not None:
+                for j in range(1, k):  # v.t_s at the start of sub-step j from now
+                    if (v.step_count + j * sub) * v.dt_s >= plan.at_t_s - 1e-9:
+                        k = j
+                        break
+            if plan.below_alt_m is not None and v.airborne:  # airborne changes only between runner ticks
+                stop_below_m = max(stop_below_m, float(plan.below_alt_m))
+        return k, stop_below_m
+
+    def _sub_steps_recorded(self, k: int, stop_below_m: float) -> int:
+        """Up to ``k`` sub-steps in one compiled call (:meth:`SimVehicle.advance_recorded`, stopping after one that
+        ends descending at or below ``stop_below_m``), then what each would have been followed by: its FDI sample
+        to the core (or, once the decision is final, the newest time) and the truth metrics after a fault. The same
+        numbers and calls as single sub-steps, provided none but the last sample can reconfigure the vehicle
+        (``FlightCore.fdi_free_samples``) and no fault is due by time before the last (:meth:`_fault_bounds`).
+        Returns the sub-steps done."""
+        v, core, link, sub = self.vehicle, self.core, self.link, self.sub_steps
+        rec = v.advance_recorded(k * sub, sub, stop_below_m)
+        if core.bank is not None:
+            if core.fdi_final():
+                core.fdi_time(v.imu_t_s)
+            else:
+                core.fdi_block(link.fdi_sample_block(rec, sub))
+        after = self.after
+        if after is not None:
+            rb0 = self._rec_rb
+            for row in rec:
+                if row.item(-1) == 0.0:  # no touchdown yet (SimVehicle.touchdown)
+                    after.update_rb(row[rb0:rb0 + 13], self, core.landing_started)
+        return rec.shape[0]
 
     # ------------------------------------------------------------------ the truth metrics, every runner tick
     def _track(self, t: float, pos: np.ndarray) -> None:
@@ -434,6 +474,7 @@ class _Flight:
         next_progress = 0.0
         next_frame_t = 0.0
         n_sub = v.block_steps // self.sub_steps
+        sub = self.sub_steps
         if self.camera is not None and bus.wanted("truth/pad"):
             bus.publish("truth/pad", self.camera.pad_truth(0.0))
         if scn.mission is not None:  # the runner's upload: the flight core takes the mission's fence and rally
@@ -443,17 +484,28 @@ class _Flight:
         try:
             while v.t_s < scn.duration_s - 1e-9:
                 v.wind_ned_m_s[:] = self.wind.step()
-                for _ in range(n_sub):
+                i = 0
+                while i < n_sub:
                     if self.pending:
                         self._faults_due()
-                    v.advance(self.sub_steps)
-                    if core.bank is not None:
-                        if core.fdi_final():  # the sample would change nothing but the core's clock
-                            core.fdi_time(v.imu_t_s)
-                        else:
-                            core.fdi(link.fdi_sample())
-                    if self.after is not None and v.touchdown() is None:
-                        self.after.update_rb(v.ws.rb, self, core.landing_started)
+                    # the sub-steps up to the next one whose sample could reconfigure the vehicle or at whose start
+                    # a fault could be due go in one compiled call; their samples and truth come from its record
+                    k = core.fdi_free_samples(n_sub - i)
+                    stop_below_m = -math.inf
+                    if self.pending and k > 1:
+                        k, stop_below_m = self._fault_bounds(k)
+                    if k == 1:
+                        v.advance(sub)
+                        if core.bank is not None:
+                            if core.fdi_final():  # the sample would change nothing but the core's clock
+                                core.fdi_time(v.imu_t_s)
+                            else:
+                                core.fdi(link.fdi_sample())
+                        if self.after is not None and v.touchdown() is None:
+                            self.after.update_rb(v.ws.rb, self, core.landing_started)
+                        i += 1
+                    else:
+                        i += self._sub_steps_recorded(k, stop_below_m)
                 v.update_modes(v.block_steps * v.dt_s)
                 t = v.t_s
                 st = link.vehicle_state()

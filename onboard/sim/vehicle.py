@@ -44,7 +44,7 @@ def advance_kernel(ws, C, fs, sp, alloc, K, S, wind, noise, n_steps, ctrl_div, g
     ``imu_out`` receives the last gyro (0:3) and accelerometer (3:6) samples.
     """
     advance_kernel_work(ws, C, fs, sp, alloc, K, S, wind, noise, n_steps, ctrl_div, gnss_div, step0, imu_out,
-                        new_work(ws.tilt_rad.shape[0]))
+                        new_work(ws.tilt_rad.shape[0]), 0, np.empty((0, 1)), -np.inf)
 
 
 @njit(cache=True)
@@ -60,10 +60,29 @@ def new_work(n_rotors: int) -> np.ndarray:
     return nan_scratch(work_size(n_rotors))
 
 
+def record_width(n_rotors: int) -> int:
+    """Columns of a row of :func:`advance_kernel_work`'s record (see :data:`REC_COLUMNS`) for ``n_rotors`` rotors."""
+    return 5 + 2 * n_rotors + 13
+
+
+#: a record row, in order: the newest gyro sample (3, rad/s FRD), the FC's thrust (n, N) and tilt (n, rad)
+#: commands, its estimated down position (m), the truth's rigid-body state (13: position, velocity, quaternion,
+#: body rates) and the ground contacts after take-off so far (the count ``contact[C_TOUCHDOWNS]``)
+REC_COLUMNS = "gyro(3) thrust_cmd(n) tilt_cmd(n) pos_est_down rb(13) touchdowns"
+
+
 @kernel
-def advance_kernel_work(ws, C, fs, sp, alloc, K, S, wind, noise, n_steps, ctrl_div, gnss_div, step0, imu_out, work):
+def advance_kernel_work(ws, C, fs, sp, alloc, K, S, wind, noise, n_steps, ctrl_div, gnss_div, step0, imu_out, work,
+                        rec_every, rec, stop_below_m):
     """:func:`advance_kernel` with its scratch in ``work`` (:func:`new_work`; kept from call to call by a vehicle,
-    so that nothing is allocated per step and the caches in it carry over; the numbers are the same)."""
+    so that nothing is allocated per step and the caches in it carry over; the numbers are the same).
+
+    With ``rec_every`` > 0, after every ``rec_every`` physics steps a row of ``rec`` (:data:`REC_COLUMNS`,
+    :func:`record_width`) receives what a caller would have read after advancing that far alone; only stores,
+    so the numbers are the same with or without a record. After a row that finds the vehicle descending
+    (``rb[5] > 0``) at or below ``stop_below_m`` (m above the take-off point, ``-rb[2]``) it stops there (what a
+    caller that checks a fault's trigger altitude between sub-steps would have seen). Returns the physics steps
+    done."""
     n_phys = dyn.physics_work_size(ws.tilt_rad.shape[0])
     phys_work = work[:n_phys]
     ctrl_work = work[n_phys:]
@@ -88,12 +107,30 @@ def advance_kernel_work(ws, C, fs, sp, alloc, K, S, wind, noise, n_steps, ctrl_d
                                    rb[2] + S.gnss_noise[2] * row[11], K)
             fc.control_step_work(fs, sp, alloc, g0, g1, g2, K, ctrl_work)
         dyn.physics_step_work(ws, fs.thrust_cmd, fs.tilt_cmd, wind, (step + 1) * C.dt_s, C, phys_work)
+        if rec_every > 0 and (k + 1) % rec_every == 0:
+            r = rec[(k + 1) // rec_every - 1]
+            r[0] = g0
+            r[1] = g1
+            r[2] = g2
+            n = fs.thrust_cmd.shape[0]
+            for i in range(n):
+                r[3 + i] = fs.thrust_cmd[i]
+                r[3 + n + i] = fs.tilt_cmd[i]
+            r[3 + 2 * n] = fs.pos_est[2]
+            rb = ws.rb
+            for i in range(13):
+                r[4 + 2 * n + i] = rb[i]
+            r[17 + 2 * n] = ws.contact[dyn.C_TOUCHDOWNS]
+            if -rb[2] <= stop_below_m and rb[5] > 0.0:
+                n_steps = k + 1
+                break
     imu_out[0] = g0
     imu_out[1] = g1
     imu_out[2] = g2
     imu_out[3] = a0
     imu_out[4] = a1
     imu_out[5] = a2
+    return n_steps
 
 
 def check_rates(where: str, physics_hz: int, **rates_hz: int) -> None:
@@ -164,6 +201,8 @@ class SimVehicle:
         self._kernel_state: tuple = ()
         # the kernel's scratch and caches (the same numbers as a fresh one each call would give, only faster)
         self._work = new_work(self.geometry.n)
+        self._rec_width = record_width(self.geometry.n)
+        self._no_record = np.empty((0, self._rec_width))  # what advance passes for "no record"
         self._noise = np.empty((0, _NOISE_COLS))  # sensor noise drawn ahead, one row per control tick
         self._noise_next = 0
         self.wind_ned_m_s = np.zeros(3)
@@ -207,6 +246,24 @@ class SimVehicle:
 
     def advance(self, n_steps: int) -> None:
         """Advance ``n_steps`` physics steps (a whole number of control periods) without the mode logic."""
+        self._advance(n_steps, 0, self._no_record)
+
+    def advance_recorded(self, n_steps: int, every: int, stop_below_m: float = -math.inf) -> np.ndarray:
+        """:meth:`advance` by ``n_steps``, in one compiled call, and return a fresh record (rows: ``n_steps // every``;
+        columns: :data:`REC_COLUMNS`) of what the vehicle showed after every ``every`` physics steps (a whole number
+        of control periods dividing ``n_steps``): the same numbers as advancing ``every`` steps at a time and reading
+        the vehicle in between, without the calls (the lockstep world's sub-steps,
+        :meth:`onboard.sim.link.SimFlightLink.fdi_sample_block`). It stops early, after the first row that finds the
+        vehicle descending at or below ``stop_below_m`` (m above the take-off point; a fault's trigger): the record
+        then has fewer rows."""
+        if every <= 0 or n_steps % every or every % self.ctrl_div:
+            raise ValueError(f"a record every {every} physics steps must divide {n_steps} and be a whole number of "
+                             f"control periods ({self.ctrl_div} physics steps)")
+        rec = np.empty((n_steps // every, self._rec_width))
+        done = self._advance(n_steps, every, rec, stop_below_m)
+        return rec if done == n_steps else rec[:done // every]
+
+    def _advance(self, n_steps: int, rec_every: int, rec: np.ndarray, stop_below_m: float = -math.inf) -> int:
         if n_steps % self.ctrl_div or self.step_count % self.ctrl_div:
             raise ValueError(f"advance in whole control periods ({self.ctrl_div} physics steps), got {n_steps}")
         # one call or several: the same stream of numbers, so splitting a tick changes nothing; the rows are
@@ -223,14 +280,19 @@ class SimVehicle:
         if (self._kernel is not None and self.ws is ks[0] and self.fs is ks[2] and self.sp is ks[3]
                 and self.alloc is ks[4] and self.wind_ned_m_s is ks[7] and self.imu is ks[8] and self.C is ks[1]
                 and self.K is ks[5] and self.S is ks[6]):
-            self._kernel(self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s, noise,
-                         n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu, self._work)
+            done = self._kernel(self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s,
+                                noise, n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu, self._work,
+                                rec_every, rec, stop_below_m)
         else:  # through the dispatcher (first call, or an array replaced): it loads or compiles the kernel
             state = (self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s, self.imu)
-            args = (*state[:8], noise, n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu, self._work)
-            advance_kernel_work(*args)
+            args = (*state[:8], noise, n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu, self._work,
+                    rec_every, rec, stop_below_m)
+            done = advance_kernel_work(*args)
             self._kernel, self._kernel_state = compiled_entry(advance_kernel_work, args), state
-        self.step_count += n_steps
+        if done != n_steps:  # stopped early (advance_recorded): the noise rows not used are the next call's
+            self._noise_next = i + done // self.ctrl_div
+        self.step_count += done
+        return done
 
     # ------------------------------------------------------------------ faults and reconfiguration
     def set_rotor_factor(self, rotor: int, factor: float) -> None:
