@@ -34,14 +34,19 @@ def test_a_flight_is_the_same_whether_or_not_anyone_listens_to_the_fdi_residuals
 
 
 @pytest.mark.slow  # about 7 s on the shared machine: a local cluster of one worker starting
-def test_the_local_cluster_workers_run_without_the_statistical_profiler():
+def test_the_local_cluster_runs_without_the_profiler_and_with_slow_ticks():
     import dask
 
     from ftground.campaign import engine
 
     client = engine.connect(1)
     try:
-        assert set(client.run(lambda: dask.config.get("distributed.worker.profile.enabled")).values()) == {False}
+        keys = sorted(engine.WORKER_CONFIG)
+        seen = client.run(lambda: [dask.config.get(k) for k in keys])
+        assert list(seen.values()) == [[engine.WORKER_CONFIG[k] for k in keys]]
+        assert seen and engine.WORKER_CONFIG["distributed.worker.profile.enabled"] is False
+        # the scheduler (in this process) was made under the same settings: its loop ticks every second
+        assert client.run_on_scheduler(lambda dask_scheduler: dask_scheduler._tick_interval) == 1.0
     finally:
         client.close()
         client.cluster.close()

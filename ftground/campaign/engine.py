@@ -25,11 +25,22 @@ from ftground.campaign.store import Store, git_version
 SCHEDULER_RE = re.compile(r"(tcp|tls|inproc)://[A-Za-z0-9_.\-\[\]:]+:\d{1,5}")
 
 
-#: the local cluster's workers: no statistical profiler. A worker samples the stack of the flight it runs every 10 ms
-#: by default (for the dashboard, which a local campaign does not start); that takes the GIL from the flight 100 times
-#: a second and cost about 14 % more CPU per flight (measured: the same flights in a worker and in-process). Workers
-#: of a cluster a user brings take it from the environment: DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False.
-WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+#: the local cluster's settings (its scheduler and nannies in this process, its workers in theirs), for flights that
+#: each hold a core for a second or more:
+#: - no statistical profiler in the workers: a worker samples the stack of the flight it runs every 10 ms by default
+#:   (for the dashboard, which a local campaign does not start); that takes the GIL from the flight 100 times a
+#:   second and cost about 14 % more CPU per flight (measured: the same flights in a worker and in-process);
+#: - the event loops' tick (20 ms by default: it only watches for a blocked loop), the system monitor (500 ms: the
+#:   dashboard's CPU and network figures) and the nanny's memory check (100 ms) at 1 s, 2 s and 1 s: at the defaults
+#:   this process (client, scheduler, nannies) spent 0.08-0.12 s of CPU per flight against 0.03 s with these, while
+#:   a worker's CPU per flight did not change (6 flights a run, alternated); with a worker on each core that CPU is
+#:   taken from the flights.
+#: Workers of a cluster a user brings take these from the environment (README: DASK_DISTRIBUTED__WORKER__PROFILE__
+#: ENABLED=False and the others).
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
+                 "distributed.admin.tick.interval": "1s",
+                 "distributed.admin.system-monitor.interval": "2s",
+                 "distributed.worker.memory.monitor-interval": "1s"}
 
 
 class ClusterError(RuntimeError):
