@@ -307,14 +307,19 @@ def test_quiet_samples_in_one_call_decide_as_each_alone():
         samples.append(FdiSample(0.004 * k, gyro, hover + rng.normal(0.0, 0.1, 6), np.zeros(6), k > 5, 10.0))
     seen = {"loud": 0, "quiet_after_loud": 0}
     was_loud = False
-    for i in range(0, len(samples), 3):
-        part = samples[i:i + 3]
+    # blocks shaped as the lockstep world makes them (SimFlightLink.fdi_sample_block): column views of one record
+    # array, strided, except a block of a single row, whose views are contiguous; the first block of the bank's
+    # run holds one row, then blocks of 3 (a kernel resolved for one layout would misread the other): samples 0-5
+    # on the ground, 6 starts the bank (a sample handed to step), 7 alone is the first block stepped in one call
+    starts = [0, 6, 7, 8] + list(range(11, len(samples), 3))
+    for i, j in zip(starts, starts[1:] + [len(samples)]):
+        part = samples[i:j]
         for s in part:
             alone.step(s.t_s, s.gyro_frd_rad_s, s.thrust_cmd_n, s.tilt_cmd_rad, s.airborne, s.altitude_m)
         assert len({s.airborne for s in part}) == 1
-        block = FdiSampleBlock([s.t_s for s in part], np.array([s.gyro_frd_rad_s for s in part]),
-                               np.array([s.thrust_cmd_n for s in part]), np.array([s.tilt_cmd_rad for s in part]),
-                               part[0].airborne, [s.altitude_m for s in part])
+        rec = np.array([[*s.gyro_frd_rad_s, *s.thrust_cmd_n, *s.tilt_cmd_rad, s.altitude_m] for s in part])
+        block = FdiSampleBlock([s.t_s for s in part], rec[:, 0:3], rec[:, 3:9], rec[:, 9:15], part[0].airborne,
+                               rec[:, 15].tolist())
         taken, loud = chunked.step_quiet(block)
         if loud:
             chunked.decide_stepped()

@@ -60,12 +60,31 @@ def test_rotor_numbers_are_one_based_at_the_edges():
         FailureState(failed_rotor=2, tilted_rotor=2, tilt_rad=0.1)
 
 
+#: below this (0.006 deg, finer than any tilt servo resolves) a tilt adds about d sin(tilt) < 3e-5 N m of yaw, under
+#: the allocator's rank tolerance (sqrt(eps) of the weighted matrix): it allocates as for the untilted rotor and may
+#: leave that much yaw unallocated (test_a_tilt_below_the_rank_tolerance_leaves_at_most_its_own_yaw)
+TINY_TILT_RAD = 1e-4
+
 states = st.one_of(
     st.just(FailureState()),
     st.integers(1, 6).map(lambda k: FailureState(failed_rotor=k)),
-    st.tuples(st.integers(1, 6), st.integers(1, 6), st.floats(-0.7, 0.7)).filter(lambda t: t[0] != t[1]).map(
+    st.tuples(st.integers(1, 6), st.integers(1, 6), st.floats(-0.7, 0.7)).filter(
+        lambda t: t[0] != t[1] and (t[2] == 0.0 or abs(t[2]) >= TINY_TILT_RAD)).map(
         lambda t: FailureState(failed_rotor=t[0], tilted_rotor=t[1], tilt_rad=t[2])),
 )
+
+
+@pytest.mark.parametrize("tilt_rad", [1e-5, -1e-5, 5e-5, -9e-5])
+def test_a_tilt_below_the_rank_tolerance_leaves_at_most_its_own_yaw(tilt_rad):
+    # found by hypothesis: rotor 1 failed, rotor 2 tilted by -1e-5 rad, thrusts (0, 0, 4, 0, 0, 1) N: the allocation
+    # took the untilted geometry's equivalent (0, 1, 3, 0, 1, 0) and left 2.8e-6 N m of yaw
+    state = FailureState(failed_rotor=1, tilted_rotor=2, tilt_rad=tilt_rad)
+    A = failure_matrix(GEOM, state)
+    w = A @ np.array([0.0, 0.0, 4.0, 0.0, 0.0, 1.0])
+    al = allocate(A, w, F_MAX)
+    assert np.all(al.thrust_n >= 0.0) and np.all(al.thrust_n <= F_MAX) and al.thrust_n[0] == 0.0
+    np.testing.assert_allclose(al.unallocated_wrench[[0, 1, 3]], 0.0, atol=1e-6)  # roll, pitch, thrust exact
+    assert abs(al.unallocated_wrench[2]) <= 2.0 * 0.275 * abs(math.sin(tilt_rad))  # yaw: the tilt's own lever
 thrusts = st.lists(st.floats(0.0, F_MAX), min_size=6, max_size=6).map(np.array)
 
 

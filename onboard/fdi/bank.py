@@ -354,7 +354,6 @@ class FdiBank:
         self._in = (np.zeros(3), np.zeros(self.n), np.zeros(self.n))
         self._shape_n = (self.n,)
         self._fdi_step = None
-        self._fdi_steps = None  # fdi_steps_quiet resolved, as _fdi_step
 
     @classmethod
     def check_rates(cls, fdi: ParamSet, physics_hz: int, runner_hz: int, control_hz: int) -> None:
@@ -471,11 +470,9 @@ class FdiBank:
         if m == 0:
             return 0, False
         args = (self.st, block.gyro_frd_rad_s, block.thrust_cmd_n, block.tilt_cmd_rad, m, self._onset, self.K)
-        if self._fdi_steps is not None:
-            taken = self._fdi_steps(*args)
-        else:
-            taken = fdi_steps_quiet(*args)
-            self._fdi_steps = compiled_entry(fdi_steps_quiet, args)
+        # through numba's dispatcher, every call: a block's columns are strided views of the vehicle's record, or
+        # contiguous ones when it holds a single row, and an overload resolved for one layout misreads the other
+        taken = fdi_steps_quiet(*args)
         loud = self.st.residual.item(0) >= self._onset
         if taken > 1 or not loud:  # what step decided on each quiet one
             self._candidate, self._candidate_s = None, 0.0
