@@ -278,3 +278,41 @@ def test_a_pad_off_the_z_plane_and_the_degenerate_points():
     assert pose is not None and np.allclose(pose.R, R, atol=1e-12) and np.allclose(pose.t, t, atol=1e-12)
     one_place = np.repeat(img[:1], len(img), axis=0)
     assert pnp.ippe(obj, one_place, K, dist) is None
+
+
+@needs_shared
+@pytest.mark.parametrize("n_coeffs", [5, 8, 12])
+def test_the_polish_jacobian_is_the_projections_derivative(n_coeffs):
+    """The normal equations the polish builds (J^T J and J^T r, rotation on the left, then translation) against
+    central differences of OpenCV's own projection (``cv2.projectPoints``), with every distortion coefficient at
+    twice the size used above and the points out toward the image's corners: a wrong term of the distortion's
+    derivative (the polish would still converge, only slower or a little off) shows here."""
+    K, dist, (w, h) = _camera(n_coeffs)
+    dist = 2.0 * dist
+    if dist[4] == 0.0:  # the real file fits no k3: give it one of a lens of its kind, or its derivative goes unchecked
+        dist[4] = -0.015
+    rng = np.random.default_rng(5)
+    # a planar grid filling the image (to 0.45 of its width and height either side of the centre) from 3 m, tilted
+    hx, hy = 0.45 * w * 3.0 / K[0, 0], 0.45 * h * 3.0 / K[1, 1]
+    obj = np.array([(x, y, 0.0) for x in np.linspace(-hx, hx, 6) for y in np.linspace(-hy, hy, 5)])
+    R = np.diag([1.0, -1.0, -1.0]) @ cv2.Rodrigues(np.array([0.15, -0.1, 0.4]))[0]
+    t = np.array([0.05, -0.03, 3.0])
+    px, _ = cv2.projectPoints(obj, cv2.Rodrigues(R)[0], t, K, dist)
+    img = px.reshape(-1, 2)
+    assert np.ptp(img[:, 0]) > 0.4 * w and np.ptp(img[:, 1]) > 0.4 * h  # the points reach out toward the corners
+    img = img + rng.normal(0.0, 0.5, img.shape)  # residuals that are not zero
+    d12 = pnp.distortion12(dist)
+    A, g, J = np.empty((6, 6)), np.empty(6), np.empty((2, 6))
+    pnp._normal_equations(np.ascontiguousarray(obj), np.ascontiguousarray(img), np.ascontiguousarray(K), d12,
+                          np.ascontiguousarray(R), t.copy(), A, g, J)
+
+    def residuals(p):
+        Rp = cv2.Rodrigues(p[:3])[0] @ R  # the left update the polish uses
+        return _residual(np.concatenate([cv2.Rodrigues(Rp)[0].ravel(), t + p[3:]]), obj, img, K, dist)
+
+    eps = np.array([1e-7] * 3 + [1e-7 * 3.0] * 3)
+    Jn = np.stack([(residuals(np.eye(6)[k] * eps[k]) - residuals(-np.eye(6)[k] * eps[k])) / (2 * eps[k])
+                   for k in range(6)], axis=1)
+    r = residuals(np.zeros(6))
+    np.testing.assert_allclose(g, Jn.T @ r, rtol=1e-5, atol=1e-6 * np.abs(Jn.T @ r).max())
+    np.testing.assert_allclose(A, Jn.T @ Jn, rtol=1e-5, atol=1e-6 * np.abs(Jn.T @ Jn).max())
