@@ -152,7 +152,7 @@ class LandingController:
         self._straight_down = False
         self._gated_s = 0.0  # time the final phase has waited for the tight alignment
         self._int = (0.0, 0.0)  # the integral of the horizontal error (N, E; m/s), low down
-        self._rotor_failed = False  # a rotor failure in (or before) this landing: no integral (:meth:`_integrating`)
+        self._rotor_failed = False  # a rotor failure in (or before) this landing: no integral (:meth:`_integrating_f`)
         self._last_dt = 0.0
         self._t_prev: float | None = None
 
@@ -231,19 +231,14 @@ class LandingController:
             return o0 * f, o1 * f
         return o0, o1
 
-    def _integrated(self, v_h: np.ndarray, rel: np.ndarray, height: float, dt: float, learn: bool,
-                    x: LandingInput) -> np.ndarray:
-        """``v_h`` (N, E) plus the integral of the horizontal error below ``integral_height_m``: the velocity by
-        which the flight computer keeps missing its setpoint while a gust pushes (its own velocity integrator is
-        slower). Weighed by the steady disturbance as the rest of the wind compensation (:meth:`wind_weight`) and
-        grown only where :meth:`_integrating` allows (not in calm). ``learn``: the error was measured (else the
-        integral is held: the dead-reckoned end). The integral starts from zero at each alignment (:meth:`step`)."""
-        return np.array(self._integrated_f(float(v_h[0]), float(v_h[1]), float(rel[0]), float(rel[1]), height, dt,
-                                           learn, _In.of(x)))
-
     def _integrated_f(self, h0: float, h1: float, r0: float, r1: float, height: float, dt: float, learn: bool,
                       x: "_In") -> tuple[float, float]:
-        """:meth:`_integrated` on floats (the same operations in the same order)."""
+        """The horizontal setpoint (``h0``, ``h1``: N, E; the error ``r0``, ``r1``) plus the integral of the
+        horizontal error below ``integral_height_m``: the velocity by which the flight computer keeps missing its
+        setpoint while a gust pushes (its own velocity integrator is slower). Weighed by the steady disturbance
+        as the rest of the wind compensation (:meth:`wind_weight`) and grown only where :meth:`_integrating_f`
+        allows (not in calm). ``learn``: the error was measured (else the integral is held: the dead-reckoned end).
+        The integral starts from zero at each alignment (:meth:`step`)."""
         p = self._v
         if learn and self._integrating_f(x.level) and height <= p["integral_height_m"]:
             lim = p["integral_limit_m_s"]
@@ -254,14 +249,11 @@ class LandingController:
         i0, i1 = self._int
         return (h0 + i0, h1 + i1) if (i0 or i1) else (h0, h1)
 
-    def _integrating(self, x: LandingInput) -> bool:
-        """Whether the integral of the horizontal error may grow: only in a wind, i.e. where the steady disturbance
-        reaches ``integral_min_accel_m_s2`` (a calm landing sees far less: its integral stays exactly zero), and
-        not after a rotor failure in this landing (the failure biases the disturbance estimate by about as much as
-        a 3 m/s wind, calm or not)."""
-        return self._integrating_f(_level(x.mean_disturbance_m_s2))
-
     def _integrating_f(self, level: float | None) -> bool:
+        """Whether the integral of the horizontal error may grow: only in a wind, i.e. where the steady
+        disturbance (``level``, m/s^2) reaches ``integral_min_accel_m_s2`` (a calm landing sees far less: its
+        integral stays exactly zero), and not after a rotor failure in this landing (the failure biases the
+        disturbance estimate by about as much as a 3 m/s wind, calm or not)."""
         p = self._v
         if self._rotor_failed or p["integral_gain_h_1_s2"] <= 0.0 or level is None:
             return False
@@ -298,7 +290,7 @@ class LandingController:
         # a rotor failure during the landing
         if x.detected and not self._failure_seen:
             self._failure_seen = True
-            self._rotor_failed, self._int = True, (0.0, 0.0)  # no integral after a failure (:meth:`_integrating`)
+            self._rotor_failed, self._int = True, (0.0, 0.0)  # no integral after a failure (:meth:`_integrating_f`)
             self.record.aborts += 1
             if height is not None and height < p["min_restart_height_m"]:
                 self._straight_down = True  # no time to recover: keep going down, slowly
