@@ -181,8 +181,7 @@ class _Base:
         self._q: np.ndarray | None = None     # its attitude q_ned_frd (unit)
         self._stats = {"accepted": 0, "rejected_outliers": 0, "rejected_stale": 0, "rejected_future": 0,
                        "rejected_invalid": 0, "resets": 0, "bad_predict": 0}
-        self._mount_key = None   # the camera mounting last checked (:meth:`_check_mount`)
-        self._mount_src = (None, None)
+        self._mount_src = (None, None)  # the camera mounting last checked (:meth:`_check_mount`), and its result
         self._mount = None
 
     # inputs -------------------------------------------------------------------
@@ -206,8 +205,7 @@ class _Base:
         """``(R_b_c, t_b_c or None)`` as float arrays, or ``None`` when not finite. The camera's mounting is the same
         objects at every observation (a :class:`~onboard.vision.camera.CameraModel`'s, checked where it is made):
         the check runs once per pair of objects, not at every frame."""
-        key = (id(R_b_c), id(t_b_c_m))
-        if self._mount_key == key and self._mount_src[0] is R_b_c and self._mount_src[1] is t_b_c_m:
+        if self._mount_src[0] is R_b_c and self._mount_src[1] is t_b_c_m and R_b_c is not None:
             return self._mount
         R = np.asarray(R_b_c, dtype=float)
         if R.shape != (3, 3):
@@ -216,7 +214,7 @@ class _Base:
         mount = (R, tb) if (bool(np.isfinite(R).all()) and (tb is None or bool(np.isfinite(tb).all()))) else None
         if type(R_b_c) is np.ndarray and (t_b_c_m is None or type(t_b_c_m) is np.ndarray):
             # only arrays are kept (they are the objects the check saw); a list could be refilled in place
-            self._mount_key, self._mount_src, self._mount = key, (R_b_c, t_b_c_m), mount
+            self._mount_src, self._mount = (R_b_c, t_b_c_m), mount
         return mount
 
     def _check_obs(self, obs_t_image_s, t_cam_pad_m, R_b_c, t_b_c_m):
