@@ -9,7 +9,9 @@ illumination gradient, noise, JPEG), one thread:
   roll/pitch (sigma 6 deg), yaw, offset (the pad in view) and body rates;
 - *search*: the detector with no prediction (full frame) — time and detection rate;
 - *tracking*: the detector with a predicted region (here from the true pose, standing
-  in for the estimator's prediction) plus one Kalman estimator step — time, rate;
+  in for the estimator's prediction) plus one Kalman estimator step — time, rate; the
+  detector tracks from the frame before (rendered 1/30 s earlier on the same motion and
+  degradation, and tracked from its own predicted region), as it does in flight;
 - baseline: OpenCV's ArucoDetector with default parameters on the full frame;
 - pose error: |t_cam_pad - truth| / range, median per altitude (tracking);
 - a nested pad of another design (``pads/mip36h12-nested/pad.yaml``: DICT_ARUCO_MIP_36H12, inner marker at 0.18 of
@@ -40,6 +42,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+#: the camera's frame interval (s): the tracker's last frame is this much older
+FRAME_DT = 1.0 / 30.0
 HEIGHTS = (0.2, 0.3, 0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 45.0, 50.0)
 #: heights of the comparison of the two nested pads (m)
 NESTED_HEIGHTS = (0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 10.0, 12.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0)
@@ -58,7 +62,7 @@ def main() -> None:
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
 
-    from onboard.flight.rotations import quat_from_euler, quat_to_dcm
+    from onboard.flight.rotations import quat_from_euler, quat_from_rotvec, quat_mul, quat_to_dcm
     from onboard.sim.camera import Degradation, SimCamera
     from onboard.vision.camera import sr305_camera
     from onboard.vision.detector import PadDetector
@@ -71,6 +75,7 @@ def main() -> None:
     det = PadDetector(pad, cam)
     base = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50))
     rng = np.random.default_rng(args.seed)
+    rng_prev = np.random.default_rng([args.seed, 30])  # the frames before: their own draws, so the frames are the same
     outer_id, inner_id = pad.outer.marker_id, pad.inners[0].marker_id
     board = pad.board_size_m / 2
 
@@ -86,13 +91,21 @@ def main() -> None:
         n = args.far_frames if h >= 30 else args.frames
         acc = {"outer_view": 0, "inner_view": 0, "outer_search": 0, "inner_search": 0, "outer_track": 0,
                "inner_track": 0, "baseline_outer": 0, "errors_pct": []}
+        t_here = []
         for _ in range(n):
             q = quat_from_euler(rng.normal(0, 0.1), rng.normal(0, 0.1), rng.uniform(-math.pi, math.pi))
             off = rng.uniform(-0.15, 0.15, 2) * max(h, 1.0) * (0.4 if h < 1 else 1.0)
             pos = np.array([off[0], off[1], -h - cam.t_b_c_m[2]])
             omega = rng.normal(0, 0.15, 3)
             vel = rng.normal(0, min(0.5, 0.2 * h), 3)
-            img = sim.render(pos, q, omega, vel, Degradation.random(rng), rng)
+            deg = Degradation.random(rng)
+            img = sim.render(pos, q, omega, vel, deg, rng)
+            # the frame before, on the same motion: what the tracker saw last
+            pos_prev = pos - vel * FRAME_DT
+            q_prev = quat_mul(q, quat_from_rotvec(-omega * FRAME_DT))
+            img_prev = sim.render(pos_prev, q_prev, omega, vel, deg, rng_prev)
+            tc_p, R_p = sim.pad_in_camera(pos_prev, q_prev)
+            _, board_prev = in_view(tc_p, R_p, board)
             tc, R = sim.pad_in_camera(pos, q)
             ov, _ = in_view(tc, R, pad.outer.size_m / 2)
             iv, _ = in_view(tc, R, pad.inners[0].size_m / 2)
@@ -107,12 +120,17 @@ def main() -> None:
             acc["outer_search"] += ov and outer_id in ids
             acc["inner_search"] += iv and inner_id in ids
             box = (board_px[:, 0].min(), board_px[:, 1].min(), board_px[:, 0].max(), board_px[:, 1].max())
+            det.reset()
+            det.detect(img_prev, -FRAME_DT, predicted_box_px=(board_prev[:, 0].min(), board_prev[:, 1].min(),
+                                                              board_prev[:, 0].max(), board_prev[:, 1].max()),
+                       expected_normal_cam=R_p[:, 2])
             t0 = time.perf_counter()
             r2 = det.detect(img, 0.0, predicted_box_px=box, expected_normal_cam=normal)
             est.predict(0.0, vel, q)
             if r2.pad is not None:
                 est.update(0.0, r2.pad.t_cam_pad_m, cam.R_b_c, cam.t_b_c_m)
             t_track.append((time.perf_counter() - t0) * 1e3)
+            t_here.append(t_track[-1])
             ids2 = [m.marker_id for m in r2.markers]
             acc["outer_track"] += ov and outer_id in ids2
             acc["inner_track"] += iv and inner_id in ids2
@@ -131,6 +149,7 @@ def main() -> None:
             "inner_rate_search": round(acc["inner_search"] / ivn, 3) if acc["inner_view"] else None,
             "baseline_outer_rate": round(acc["baseline_outer"] / ovn, 3) if acc["outer_view"] else None,
             "pose_error_pct_median": round(float(np.median(acc["errors_pct"])), 3) if acc["errors_pct"] else None,
+            "tracking_step_ms_median": round(float(np.median(t_here)), 3),
         }
         print(f"{h:5.1f} m: {per_alt[h]}", file=sys.stderr)
         est = KalmanEstimator()
@@ -215,8 +234,9 @@ def _opencv_printed(layout):
 
 def _nested_pads(cam, project_pad, frames: int, seed: int) -> dict:
     """The other design's pad (read from its pad.yaml, printed by OpenCV) against the project's, on the
-    same poses and degradations: search and tracking rates of each marker per height."""
-    from onboard.flight.rotations import quat_from_euler
+    same poses and degradations: search and tracking rates of each marker per height (tracking from the
+    frame before, as in the main table)."""
+    from onboard.flight.rotations import quat_from_euler, quat_from_rotvec, quat_mul
     from onboard.sim.camera import Degradation, SimCamera
     from onboard.vision.detector import PadDetector
     from onboard.vision.pad import PadLayout
@@ -227,6 +247,7 @@ def _nested_pads(cam, project_pad, frames: int, seed: int) -> dict:
     for name, (layout, printed) in pads.items():
         sim, det = SimCamera(cam, printed), PadDetector(layout, cam)
         rng = np.random.default_rng([seed, 18])  # the same draws for both pads
+        rng_prev = np.random.default_rng([seed, 30])  # the frames before: their own draws
         rows = {}
         for h in NESTED_HEIGHTS:
             acc = {"outer_view": 0, "inner_view": 0, "outer_search": 0, "inner_search": 0, "outer_track": 0,
@@ -235,9 +256,15 @@ def _nested_pads(cam, project_pad, frames: int, seed: int) -> dict:
                 q = quat_from_euler(rng.normal(0, 0.1), rng.normal(0, 0.1), rng.uniform(-math.pi, math.pi))
                 off = rng.uniform(-0.15, 0.15, 2) * max(h, 1.0) * (0.4 if h < 1 else 1.0)
                 pos = np.array([off[0], off[1], -h - cam.t_b_c_m[2]])
-                img = sim.render(pos, q, rng.normal(0, 0.15, 3), rng.normal(0, min(0.5, 0.2 * h), 3),
-                                 Degradation.random(rng), rng)
+                omega, vel, deg = rng.normal(0, 0.15, 3), rng.normal(0, min(0.5, 0.2 * h), 3), Degradation.random(rng)
+                img = sim.render(pos, q, omega, vel, deg, rng)
+                # the frame before, on the same motion: what the tracker saw last (as in the main table)
+                pos_prev, q_prev = pos - vel * FRAME_DT, quat_mul(q, quat_from_rotvec(-omega * FRAME_DT))
+                img_prev = sim.render(pos_prev, q_prev, omega, vel, deg, rng_prev)
                 tc, R = sim.pad_in_camera(pos, q)
+                tc_p, R_p = sim.pad_in_camera(pos_prev, q_prev)
+                b = layout.board_size_m / 2
+                board_prev = cam.project((R_p @ np.array([[-b, b, 0], [b, b, 0], [b, -b, 0], [-b, -b, 0]]).T).T + tc_p)
                 views = {}
                 for role, half in (("outer", layout.outer.size_m / 2), ("inner", layout.inners[0].size_m / 2),
                                    ("board", layout.board_size_m / 2)):
@@ -250,6 +277,10 @@ def _nested_pads(cam, project_pad, frames: int, seed: int) -> dict:
                 bp = views["board"][1]
                 det.reset()
                 r = det.detect(img, 0.0, expected_normal_cam=R[:, 2])
+                det.reset()
+                det.detect(img_prev, -FRAME_DT, predicted_box_px=(board_prev[:, 0].min(), board_prev[:, 1].min(),
+                                                                  board_prev[:, 0].max(), board_prev[:, 1].max()),
+                           expected_normal_cam=R_p[:, 2])
                 r2 = det.detect(img, 0.0, predicted_box_px=(bp[:, 0].min(), bp[:, 1].min(), bp[:, 0].max(),
                                                             bp[:, 1].max()), expected_normal_cam=R[:, 2])
                 for mode, res in (("search", r), ("track", r2)):

@@ -10,6 +10,10 @@ Strategy (facts measured with OpenCV 5.1 are in ``shared/notes/vision-facts.md``
 - *searching* (no prediction): the full frame at half resolution first (fast, finds
   the pad from close up to mid range), then, if nothing was found, the full frame at
   full resolution with a small adaptive-threshold window (finds it far away);
+- *tracking from the corners* (the last frame found the pad): no marker search at all;
+  each marker's edges are fitted again where last frame's corners were (moved as the
+  prediction moved, when one is given), and the marker is kept only if it then reads
+  as itself by its picture (:meth:`PadDetector._track_corners`); otherwise
 - *tracking* (a predicted region, from the last detection or the estimator): only that
   region, upscaled when the pad is small so that a marker cell covers enough pixels
   to decode far away;
@@ -18,10 +22,10 @@ Strategy (facts measured with OpenCV 5.1 are in ``shared/notes/vision-facts.md``
 - the outer marker's data cells an inner marker hides (:meth:`PadLayout.hidden_cells`) are left
   out of its code (:func:`pad_dictionary`), so a pad whose inner marker lies over the outer's
   data cells is read while the inner is too small to decode;
-- corners refined to sub-pixel; pose per marker with ``SOLVEPNP_IPPE_SQUARE``, the
+- corners refined to sub-pixel from the marker's edges (compiled: :mod:`onboard.vision.edges`); pose per marker from its four corners and
+  the pad's from all corners seen together, by one pose step; the
   planar ambiguity resolved with the pad normal expected from the vehicle's attitude
-  when given; the pad's pose from all corners seen together (IPPE, compiled: OpenCV's ``SOLVEPNP_IPPE``
-  candidates; polished on all points:
+  when given (IPPE, compiled: OpenCV's ``SOLVEPNP_IPPE`` candidates; polished on all points:
   :func:`onboard.vision.pnp.planar_pose`, the pose step the measured camera model shares).
 
 Only the pad's own ids are accepted, so other markers in view are ignored.
@@ -39,6 +43,7 @@ import numpy as np
 
 from onboard.flight.rotations import dcm_to_quat
 from onboard.msgs import MarkerObservation, PadObservation
+from onboard.vision import edges as _edges
 from onboard.vision.camera import CameraModel
 from onboard.vision.pad import PadLayout, aruco_dictionary, marker_cells
 from onboard.vision.pnp import choose, planar_pose
@@ -69,6 +74,7 @@ class PadDetection:
     pad: PadObservation | None = None
     mode: str = "search"  # "search" or "track"
     elapsed_ms: float = 0.0
+    from_corners: bool = False  # tracked from last frame's corners, without a marker search
 
     @property
     def found(self) -> bool:
@@ -88,12 +94,14 @@ _FAR_MIN_CORRELATION = 0.8
 _FAR_MIN_MARGIN = 0.15
 _FAR_GROWTH = (1.0, 1.08, 1.16)
 
+#: tracking from last frame's corners (:meth:`PadDetector._track_corners`) needs every marker at least this big (px a side)
+_DIRECT_MIN_SIDE_PX = 12.0
+
 #: an inner marker looked for where the outer one puts it is read from this many pixels per cell
 _MIN_READ_CELLS_PX = 2.5
 
-#: corner i's next and previous corners
+#: corner i's next corner
 _NEXT = np.array([1, 2, 3, 0])
-_PREV = np.array([3, 0, 1, 2])
 
 #: at most this many hidden cells are decoded around (2**k codes stand for the outer marker)
 MAX_HIDDEN_CELLS = 10
@@ -195,17 +203,21 @@ class PadDetector:
         self._inner_ratio = min((m.size_m for m in layout.inners), default=layout.outer.size_m) / layout.outer.size_m
         self._last_box: tuple[float, float, float, float] | None = None
         self._last_quads: dict[int, np.ndarray] = {}
+        self._last_predicted: tuple[float, float, float, float] | None = None  # last frame's predicted box
         self._misses = 0
         self._crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
         self._grid_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._templates: np.ndarray | None = None
+        self._templates: dict[int, np.ndarray] = {}
         self._hides_cells = bool(layout.hidden_cells().any())
         self._band_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        # the edge kernels' scratch (onboard.vision.edges): at most 4 band profiles per cell along each side
+        self._edge_work = np.empty(_edges.work_size(camera.width, camera.height, 16 * layout.cell_counts))
 
     def reset(self) -> None:
         """Forget the tracked region (the next frame is searched in full)."""
         self._last_box = None
         self._last_quads = {}
+        self._last_predicted = None
         self._misses = 0
 
     # ------------------------------------------------------------------ the frame
@@ -213,8 +225,8 @@ class PadDetector:
                expected_normal_cam: np.ndarray | None = None) -> PadDetection:
         """Detect the pad in a grey ``image`` taken at ``t_s`` (the image's timestamp).
 
-        ``predicted_box_px`` (x0, y0, x1, y1) tracks a region given from outside (the
-        estimator's prediction); otherwise the last detection's box is tracked for a
+        ``predicted_box_px`` (x0, y0, x1, y1), the whole board's box in the image, tracks a region
+        given from outside (the estimator's prediction); otherwise the last detection's box is tracked for a
         few frames. ``expected_normal_cam`` is the pad's normal (toward the camera side,
         pad +z) in the camera frame from the vehicle's attitude, used to pick between the
         two planar pose solutions.
@@ -228,7 +240,10 @@ class PadDetector:
         box = predicted_box_px or (self._last_box if self._misses < self.config.track_frames else None)
         quads: dict[int, np.ndarray] = {}
         mode = "track" if box is not None else "search"
-        if box is not None and self._misses == 0 and self.layout.outer.marker_id in self._last_quads:
+        if box is not None and self._misses == 0 and self._last_quads:
+            quads = self._track_corners(image, predicted_box_px)
+        from_corners = bool(quads)
+        if box is not None and not quads and self._misses == 0 and self.layout.outer.marker_id in self._last_quads:
             quads = self._track_nested(image, box)
         if box is not None and not quads:
             quads = self._detect_region(image, box, predicted_box_px is not None
@@ -242,7 +257,7 @@ class PadDetector:
             # the outer marker decodes over its hidden cells, so OpenCV left the inner one inside it unread
             quads = self._inners_where_outer_says(image, quads)
         quads = self._consistent(quads)
-        result = PadDetection(t_s, mode=mode)
+        result = PadDetection(t_s, mode=mode, from_corners=from_corners)
         for mid, q in quads.items():
             quads[mid] = self._refine(image, mid, q)
         if quads:
@@ -252,7 +267,9 @@ class PadDetector:
                 result.pad = None
                 result.markers = []
                 quads = {}
+        result.from_corners = from_corners and bool(quads)
         self._last_quads = dict(quads)
+        self._last_predicted = predicted_box_px
         if quads:
             pts = np.concatenate(list(quads.values()))
             self._last_box = (float(pts[:, 0].min()), float(pts[:, 1].min()), float(pts[:, 0].max()),
@@ -288,7 +305,10 @@ class PadDetector:
 
     @staticmethod
     def _side(quad: np.ndarray) -> float:
-        return float(np.mean(np.linalg.norm(quad - quad[_NEXT], axis=1)))
+        """The mean length of a quad's four sides (px)."""
+        (ax, ay), (bx, by), (cx, cy), (dx, dy) = quad.tolist()
+        return (math.hypot(bx - ax, by - ay) + math.hypot(cx - bx, cy - by) + math.hypot(dx - cx, dy - cy)
+                + math.hypot(ax - dx, ay - dy)) / 4.0
 
     # ------------------------------------------------------------------ finding quads
     def _keep(self, corners, ids, scale: float = 1.0, offset=(0.0, 0.0)) -> dict[int, np.ndarray]:
@@ -370,6 +390,66 @@ class PadDetector:
         outer = self.layout.outer
         return cv2.getPerspectiveTransform(outer.corners_pad_m()[:, :2].astype(np.float32),
                                            outer_quad.astype(np.float32))
+
+    def _track_corners(self, image: np.ndarray, predicted_box_px) -> dict[int, np.ndarray]:
+        """Tracking from last frame's corners, without a marker search: each marker seen last frame has its
+        edges fitted again where it was (moved with the prediction, when one is given), and is kept only
+        if it then reads as that marker by its picture (:meth:`_picture_scores`); {} unless every one
+        does (the caller then searches the region as before).
+
+        The prediction (when this frame and the last had one) moves the corners by as much as its box
+        moved. The edge fit reaches about half a cell (at least 1.5 px) from where a side was; a pad that moved
+        further between frames, one leaving the view, or a marker too small to fit edges to
+        (:data:`_DIRECT_MIN_SIDE_PX`) falls back to the search. An inner marker that does not read
+        while the outer marker does is looked for where the outer puts it instead.
+        """
+        last = self._last_quads
+        if any(self._side(q) < _DIRECT_MIN_SIDE_PX for q in last.values()):
+            return {}
+        shift = np.zeros(2)
+        before = self._last_predicted
+        if predicted_box_px is not None and before is not None:  # move last frame's corners as the prediction moved
+            x0, y0, x1, y1 = predicted_box_px
+            shift = np.array([x0 + x1 - before[0] - before[2], y0 + y1 - before[1] - before[3]]) / 2
+            if not np.isfinite(shift).all() or np.hypot(*shift) > 0.5 * max(x1 - x0, y1 - y0):
+                return {}  # the prediction jumped: search
+        outer = self.layout.outer.marker_id
+        out: dict[int, np.ndarray] = {}
+        for mid, q in last.items():
+            edges = self._edge_corners(image, q + shift)
+            scores = None if edges is None else self._picture_scores(image, mid, edges)
+            if (scores is None or scores[0] < _FAR_MIN_CORRELATION
+                    or scores[0] - max(scores[1:]) < _FAR_MIN_MARGIN):
+                if mid == outer or outer not in last:
+                    return {}
+                continue  # an inner marker lost while the outer holds: looked for where the outer puts it
+            out[mid] = edges.astype(np.float32)
+        if outer in out and len(out) < len(self.layout.markers):
+            out = self._inners_by_picture(image, out)  # lost this frame, or grown big enough to read
+            if len(out) < len(self.layout.markers):
+                out = self._inners_where_outer_says(image, out)
+        return out
+
+    def _inners_by_picture(self, image: np.ndarray, quads: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
+        """``quads`` with each missing inner marker taken where the outer marker's corners put it (its edges
+        fitted there when they can be) if it reads as itself by its picture there."""
+        out = dict(quads)
+        n = self.layout.cell_counts
+        H = self._pad_to_image(out[self.layout.outer.marker_id])
+        for inner in self.layout.inners:
+            if inner.marker_id in out:
+                continue
+            q = cv2.perspectiveTransform(inner.corners_pad_m()[:, :2].reshape(-1, 1, 2).astype(np.float32),
+                                         H).reshape(4, 2).astype(np.float64)
+            if self._side(q) < _MIN_READ_CELLS_PX * n or not self._fits(q, image.shape):
+                continue
+            edges = self._edge_corners(image, q)
+            q = q if edges is None else edges
+            scores = self._picture_scores(image, inner.marker_id, q)
+            if (scores is not None and scores[0] >= _FAR_MIN_CORRELATION
+                    and scores[0] - max(scores[1:]) >= _FAR_MIN_MARGIN):
+                out[inner.marker_id] = q.astype(np.float32)
+        return out
 
     def _track_nested(self, image: np.ndarray, box) -> dict[int, np.ndarray]:
         """Tracking with last frame's outer marker: hide the inner markers where they were, find the
@@ -467,23 +547,46 @@ class PadDetector:
         return {}
 
     # ------------------------------------------------------------------ far away: decode by the picture
-    def _outer_templates(self) -> np.ndarray:
-        """The outer marker as printed (inner markers included), blurred by a few amounts: the expected
-        mean of each of its cells, ``(n_blur, n, n)``, rows top to bottom, 0 black .. 1 white."""
-        if self._templates is None:
-            outer, n, k = self.layout.outer, self.layout.cell_counts, _TEMPLATE_PX_PER_CELL
-            tex = self.layout.texture(k * n / outer.size_m).astype(np.float32) / 255.0
+    def _templates_of(self, mid: int) -> np.ndarray:
+        """Marker ``mid`` as printed (any marker printed over it included), blurred by a few amounts, each
+        version's cell means less their mean, normalised, in the four orientations: ``(4, n_blur, n * n)``,
+        orientation r the template turned back by r quarter turns (cells row by row, top to bottom)."""
+        if mid not in self._templates:
+            spec, n, k = self._ids[mid], self.layout.cell_counts, _TEMPLATE_PX_PER_CELL
+            tex = self.layout.texture(k * n / spec.size_m).astype(np.float32) / 255.0
             scale = tex.shape[0] / self.layout.board_size_m
             half = self.layout.board_size_m / 2
-            x0 = int(round((outer.center_m[0] - outer.size_m / 2 + half) * scale))
-            y0 = int(round((half - outer.center_m[1] - outer.size_m / 2) * scale))
+            x0 = int(round((spec.center_m[0] - spec.size_m / 2 + half) * scale))
+            y0 = int(round((half - spec.center_m[1] - spec.size_m / 2) * scale))
             big = cv2.copyMakeBorder(tex, k, k, k, k, cv2.BORDER_CONSTANT, value=1.0)
             out = []
             for sigma in _TEMPLATE_BLUR_CELLS:
                 blurred = cv2.GaussianBlur(big, (0, 0), sigma * k)[y0 + k:y0 + k + n * k, x0 + k:x0 + k + n * k]
                 out.append(self._cell_means(blurred))
-            self._templates = np.stack(out)
-        return self._templates
+            tz = np.stack(out)
+            tz = tz - tz.mean(axis=(1, 2), keepdims=True)
+            tz /= np.linalg.norm(tz.reshape(len(tz), -1), axis=1)[:, None, None]
+            # orientation r: the cells turned by r quarter turns against the template, i.e. the template turned back
+            self._templates[mid] = np.stack([np.rot90(tz, -r, axes=(1, 2)).reshape(len(tz), -1)
+                                             for r in range(4)]).astype(np.float64)
+        return self._templates[mid]
+
+    def _picture_scores(self, image: np.ndarray, mid: int, quad: np.ndarray) -> list[float] | None:
+        """How well the image inside ``quad`` looks like marker ``mid`` as printed, in its four orientations:
+        the best correlation over the blurs (:meth:`_templates_of`) of its cell means with the quad's
+        corners started at corner 0, 1, 2, 3; None for a flat patch."""
+        n, k = self.layout.cell_counts, _TEMPLATE_PX_PER_CELL
+        N = n * k
+        dst = np.array([[-0.5, -0.5], [N - 0.5, -0.5], [N - 0.5, N - 0.5], [-0.5, N - 0.5]], np.float32)
+        H = cv2.getPerspectiveTransform(dst, quad.astype(np.float32))
+        patch = cv2.warpPerspective(image, H, (N, N), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
+        cells = self._cell_means(patch.astype(np.float64)).ravel()
+        cells -= cells.mean()
+        norm = math.sqrt(float(cells @ cells))
+        if norm == 0.0:
+            return None
+        # the cells turned by r quarter turns are those of the quad's corners started at corner r
+        return ((self._templates_of(mid) @ cells).max(axis=1) / norm).tolist()
 
     def _cell_means(self, patch: np.ndarray) -> np.ndarray:
         n, k = self.layout.cell_counts, _TEMPLATE_PX_PER_CELL
@@ -499,14 +602,9 @@ class PadDetector:
         taken when one orientation explains the cells' brightness (correlation at least
         :data:`_FAR_MIN_CORRELATION`) clearly better than the other three.
         """
-        n, k = self.layout.cell_counts, _TEMPLATE_PX_PER_CELL
         if not rejected:
             return {}
-        templates = self._outer_templates().reshape(len(_TEMPLATE_BLUR_CELLS), -1)
-        tz = templates - templates.mean(axis=1, keepdims=True)
-        tz /= np.linalg.norm(tz, axis=1, keepdims=True)
-        N = n * k
-        dst = np.array([[-0.5, -0.5], [N - 0.5, -0.5], [N - 0.5, N - 0.5], [-0.5, N - 0.5]], np.float32)
+        outer = self.layout.outer.marker_id
         best = (-1.0, None, -1.0)  # correlation, quad, next best orientation's correlation
         for cand in rejected:
             # pixel centres of the rescaled crop back to the image's; the candidate's contour runs
@@ -519,15 +617,9 @@ class PadDetector:
             centre = quad.mean(axis=0)
             for grow in _FAR_GROWTH:
                 q_grown = centre + grow * (quad - centre)
-                H = cv2.getPerspectiveTransform(dst, q_grown.astype(np.float32))
-                patch = cv2.warpPerspective(image, H, (N, N), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
-                cells = self._cell_means(patch.astype(np.float32))
-                cells = cells - cells.mean()
-                norm = float(np.linalg.norm(cells))
-                if norm == 0.0:
+                rho = self._picture_scores(image, outer, q_grown)
+                if rho is None:
                     continue
-                # the cells turned by r quarter turns are those of the quad's corners started at corner r
-                rho = [float((tz @ np.rot90(cells, r).ravel()).max() / norm) for r in range(4)]
                 r = int(np.argmax(rho))
                 if rho[r] > best[0]:
                     best = (rho[r], np.roll(q_grown, -r, axis=0), max(rho[j] for j in range(4) if j != r))
@@ -586,86 +678,25 @@ class PadDetector:
         good = moved < 0.3 * cell
         return np.concatenate([four[0], pts[good]]), np.concatenate([four[1], xyz[inside][good]])
 
-    @staticmethod
-    def _sides(quad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Side i runs from corner i to corner i + 1: the starts, ends and outward unit normals, (4, 2) each."""
-        a = quad
-        b = quad[_NEXT]
-        d = b - a
-        e = d / np.sqrt((d[:, None, :] @ d[:, :, None]).reshape(4, 1))  # the lengths as a dot product gives them
-        nrm = np.column_stack([-e[:, 1], e[:, 0]])
-        out = np.einsum("ij,ij->i", nrm, (a + b) / 2 - quad.mean(axis=0)) > 0
-        return a, b, np.where(out[:, None], nrm, -nrm)
-
-    @classmethod
-    def _shift_edges(cls, quad: np.ndarray, d: float) -> np.ndarray:
-        """The quad with every side moved inward by ``d`` pixels (corners re-intersected)."""
-        normals = cls._sides(quad)[2]
-        A = np.stack([normals[_PREV], normals], axis=1)  # corner i joins sides i - 1 and i
-        return quad + np.linalg.solve(A, np.full((4, 2, 1), -d))[..., 0]
-
     def _edge_corners(self, image: np.ndarray, quad: np.ndarray) -> np.ndarray | None:
-        """Corners as intersections of lines fitted to the marker's four outer edges.
+        """Corners as intersections of lines fitted to the marker's four outer edges
+        (:func:`onboard.vision.edges.edge_corners`).
 
         Each edge is sampled across its normal at many points; the edge sits where the
         profile crosses half-way between the dark border and the white outside, which
         a symmetric blur does not move (a gradient corner detector pulls a blurred
         L-corner inward, which shrinks the marker and biases the range: 4 % at 30 m).
-        Returns None when the edges cannot be measured (too small, out of the image).
+        Returns None when the edges cannot be measured (too small, out of the image, the fit wandered off,
+        a quad not finite).
         """
-        q = quad.astype(np.float64)
-        side = float(np.mean(np.linalg.norm(q - q[_NEXT], axis=1)))
-        cell = side / self.layout.cell_counts
-        if side < 12.0:
-            return None
-        reach = min(max(0.45 * cell, 1.5), 6.0)  # stay within the border cell and its white surround
-        n_along = int(min(max(side / 3.0, 8), 24))
-        offsets = np.linspace(-reach, reach, int(2 * reach * 3) + 1)
-        h, w = image.shape
-        a, b, normal = self._sides(q)  # outward normals: dark (border) to bright (outside)
-        t = np.linspace(0.15, 0.85, n_along)
-        base = a[:, None, :] + t[None, :, None] * (b - a)[:, None, :]  # (side, along, xy)
-        pts = base[:, :, None, :] + offsets[None, None, :, None] * normal[:, None, None, :]
-        lo_xy, hi_xy = pts.reshape(-1, 2).min(axis=0), pts.reshape(-1, 2).max(axis=0)
-        if lo_xy[0] < 0 or lo_xy[1] < 0 or hi_xy[0] > w - 1 or hi_xy[1] > h - 1:
-            return None
-        m = len(offsets)
-        prof = cv2.remap(image, pts[..., 0].reshape(-1, m).astype(np.float32),
-                         pts[..., 1].reshape(-1, m).astype(np.float32),
-                         cv2.INTER_LINEAR).astype(np.float64).reshape(4, n_along, m)
-        lo, hi = prof[..., :2].mean(axis=-1), prof[..., -2:].mean(axis=-1)
-        mid = 0.5 * (lo + hi)
-        above = prof >= mid[..., None]
-        k = np.argmax(above, axis=-1)  # first sample on the bright side
-        ok = (hi - lo > 20.0) & above.any(axis=-1) & (k > 0)
-        if (ok.sum(axis=1) < 5).any():
-            return None
-        # every profile's crossing at once (where ok), then one line per side
-        kk = np.maximum(k, 1)
-        y0 = np.take_along_axis(prof, (kk - 1)[..., None], axis=-1)[..., 0]
-        y1 = np.take_along_axis(prof, kk[..., None], axis=-1)[..., 0]
-        frac = np.where(y1 != y0, (mid - y0) / np.where(y1 != y0, y1 - y0, 1.0), 0.5)
-        x = offsets[kk - 1] + frac * (offsets[kk] - offsets[kk - 1])
-        edge = (base + x[..., None] * normal[:, None, :]).astype(np.float32)
-        lines = np.empty((4, 4))
-        for i in range(4):
-            lines[i] = cv2.fitLine(edge[i][ok[i]], cv2.DIST_HUBER, 0, 0.01, 0.01).ravel()
-        d = lines[:, :2]
-        p = lines[:, 2:]
-        d1, p1 = d[_PREV], p[_PREV]  # corner i joins edge i - 1 and edge i
-        A = np.empty((4, 2, 2))
-        A[:, :, 0] = d1
-        A[:, :, 1] = -d
-        if (np.abs(d1[:, 0] * d[:, 1] - d1[:, 1] * d[:, 0]) < 1e-6).any():  # |det A|: (nearly) parallel edges
-            return None
-        s_ = np.linalg.solve(A, (p - p1)[..., None])[:, 0, 0]
-        out = p1 + s_[:, None] * d1
-        if np.max(np.linalg.norm(out - q, axis=1)) > 0.5 * cell + 1.0:
-            return None  # the fit wandered off: keep the detector's corners
-        return out
+        out = np.empty((4, 2))
+        ok = _edges.edge_corners(np.ascontiguousarray(image), _edges.as_quad(quad), self.layout.cell_counts, out,
+                                 self._edge_work)
+        return out if ok else None
 
     def _band_width(self, image: np.ndarray, mid: int, quad: np.ndarray) -> float | None:
-        """Width (px) of the marker's black border band, measured where a white data cell lies behind it.
+        """Width (px) of the marker's black border band, measured where a white data cell lies behind it
+        (:func:`onboard.vision.edges.band_width`).
 
         A profile across the border there crosses white-black-white. Gamma, exposure and
         blur move both crossings away from the black by the same amount, so the band
@@ -673,46 +704,10 @@ class PadDetector:
         marker's side this gives ``d`` (see :meth:`_refine`). None when no side has a
         white cell behind its border or nothing could be measured.
         """
-        n = self.layout.cell_counts
-        q = quad.astype(np.float64)
-        side = float(np.mean(np.linalg.norm(q - q[_NEXT], axis=1)))
-        cell = side / n
-        if cell < 4.0:
-            return None
-        h, w = image.shape
-        offsets = np.linspace(-0.6, 1.7, int(2.3 * cell * 3) + 2) * cell  # along the inward normal
         side_of, t = self._band_samples(mid)
-        if not len(t):
-            return None
-        a, b, outward = self._sides(q)
-        base = a[side_of] + t[:, None] * (b - a)[side_of]
-        pts = base[:, None, :] + offsets[None, :, None] * (-outward)[side_of][:, None, :]
-        inside = ((pts[..., 0].min(axis=1) >= 0) & (pts[..., 1].min(axis=1) >= 0) & (pts[..., 0].max(axis=1) <= w - 1)
-                  & (pts[..., 1].max(axis=1) <= h - 1))
-        sides_in = np.bincount(side_of, minlength=4) == np.bincount(side_of, weights=inside, minlength=4)
-        pts = pts[sides_in[side_of]]  # a side is measured only when all its profiles are in the image
-        if not len(pts):
-            return None
-        prof = cv2.remap(image, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32),
-                         cv2.INTER_LINEAR).astype(np.float64)
-        dark = prof.min(axis=1)
-        bright = 0.5 * (prof[:, :2].mean(axis=1) + prof[:, -2:].mean(axis=1))
-        level = 0.5 * (dark + bright)
-        below = prof < level[:, None]
-        m = prof.shape[1]
-        k0 = np.argmax(below, axis=1)
-        k1 = m - 1 - np.argmax(below[:, ::-1], axis=1)
-        ok = (bright - dark >= 20.0) & below.any(axis=1) & (k0 > 0) & (k1 < m - 1)
-        r = np.flatnonzero(ok)
-        if r.size == 0:
-            return None
-        a0, a1 = prof[r, k0[r] - 1], prof[r, k0[r]]
-        b0, b1 = prof[r, k1[r]], prof[r, k1[r] + 1]
-        x_in = offsets[k0[r] - 1] + (a0 - level[r]) / (a0 - a1) * (offsets[k0[r]] - offsets[k0[r] - 1])
-        x_out = offsets[k1[r]] + (level[r] - b0) / (b1 - b0) * (offsets[k1[r] + 1] - offsets[k1[r]])
-        wdt = x_out - x_in
-        widths = wdt[(wdt > 0.4 * cell) & (wdt < 1.6 * cell)]
-        return float(np.median(widths)) if len(widths) >= 3 else None
+        band = _edges.band_width(np.ascontiguousarray(image), _edges.as_quad(quad), self.layout.cell_counts, side_of, t,
+                                 self._edge_work)
+        return float(band) if math.isfinite(band) else None
 
     def _band_samples(self, mid: int) -> tuple[np.ndarray, np.ndarray]:
         """Where along the sides (per side TL->TR, TR->BR, BR->BL, BL->TL) a white data cell lies behind the
@@ -737,38 +732,42 @@ class PadDetector:
                     and (quad[:, 1] < h).all())
 
     def _refine(self, image: np.ndarray, mid: int, quad: np.ndarray) -> np.ndarray:
-        """Sub-pixel corners: edge-line intersections, corrected for the black growth the band width shows."""
-        edges = self._edge_corners(image, quad)
-        if edges is not None:
-            band = self._band_width(image, mid, edges)
-            n = self.layout.cell_counts
-            if band is not None:
-                side = float(np.mean(np.linalg.norm(edges - edges[_NEXT], axis=1)))
-                cell = (side - band) / (n - 1)  # side = n c + 2 d and band = c + 2 d
-                grow = 0.5 * (band - cell)
-                if abs(grow) < 0.3 * cell:
-                    edges = self._shift_edges(edges, grow)
-            return edges
-        side = float(np.linalg.norm(quad[0] - quad[2])) / math.sqrt(2.0)
+        """Sub-pixel corners: edge-line intersections, corrected for the black growth the band width shows
+        (:func:`onboard.vision.edges.refine`: :meth:`_edge_corners` and :meth:`_band_width` in one compiled
+        call); where the edges cannot be measured, ``cv2.cornerSubPix`` on the detector's corners, and a quad
+        too near the image's border (or not finite) as it is."""
+        q = _edges.as_quad(quad)
+        out = np.empty((4, 2))
+        side_of, t = self._band_samples(mid)
+        if _edges.refine(np.ascontiguousarray(image), q, self.layout.cell_counts, side_of, t, out, self._edge_work):
+            return out
+        if not np.isfinite(q).all():
+            return q.copy()
+        side = float(np.linalg.norm(q[0] - q[2])) / math.sqrt(2.0)
         win = int(np.clip(side / 12.0, 2, self.config.subpix_window_px))
-        pts = quad.reshape(-1, 1, 2).astype(np.float32).copy()
+        pts = q.reshape(-1, 1, 2).astype(np.float32)
         h, w = image.shape
         if (pts[..., 0].min() < win + 1 or pts[..., 1].min() < win + 1 or pts[..., 0].max() > w - win - 2
                 or pts[..., 1].max() > h - win - 2):
-            return quad.astype(np.float64)
+            return q.copy()
         cv2.cornerSubPix(image, pts, (win, win), (-1, -1), self._crit)
         return pts.reshape(4, 2).astype(np.float64)
 
     # ------------------------------------------------------------------ pose
     def _marker_pose(self, mid: int, quad: np.ndarray, t_s: float, normal: np.ndarray | None) -> MarkerObservation:
+        """One marker's pose from its four corners: the pad's pose step on them (IPPE, the solution facing
+        ``normal``; four points leave nothing to polish), OpenCV's IPPE_SQUARE where that gives none."""
         spec = self._ids[mid]
-        n, rvecs, tvecs, errs = cv2.solvePnPGeneric(spec.object_points_m(), quad, self.camera.K, self.camera.dist,
-                                                    flags=cv2.SOLVEPNP_IPPE_SQUARE)
-        k = choose(rvecs, errs, normal)
-        R = cv2.Rodrigues(rvecs[k])[0]
+        pose = planar_pose(spec.corners_pad_m(), quad, self.camera.K, self.camera.dist, normal)
+        if pose is not None:
+            t, R, err = pose.t, pose.R, pose.rms_px
+        else:
+            n, rvecs, tvecs, errs = cv2.solvePnPGeneric(spec.object_points_m(), quad, self.camera.K, self.camera.dist,
+                                                        flags=cv2.SOLVEPNP_IPPE_SQUARE)
+            k = choose(rvecs, errs, normal)
+            t, R, err = tvecs[k].ravel(), cv2.Rodrigues(rvecs[k])[0], float(np.ravel(errs)[k])
         return MarkerObservation(t_s, mid, spec.size_m, tuple((float(x), float(y)) for x, y in quad),
-                                 tuple(float(v) for v in tvecs[k].ravel()), tuple(dcm_to_quat(R).tolist()),
-                                 float(np.ravel(errs)[k]))
+                                 tuple(float(v) for v in t), tuple(dcm_to_quat(R).tolist()), float(err))
 
     def _pad_pose(self, image: np.ndarray, quads: dict[int, np.ndarray], t_s: float, normal: np.ndarray | None,
                   mode: str) -> PadObservation | None:
