@@ -162,3 +162,44 @@ def test_fault_landing_at_4_m_aborts_recovers_restarts_and_lands(tmp_path):
                        text=True, timeout=120)
     assert s.returncode == 0 and json.loads(s.stdout.strip().splitlines()[-1])["landing_error_m"] == pytest.approx(
         r.landing_error_m)
+
+
+def test_the_flight_computers_velocity_error_is_estimated_from_vision_and_added_low_down():
+    """The flight computer reports 3 cm/s east more than the vehicle moves over the pad (the vision estimate's rate):
+    the controller learns that error (vel_error_bandwidth_rad_s) and adds it to the setpoint below
+    vel_error_height_m, so that the flight computer, flying its own estimate, moves the vehicle as commanded; above
+    that height the setpoint is the plain one; without a fresh observation the error is held, not learned;
+    vel_error_gain 0 gives the setpoint of the controller without it."""
+    p = LANDING
+    bias = 0.03
+    low, high = 0.8 * p["vel_error_height_m"], p["vel_error_height_m"] + 1.0
+    for h, applies in ((low, True), (high, False)):
+        c, plain = LandingController(p), LandingController(p.with_values(vel_error_gain=0.0))
+        c.phase = plain.phase = LandingPhase.DESCEND
+        t, e, out = 0.0, 0.0, None
+        while t < 3.0:  # moving east at 5 cm/s over the pad, reported as 8 cm/s
+            x = _inp(t, (0.002, e, -h), vel=(0.0, 0.05 + bias, 0.0), inner=True)
+            out, ref = c.step(x), plain.step(x)
+            t, e = round(t + 0.02, 9), e + 0.05 * 0.02
+        assert c._vel_err[1] == pytest.approx(bias, rel=0.01) and abs(c._vel_err[0]) < 1e-6
+        if applies:
+            assert out.vel_ned_m_s[1] - ref.vel_ned_m_s[1] == pytest.approx(p["vel_error_gain"] * bias, rel=0.01)
+            assert out.vel_ned_m_s[0] == pytest.approx(ref.vel_ned_m_s[0], abs=1e-6)
+        else:
+            assert np.array_equal(out.vel_ned_m_s, ref.vel_ned_m_s)
+    held = c._vel_err  # the target then lost (the estimate dead-reckoned with the reported velocity): held
+    c.step(_inp(t, (0.002, e, -low), age=2 * p["lost_timeout_s"], vel=(0.0, 0.5, 0.0), inner=True))
+    c.step(_inp(t + 0.02, (0.002, e + 0.001, -low), age=2 * p["lost_timeout_s"], vel=(0.0, 0.5, 0.0), inner=True))
+    assert c._vel_err == held
+
+
+def test_calm_landings_end_within_a_centimetre_of_the_pad_centre():
+    """Bound: median <= 0.8 cm and every landing <= 1.5 cm over seeds 0..4 of bench_landing's calm set (model mode,
+    about 1 s of CPU a flight). Without the flight computer's velocity error compensated (vel_error_gain 0) these
+    seeds gave a median of 1.18 cm and 2.90 cm at most; with it 0.54 and 0.96 cm (bench_landing's 20-seed median is
+    the figure held against the 0.8 cm target)."""
+    rs = [run_scenario("mission-land", seed=s, wind_m_s=0.0, camera_mode="model") for s in range(5)]
+    assert all(r.outcome == FlightOutcome.LANDED and r.crash_reason is None for r in rs)
+    errors = sorted(r.landing_error_m for r in rs)
+    assert errors[2] <= 0.008 and errors[-1] <= 0.015, errors
+    assert np.median([r.touchdown_speed_m_s for r in rs]) <= 0.3

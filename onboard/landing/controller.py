@@ -37,6 +37,14 @@ otherwise hold the vehicle off the pad by push / (outer gain x velocity gain). A
 disturbance the wind estimate sees (full from ``wind_full_accel_m_s2``), so that a calm landing is flown on vision alone;
 the integral grows only from ``integral_min_accel_m_s2`` of it and never after a rotor failure, so that a calm landing
 (and a landing with a failed rotor, whose disturbance estimate the failure biases) flies exactly as without it.
+
+The flight computer's velocity error, in calm and in wind: the flight computer flies its own velocity estimate,
+whose error (2-3 cm/s, correlated over about 0.26 s in the simulator) moves the vehicle over the pad faster than the
+vision loop can follow (its gain is held near ``gain_h_1_s`` by the flight computer's lag: twice as much oscillates).
+The vision estimate is propagated with that same velocity between observations and corrected at each one, so the
+reported velocity minus the estimate's rate is the error; low-passed (``vel_error_bandwidth_rad_s``) it is added to
+the setpoint below ``vel_error_height_m`` (``vel_error_gain``), which leaves the loop's characteristic as it was
+(in a linear model) and takes out the error's slow part. In calm it was the largest part of the landing error.
 """
 
 from __future__ import annotations
@@ -153,6 +161,8 @@ class LandingController:
         self._gated_s = 0.0  # time the final phase has waited for the tight alignment
         self._int = (0.0, 0.0)  # the integral of the horizontal error (N, E; m/s), low down
         self._rotor_failed = False  # a rotor failure in (or before) this landing: no integral (:meth:`_integrating_f`)
+        self._vel_err = (0.0, 0.0)  # the flight computer's velocity error, low-passed (N, E; m/s): _learn_vel_error
+        self._rel_prev: tuple | None = None  # the estimate at the last step with time advancing
         self._last_dt = 0.0
         self._t_prev: float | None = None
 
@@ -259,6 +269,40 @@ class LandingController:
             return False
         return level >= p["integral_min_accel_m_s2"]
 
+    def _learn_vel_error(self, rel, vel, dt: float, learn: bool) -> None:
+        """The flight computer's velocity error: its velocity ``vel`` minus the rate of the vision estimate ``rel``
+        (which the estimator propagates with that velocity between observations and corrects at each one), low-passed
+        at ``vel_error_bandwidth_rad_s``, bounded by ``vel_error_limit_m_s``; only while ``learn`` (an observation
+        within ``lost_timeout_s``), held otherwise. Steps at the same time (``dt`` 0) keep the earlier estimate as
+        the reference, so that an observation applied at such a step is not lost."""
+        prev = self._rel_prev
+        if rel is None:
+            self._rel_prev = None
+            return
+        if prev is not None and dt <= 0.0:
+            return
+        self._rel_prev = rel
+        if prev is None or not learn:
+            return
+        p = self._v
+        bw, lim = p["vel_error_bandwidth_rad_s"], p["vel_error_limit_m_s"]
+        a = dt * bw / (1.0 + dt * bw)
+        n0, n1 = self._vel_err
+        e0 = vel[0] - (rel[0] - prev[0]) / dt
+        e1 = vel[1] - (rel[1] - prev[1]) / dt
+        self._vel_err = (_clip(n0 + a * (e0 - n0), -lim, lim), _clip(n1 + a * (e1 - n1), -lim, lim))
+
+    def _vel_error_f(self, h0: float, h1: float, height: float | None) -> tuple[float, float]:
+        """The horizontal setpoint (``h0``, ``h1``: N, E) plus ``vel_error_gain`` times the flight computer's velocity
+        error (:meth:`_learn_vel_error`) below ``vel_error_height_m``: the flight computer then flies the vehicle's
+        velocity over the pad, not its own estimate's, at the setpoint."""
+        p = self._v
+        g = p["vel_error_gain"]
+        if g <= 0.0 or height is None or height > p["vel_error_height_m"]:
+            return h0, h1
+        n0, n1 = self._vel_err
+        return h0 + g * n0, h1 + g * n1
+
     def _hold_z(self, height: float, target: float) -> float:
         """Down velocity that holds ``target`` height."""
         p = self._v
@@ -286,6 +330,7 @@ class LandingController:
         rel = x.rel
         have = rel is not None and x.age <= p["lost_timeout_s"]
         height = None if rel is None else -rel[2]
+        self._learn_vel_error(rel, x.vel, dt, have)
 
         # a rotor failure during the landing
         if x.detected and not self._failure_seen:
@@ -301,8 +346,8 @@ class LandingController:
         if self._straight_down:
             h0 = h1 = 0.0
             if have:
-                h0, h1 = self._compensated_f(*self._integrated_f(*self._horizontal_f(rel[0], rel[1]), rel[0], rel[1],
-                                                                 height, dt, True, x), x)
+                h0, h1 = self._vel_error_f(*self._compensated_f(*self._integrated_f(
+                    *self._horizontal_f(rel[0], rel[1]), rel[0], rel[1], height, dt, True, x), x), height)
             phase = LandingPhase.FINAL
             if height is not None and self._touched_down(height, x.vel, dt):
                 return self._touchdown(t)
@@ -328,8 +373,8 @@ class LandingController:
         # target; finish on the estimate (dead-reckoned with the flight computer's velocity)
         if not have and height is not None and height < p["final_height_m"] and self.phase in (
                 LandingPhase.FINAL, LandingPhase.DESCEND, LandingPhase.HANDOVER):
-            h0, h1 = self._compensated_f(*self._integrated_f(*self._horizontal_f(rel[0], rel[1]), rel[0], rel[1],
-                                                             height, dt, False, x), x)
+            h0, h1 = self._vel_error_f(*self._compensated_f(*self._integrated_f(
+                *self._horizontal_f(rel[0], rel[1]), rel[0], rel[1], height, dt, False, x), x), height)
             if self.phase != LandingPhase.FINAL:
                 self._enter(LandingPhase.FINAL, t)
             if self._touched_down(height, x.vel, dt):
@@ -375,7 +420,8 @@ class LandingController:
             return LandingOutput(LandingPhase.ALIGN, np.array((h0, h1, vz), dtype=float))
 
         # descending: the speed shrinks with the height and with the alignment error
-        h0, h1 = self._compensated_f(*self._integrated_f(*self._horizontal_f(r0, r1), r0, r1, height, dt, True, x), x)
+        h0, h1 = self._vel_error_f(*self._compensated_f(*self._integrated_f(*self._horizontal_f(r0, r1), r0, r1, height,
+                                                                            dt, True, x), x), height)
         final_h = p["final_height_m"]
         if height > final_h:
             speed = float(_clip(p["descent_rate_1_s"] * height, p["min_descent_m_s"], p["max_descent_m_s"]))

@@ -30,6 +30,14 @@ params:
     description: "Height below which the horizontal error is integrated (integral_gain_h_1_s2); the integral starts from zero at each alignment and is held, not grown, while the end is dead-reckoned."}
   integral_limit_m_s: {value: 0.3, unit: m/s, min: 0.0, max: 2.0,
     description: "Largest speed, each horizontal axis (north, east), that the integral of the horizontal error may add to the setpoint."}
+  vel_error_gain: {value: 1.0, unit: "1", min: 0.0, max: 1.0,
+    description: "Share of the flight computer's velocity error (its velocity minus the rate of the vision estimate, low-passed at vel_error_bandwidth_rad_s) added to the horizontal setpoint below vel_error_height_m: the flight computer flies its own velocity estimate, whose error (2-3 cm/s, about 0.26 s correlation in the simulator) moves the vehicle where the vision loop, held to gain_h_1_s by the flight computer's lag, cannot follow. 0: off."}
+  vel_error_bandwidth_rad_s: {value: 30.0, unit: rad/s, min: 0.1, max: 100.0,
+    description: "Low-pass bandwidth of the flight computer's velocity error (vel_error_gain): the rate of the vision estimate jumps at each observation, so this smooths those jumps over about one frame. bench_landing's calm median (model mode, 20 seeds) by bandwidth: 0.98 cm without the compensation, 0.83 at 4, 0.67 at 8, 0.59 at 16, 0.52 at 30 rad/s."}
+  vel_error_height_m: {value: 2.5, unit: m, min: 0.0, max: 20.0,
+    description: "Height below which the flight computer's velocity error is compensated (vel_error_gain); it is estimated at every height, from observations only (held while the end is dead-reckoned)."}
+  vel_error_limit_m_s: {value: 0.1, unit: m/s, min: 0.0, max: 1.0,
+    description: "Largest velocity error, each horizontal axis (north, east), that vel_error_gain may add to the setpoint (an estimator reset moves the estimate by a jump, not a velocity)."}
   gain_z_1_s: {value: 1.0, unit: 1/s, min: 0.05, max: 5.0,
     description: "Vertical gain while holding a height (align, abort, re-acquire)."}
   align_radius_m: {value: 0.05, unit: m, min: 0.005, max: 2.0,
