@@ -11,7 +11,9 @@ illumination gradient, noise, JPEG), one thread:
 - *tracking*: the detector with a predicted region (here from the true pose, standing
   in for the estimator's prediction) plus one Kalman estimator step — time, rate; the
   detector tracks from the frame before (rendered 1/30 s earlier on the same motion and
-  degradation, and tracked from its own predicted region), as it does in flight;
+  degradation, and tracked from its own predicted region); the prediction, exact here,
+  moves last frame's corners (in flight the runner gives none: the corners are followed
+  where they were, and a fast turn falls back to the region search);
 - baseline: OpenCV's ArucoDetector with default parameters on the full frame;
 - pose error: |t_cam_pad - truth| / range, median per altitude (tracking);
 - a nested pad of another design (``pads/mip36h12-nested/pad.yaml``: DICT_ARUCO_MIP_36H12, inner marker at 0.18 of

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from onboard.flight.rotations import quat_from_euler, quat_from_rotvec, quat_mul
 from onboard.sim.camera import Degradation, SimCamera
@@ -100,11 +101,14 @@ def test_another_marker_where_the_pad_was_is_not_taken_for_it():
     assert not r.from_corners and not r.found
 
 
-def test_a_pad_leaving_the_view_is_not_followed_off_the_edge():
+@pytest.mark.parametrize("yaw, speed, frames", [(0.0, 3.0, 14), (0.785, 0.4, 34)])
+def test_a_pad_leaving_the_view_is_not_followed_off_the_edge(yaw, speed, frames):
+    """Drifting sideways at 3 m until the outer marker crosses the image's edge, square to it or turned 45 deg (a
+    corner then leaves the view first while the middle of every side, where the edges are fitted, is still in it)."""
     rng = np.random.default_rng(5)
     det = PadDetector(PAD, CAM)
-    # drifting sideways fast at 3 m: the outer marker reaches the image's edge within a few frames
-    seq = _sequence(3.0, (0.0, 3.0, 0.0), (0, 0, 0), 14, rng, offset=(0.0, -0.9), yaw=0.0)
+    seq = _sequence(3.0, (0.0, speed, 0.0), (0, 0, 0), frames, rng, offset=(0.0, -0.9 if yaw == 0.0 else 0.6),
+                    yaw=yaw, tilt=(0.06, -0.04) if yaw == 0.0 else (0.0, 0.0))
     for k, (img, t, R, box) in enumerate(seq):
         r = det.detect(img, k * DT, predicted_box_px=box, expected_normal_cam=R[:, 2])
         for m in r.markers:  # whatever is reported lies wholly in the image and is where the pad is
@@ -112,3 +116,20 @@ def test_a_pad_leaving_the_view_is_not_followed_off_the_edge():
             assert (c >= 0).all() and (c[:, 0] < CAM.width).all() and (c[:, 1] < CAM.height).all()
         if r.found:
             assert _range_error(r, t) < 0.02
+
+
+def test_a_markers_pose_is_about_its_own_centre():
+    """A pad whose markers are off the board's centre: each marker's reported translation is its own centre."""
+    import cv2
+
+    from onboard.vision.pad import MarkerSpec
+
+    layout = PadLayout(markers=(MarkerSpec(16, 0.5, role="outer", center_m=(0.1, 0.1)),
+                                MarkerSpec(0, 0.084, role="inner", center_m=(0.1, 0.1))))
+    det = PadDetector(layout, CAM)
+    R = cv2.Rodrigues(np.array([0.1, -0.05, 0.3]))[0]
+    t = np.array([0.05, -0.1, 3.0])
+    outer = layout.outer
+    px = cv2.projectPoints(outer.corners_pad_m(), cv2.Rodrigues(R)[0], t, CAM.K, CAM.dist)[0].reshape(4, 2)
+    m = det._marker_pose(outer.marker_id, px.astype(np.float64), 0.0, R[:, 2])
+    np.testing.assert_allclose(m.t_cam_marker_m, t + R @ np.array([0.1, 0.1, 0.0]), atol=1e-6)

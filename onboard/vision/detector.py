@@ -94,8 +94,13 @@ _FAR_MIN_CORRELATION = 0.8
 _FAR_MIN_MARGIN = 0.15
 _FAR_GROWTH = (1.0, 1.08, 1.16)
 
-#: tracking from last frame's corners (:meth:`PadDetector._track_corners`) needs every marker at least this big (px a side)
-_DIRECT_MIN_SIDE_PX = 12.0
+
+def _reads_clearly(rho: float, rho_other: float) -> bool:
+    """Whether a quad reads as a marker by its picture: the correlation ``rho`` of its cells with the marker as
+    printed in one orientation at least :data:`_FAR_MIN_CORRELATION`, and that much clearer than the best of the
+    other three (``rho_other``) by :data:`_FAR_MIN_MARGIN` (:meth:`PadDetector._picture_scores`)."""
+    return rho >= _FAR_MIN_CORRELATION and rho - rho_other >= _FAR_MIN_MARGIN
+
 
 #: an inner marker looked for where the outer one puts it is read from this many pixels per cell
 _MIN_READ_CELLS_PX = 2.5
@@ -400,11 +405,11 @@ class PadDetector:
         The prediction (when this frame and the last had one) moves the corners by as much as its box
         moved. The edge fit reaches about half a cell (at least 1.5 px) from where a side was; a pad that moved
         further between frames, one leaving the view, or a marker too small to fit edges to
-        (:data:`_DIRECT_MIN_SIDE_PX`) falls back to the search. An inner marker that does not read
+        (:data:`onboard.vision.edges.MIN_SIDE_PX`) falls back to the search. An inner marker that does not read
         while the outer marker does is looked for where the outer puts it instead.
         """
         last = self._last_quads
-        if any(self._side(q) < _DIRECT_MIN_SIDE_PX for q in last.values()):
+        if any(self._side(q) < _edges.MIN_SIDE_PX for q in last.values()):  # too small to fit edges to
             return {}
         shift = np.zeros(2)
         before = self._last_predicted
@@ -417,9 +422,10 @@ class PadDetector:
         out: dict[int, np.ndarray] = {}
         for mid, q in last.items():
             edges = self._edge_corners(image, q + shift)
+            if edges is not None and not self._fits(edges, image.shape):
+                edges = None  # a corner left the view (the edges are fitted on their middle part): not followed
             scores = None if edges is None else self._picture_scores(image, mid, edges)
-            if (scores is None or scores[0] < _FAR_MIN_CORRELATION
-                    or scores[0] - max(scores[1:]) < _FAR_MIN_MARGIN):
+            if scores is None or not _reads_clearly(scores[0], max(scores[1:])):
                 if mid == outer or outer not in last:
                     return {}
                 continue  # an inner marker lost while the outer holds: looked for where the outer puts it
@@ -444,10 +450,9 @@ class PadDetector:
             if self._side(q) < _MIN_READ_CELLS_PX * n or not self._fits(q, image.shape):
                 continue
             edges = self._edge_corners(image, q)
-            q = q if edges is None else edges
+            q = q if edges is None or not self._fits(edges, image.shape) else edges
             scores = self._picture_scores(image, inner.marker_id, q)
-            if (scores is not None and scores[0] >= _FAR_MIN_CORRELATION
-                    and scores[0] - max(scores[1:]) >= _FAR_MIN_MARGIN):
+            if scores is not None and _reads_clearly(scores[0], max(scores[1:])):
                 out[inner.marker_id] = q.astype(np.float32)
         return out
 
@@ -623,7 +628,7 @@ class PadDetector:
                 r = int(np.argmax(rho))
                 if rho[r] > best[0]:
                     best = (rho[r], np.roll(q_grown, -r, axis=0), max(rho[j] for j in range(4) if j != r))
-        if best[1] is None or best[0] < _FAR_MIN_CORRELATION or best[0] - best[2] < _FAR_MIN_MARGIN:
+        if best[1] is None or not _reads_clearly(best[0], best[2]):
             return {}
         return {self.layout.outer.marker_id: best[1].astype(np.float32)}
 
@@ -758,7 +763,7 @@ class PadDetector:
         """One marker's pose from its four corners: the pad's pose step on them (IPPE, the solution facing
         ``normal``; four points leave nothing to polish), OpenCV's IPPE_SQUARE where that gives none."""
         spec = self._ids[mid]
-        pose = planar_pose(spec.corners_pad_m(), quad, self.camera.K, self.camera.dist, normal)
+        pose = planar_pose(spec.object_points_m(), quad, self.camera.K, self.camera.dist, normal)  # about its centre
         if pose is not None:
             t, R, err = pose.t, pose.R, pose.rms_px
         else:

@@ -52,6 +52,8 @@ import numpy as np
 
 from onboard.flight.jit import kernel
 
+#: least mean side (px) of a quad whose edges are measured
+MIN_SIDE_PX = 12.0
 #: least contrast (grey levels) of a profile across an edge or the border band
 MIN_CONTRAST = 20.0
 #: least profiles per side for its line
@@ -199,7 +201,7 @@ def edge_corners(image, quad, n_cells, out, work):
     wts = work[_WEIGHTS:_WEIGHTS + MAX_ALONG]
     P = work[_POINTS:_REST].reshape((4, MAX_ALONG, 2))
     side = _sides(quad, S)
-    if not side >= 12.0:
+    if not side >= MIN_SIDE_PX:
         return False
     cell = side / n_cells
     reach = min(max(0.45 * cell, 1.5), 6.0)  # within the border cell and its white surround
