@@ -203,3 +203,45 @@ def test_calm_landings_end_within_a_centimetre_of_the_pad_centre():
     errors = sorted(r.landing_error_m for r in rs)
     assert errors[2] <= 0.008 and errors[-1] <= 0.015, errors
     assert np.median([r.touchdown_speed_m_s for r in rs]) <= 0.3
+
+
+@pytest.mark.parametrize("motion, fc_error, learned", [
+    ("accelerating", 0.0, 0.0), ("swinging", 0.0, 0.0), ("steady", 0.03, 0.03)])
+def test_the_velocity_error_is_the_flight_computers_not_the_vehicles_motion(motion, fc_error, learned):
+    """With the real estimator between them (it propagates the estimate with the mean velocity over each step) and
+    exact observations at 30 Hz: an accelerating or swinging vehicle whose flight computer reports its velocity
+    without error teaches no error (comparing the step's end velocity alone learned half of each velocity change:
+    0.5 cm/s at 0.5 m/s^2, 1.3 cm/s rms in a 1 Hz swing); a steady +3 cm/s error is learned as such. Steps come
+    with jitter (5-35 ms)."""
+    from onboard.vision.estimator import KalmanEstimator
+
+    vel = {"accelerating": lambda t: 0.5 * t, "swinging": lambda t: 0.3 * np.sin(2 * np.pi * t),
+           "steady": lambda t: 0.05}[motion]
+    pos_of = {"accelerating": lambda t: 0.25 * t * t, "swinging": lambda t: 0.3 * (1 - np.cos(2 * np.pi * t)) / (2 * np.pi),
+              "steady": lambda t: 0.05 * t}[motion]
+    est, c = KalmanEstimator(), LandingController(LANDING)
+    level = (1.0, 0.0, 0.0, 0.0)
+    times = np.cumsum(np.random.default_rng(3).uniform(0.005, 0.035, 200))
+    t_obs, t_prev, seen = 0.0, None, []
+    for t in times:
+        est.predict(float(t), (0.0, vel(t) + fc_error, 0.0), level)
+        while t_obs <= t + 1e-12:  # the pad seen at t_obs: the vehicle's east position then, 2 m up
+            est.update(t_obs, (0.0, -pos_of(t_obs), 2.0), np.eye(3), None)
+            t_obs += 1.0 / 30.0
+        rel = None if est.position_ned_m is None else tuple(est.position_ned_m.tolist())  # None before the first
+        c._learn_vel_error(rel, (0.0, vel(t) + fc_error, 0.0), 0.0 if t_prev is None else float(t - t_prev), True)
+        t_prev = t
+        if t > 1.0:
+            seen.append(c._vel_err[1])
+    assert abs(np.mean(seen) - learned) < 0.002 and np.std(seen) < 0.008, (np.mean(seen), np.std(seen))
+
+
+def test_the_first_observation_after_a_loss_is_not_learned_as_a_velocity():
+    """The estimate jumps by the dead-reckoned drift when the pad is seen again: that jump is no velocity."""
+    c = LandingController(LANDING)
+    c._learn_vel_error((0.0, 0.0, -2.0), (0.0, 0.0, 0.0), 0.02, True)
+    c._learn_vel_error((0.0, 0.0, -2.0), (0.0, 0.0, 0.0), 0.02, False)  # lost: dead-reckoned
+    c._learn_vel_error((0.0, 0.05, -2.0), (0.0, 0.0, 0.0), 0.02, True)  # seen again, 5 cm off
+    assert c._vel_err == (0.0, 0.0)
+    c._learn_vel_error((0.0, 0.05, -2.0), (0.0, 0.0, 0.0), 0.02, True)  # then steady: learning resumes (nothing)
+    assert c._vel_err == (0.0, 0.0)

@@ -162,7 +162,7 @@ class LandingController:
         self._int = (0.0, 0.0)  # the integral of the horizontal error (N, E; m/s), low down
         self._rotor_failed = False  # a rotor failure in (or before) this landing: no integral (:meth:`_integrating_f`)
         self._vel_err = (0.0, 0.0)  # the flight computer's velocity error, low-passed (N, E; m/s): _learn_vel_error
-        self._rel_prev: tuple | None = None  # the estimate at the last step with time advancing
+        self._vel_ref: tuple | None = None  # the last step with time advancing: (rel N, E, vel N, E, learning)
         self._last_dt = 0.0
         self._t_prev: float | None = None
 
@@ -270,26 +270,29 @@ class LandingController:
         return level >= p["integral_min_accel_m_s2"]
 
     def _learn_vel_error(self, rel, vel, dt: float, learn: bool) -> None:
-        """The flight computer's velocity error: its velocity ``vel`` minus the rate of the vision estimate ``rel``
-        (which the estimator propagates with that velocity between observations and corrects at each one), low-passed
-        at ``vel_error_bandwidth_rad_s``, bounded by ``vel_error_limit_m_s``; only while ``learn`` (an observation
-        within ``lost_timeout_s``), held otherwise. Steps at the same time (``dt`` 0) keep the earlier estimate as
-        the reference, so that an observation applied at such a step is not lost."""
-        prev = self._rel_prev
+        """The flight computer's velocity error: the velocity the estimator propagates the vision estimate ``rel``
+        with over the step (the mean of the flight computer's velocity ``vel`` at its two ends, as
+        ``KalmanEstimator.predict`` integrates it) minus the estimate's rate (corrected at each observation),
+        low-passed at ``vel_error_bandwidth_rad_s``, bounded by ``vel_error_limit_m_s``. Learned only while ``learn``
+        (an observation within ``lost_timeout_s``) held at the step before too, so that the correction of the first
+        observation after a loss (the drift of the dead-reckoned end) is not taken for a velocity; held otherwise.
+        Steps at the same time (``dt`` 0) keep the earlier estimate as the reference, so that an observation
+        applied at such a step is not lost."""
+        prev = self._vel_ref
         if rel is None:
-            self._rel_prev = None
+            self._vel_ref = None
             return
         if prev is not None and dt <= 0.0:
             return
-        self._rel_prev = rel
-        if prev is None or not learn:
+        self._vel_ref = (rel[0], rel[1], vel[0], vel[1], learn)
+        if prev is None or not learn or not prev[4]:
             return
         p = self._v
         bw, lim = p["vel_error_bandwidth_rad_s"], p["vel_error_limit_m_s"]
         a = dt * bw / (1.0 + dt * bw)
         n0, n1 = self._vel_err
-        e0 = vel[0] - (rel[0] - prev[0]) / dt
-        e1 = vel[1] - (rel[1] - prev[1]) / dt
+        e0 = 0.5 * (vel[0] + prev[2]) - (rel[0] - prev[0]) / dt
+        e1 = 0.5 * (vel[1] + prev[3]) - (rel[1] - prev[1]) / dt
         self._vel_err = (_clip(n0 + a * (e0 - n0), -lim, lim), _clip(n1 + a * (e1 - n1), -lim, lim))
 
     def _vel_error_f(self, h0: float, h1: float, height: float | None) -> tuple[float, float]:

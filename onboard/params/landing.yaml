@@ -31,7 +31,7 @@ params:
   integral_limit_m_s: {value: 0.3, unit: m/s, min: 0.0, max: 2.0,
     description: "Largest speed, each horizontal axis (north, east), that the integral of the horizontal error may add to the setpoint."}
   vel_error_gain: {value: 1.0, unit: "1", min: 0.0, max: 1.0,
-    description: "Share of the flight computer's velocity error (its velocity minus the rate of the vision estimate, low-passed at vel_error_bandwidth_rad_s) added to the horizontal setpoint below vel_error_height_m: the flight computer flies its own velocity estimate, whose error (2-3 cm/s, about 0.26 s correlation in the simulator) moves the vehicle where the vision loop, held to gain_h_1_s by the flight computer's lag, cannot follow. 0: off."}
+    description: "Share of the flight computer's velocity error (its velocity minus the rate of the vision estimate, low-passed at vel_error_bandwidth_rad_s) added to the horizontal setpoint below vel_error_height_m while descending and in the final phase (not while aligning): the flight computer flies its own velocity estimate, whose error (2-3 cm/s, about 0.26 s correlation in the simulator) moves the vehicle where the vision loop, held to gain_h_1_s by the flight computer's lag, cannot follow. 0: off."}
   vel_error_bandwidth_rad_s: {value: 30.0, unit: rad/s, min: 0.1, max: 100.0,
     description: "Low-pass bandwidth of the flight computer's velocity error (vel_error_gain): the rate of the vision estimate jumps at each observation, so this smooths those jumps over about one frame. bench_landing's calm median (model mode, 20 seeds) by bandwidth: 0.98 cm without the compensation, 0.83 at 4, 0.67 at 8, 0.59 at 16, 0.52 at 30 rad/s."}
   vel_error_height_m: {value: 2.5, unit: m, min: 0.0, max: 20.0,
