@@ -306,6 +306,13 @@ class LandingController:
         n0, n1 = self._vel_err
         return h0 + g * n0, h1 + g * n1
 
+    def _tracking_f(self, r0: float, r1: float, height: float, dt: float, learn: bool, x: "_In") -> tuple[float, float]:
+        """The horizontal setpoint (N, E; m/s) that closes on the pad at ``(r0, r1)`` while descending or in the final
+        phase: the proportional term, its integral (grown while ``learn``), the wind compensation and the flight
+        computer's velocity error, in that order."""
+        h0, h1 = self._integrated_f(*self._horizontal_f(r0, r1), r0, r1, height, dt, learn, x)
+        return self._vel_error_f(*self._compensated_f(h0, h1, x), height)
+
     def _hold_z(self, height: float, target: float) -> float:
         """Down velocity that holds ``target`` height."""
         p = self._v
@@ -349,8 +356,7 @@ class LandingController:
         if self._straight_down:
             h0 = h1 = 0.0
             if have:
-                h0, h1 = self._vel_error_f(*self._compensated_f(*self._integrated_f(
-                    *self._horizontal_f(rel[0], rel[1]), rel[0], rel[1], height, dt, True, x), x), height)
+                h0, h1 = self._tracking_f(rel[0], rel[1], height, dt, True, x)
             phase = LandingPhase.FINAL
             if height is not None and self._touched_down(height, x.vel, dt):
                 return self._touchdown(t)
@@ -376,8 +382,7 @@ class LandingController:
         # target; finish on the estimate (dead-reckoned with the flight computer's velocity)
         if not have and height is not None and height < p["final_height_m"] and self.phase in (
                 LandingPhase.FINAL, LandingPhase.DESCEND, LandingPhase.HANDOVER):
-            h0, h1 = self._vel_error_f(*self._compensated_f(*self._integrated_f(
-                *self._horizontal_f(rel[0], rel[1]), rel[0], rel[1], height, dt, False, x), x), height)
+            h0, h1 = self._tracking_f(rel[0], rel[1], height, dt, False, x)
             if self.phase != LandingPhase.FINAL:
                 self._enter(LandingPhase.FINAL, t)
             if self._touched_down(height, x.vel, dt):
@@ -423,8 +428,7 @@ class LandingController:
             return LandingOutput(LandingPhase.ALIGN, np.array((h0, h1, vz), dtype=float))
 
         # descending: the speed shrinks with the height and with the alignment error
-        h0, h1 = self._vel_error_f(*self._compensated_f(*self._integrated_f(*self._horizontal_f(r0, r1), r0, r1, height,
-                                                                            dt, True, x), x), height)
+        h0, h1 = self._tracking_f(r0, r1, height, dt, True, x)
         final_h = p["final_height_m"]
         if height > final_h:
             speed = float(_clip(p["descent_rate_1_s"] * height, p["min_descent_m_s"], p["max_descent_m_s"]))

@@ -262,7 +262,7 @@ class PadDetector:
             # the outer marker decodes over its hidden cells, so OpenCV left the inner one inside it unread
             quads = self._inners_where_outer_says(image, quads)
         quads = self._consistent(quads)
-        result = PadDetection(t_s, mode=mode, from_corners=from_corners)
+        result = PadDetection(t_s, mode=mode)
         for mid, q in quads.items():
             quads[mid] = self._refine(image, mid, q)
         if quads:
