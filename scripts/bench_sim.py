@@ -7,10 +7,11 @@ time, several times with different seeds after one warm-up flight each way (whic
 compiles the numba kernels): without the FDI bank (physics plus flight controller; target
 at least 250 times real time, issue 18) and with the bank at 250 Hz, as campaigns fly
 (target at least 120 times). ``--profile`` also profiles one flight each way (cProfile) and
-reports where the time went: the compiled simulator kernel, the FDI bank, the flight core,
-the lockstep loop and the rest, as shares of the profiled time (the profiler inflates the
-Python parts against the compiled ones). Prints progress on stderr and, as its last line,
-one JSON object.
+reports where the time went: the compiled simulator kernel (with the bank: the compiled call that
+also hands the bank each sample while nothing is detected, its observers' arithmetic included),
+the FDI bank's own Python and calls, the flight core, the lockstep loop and the rest, as shares
+of the profiled time (the profiler inflates the Python parts against the compiled ones). Prints
+progress on stderr and, as its last line, one JSON object.
 
 Why the figures come in two modes on a loaded machine (measured): the bench pins itself to one CPU,
 so another busy process on that CPU takes a share of the wall clock (``cpu_share_of_wall``: the flight's thread
@@ -130,10 +131,13 @@ def main() -> None:
     }))
 
 
-#: where a profiled function's time goes: the first group whose test its file and name pass
+#: where a profiled function's time goes: the first group whose test its file and name pass (the compiled call that
+#: hands the bank its samples, ``advance_fdi_kernel``, holds the observers' arithmetic too: the profiler cannot
+#: split it)
 _GROUPS = (
     ("sim_kernel", lambda f, n: "advance_kernel" in n),
-    ("fdi_bank", lambda f, n: "/onboard/fdi/" in f),
+    ("sim_kernel_with_bank", lambda f, n: "advance_fdi_kernel" in n),
+    ("fdi_bank", lambda f, n: "/onboard/fdi/" in f or "onboard.fdi." in n),  # its Python, its compiled calls
     ("flight_core", lambda f, n: "/onboard/core/" in f or "/onboard/landing/" in f),
     ("lockstep_loop", lambda f, n: "/onboard/sim/" in f),
 )

@@ -227,7 +227,7 @@ def test_the_bank_gives_the_same_residuals_whatever_the_sample_types():
         t = 0.004 * k
         banks[0].step(t, gyro, thrust, tilt, True, 10.0)
         banks[1].step(t, gyro.tolist(), tuple(thrust), tilt.tolist(), True, 10.0)
-    assert banks[0]._fdi_step is not None and banks[1]._fdi_step is None  # the two paths were both taken
+    assert banks[0]._feed_one is not None and banks[1]._feed_one is None  # the two paths were both taken
     a, b = banks
     assert np.array_equal(a.residuals, b.residuals) and a.decision == b.decision
     assert np.array_equal(a.st.omega_hat, b.st.omega_hat) and a.decision.detected_t_s is not None
@@ -258,9 +258,11 @@ def test_no_sample_but_the_last_of_the_free_ones_identifies_a_rotor():
 
 
 def test_a_lockstep_flight_is_the_same_with_its_sub_steps_in_one_call_or_each_alone(monkeypatch):
-    """The lockstep world advances several sub-steps in one compiled call when no sample among them but the last
-    can reconfigure the vehicle and no fault can fall due before it; sub-step by sub-step is the same flight
-    (a fault by time and one by height, each detected, identified and recovered from)."""
+    """The lockstep world advances several sub-steps in one compiled call: while nothing is detected, the bank fed
+    each sample in that call up to the first loud one (``FlightCore.fdi_feed``), else as many as none but the last
+    sample can reconfigure the vehicle; no fault can fall due before the last. In blocks of samples fed after the
+    call, or sub-step by sub-step, it is the same flight (a fault by time and one by height, each detected,
+    identified and recovered from)."""
     from dataclasses import replace
 
     from onboard.core.flight import FlightCore
@@ -270,6 +272,9 @@ def test_a_lockstep_flight_is_the_same_with_its_sub_steps_in_one_call_or_each_al
     descent = replace(SCENARIOS["pad-descent-fault"], precision_landing=False, duration_s=8.0)
     flights = [("fault-hover", dict(duration_s=5.0, faults=[FaultPlan(rotor=3, at_t_s=2.0)]))] + [
         (descent, dict(faults=[FaultPlan(rotor=5, below_alt_m=h)])) for h in (7.0, 6.99, 6.98)]  # at any sub-step
+    # no persistence: every decided sample detects, quiet ones too (none may be fed without its decision)
+    flights.append(("fault-hover", dict(duration_s=5.0, faults=[FaultPlan(rotor=3, at_t_s=2.0)],
+                                        fdi=params.load("fdi").with_values(detect_persistence_s=0.0))))
 
     def reports():
         out = []
@@ -281,10 +286,13 @@ def test_a_lockstep_flight_is_the_same_with_its_sub_steps_in_one_call_or_each_al
         return out
 
     batched = reports()
+    monkeypatch.setattr(FlightCore, "fdi_feed", lambda self: None)  # the samples fed after each call, as a block
+    blocks = reports()
     monkeypatch.setattr(FlightCore, "fdi_free_samples", lambda self, limit: 1)  # every sub-step alone
     alone = reports()
-    assert [d["fdi"]["identified_rotor"] for d in batched] == [3, 5, 5, 5]
-    assert batched == alone
+    assert [d["fdi"]["identified_rotor"] for d in batched] == [3, 5, 5, 5, 3]
+    assert batched[4]["fdi"]["false_alarms"] > 0  # detected on quiet samples before the fault
+    assert batched == blocks == alone
 
 
 def test_quiet_samples_in_one_call_decide_as_each_alone():
@@ -307,9 +315,9 @@ def test_quiet_samples_in_one_call_decide_as_each_alone():
         samples.append(FdiSample(0.004 * k, gyro, hover + rng.normal(0.0, 0.1, 6), np.zeros(6), k > 5, 10.0))
     seen = {"loud": 0, "quiet_after_loud": 0}
     was_loud = False
-    # blocks shaped as the lockstep world makes them (SimFlightLink.fdi_sample_block): column views of one record
-    # array, strided, except a block of a single row, whose views are contiguous; the first block of the bank's
-    # run holds one row, then blocks of 3 (a kernel resolved for one layout would misread the other): samples 0-5
+    # blocks shaped as the lockstep world makes them (SimFlightLink.fdi_sample_block): the rows of one record
+    # array; the first block of the bank's run holds one row, then blocks of 3 (the bank's kernel, resolved on the
+    # first block, must read the others alike: a single row's column views once typed otherwise): samples 0-5
     # on the ground, 6 starts the bank (a sample handed to step), 7 alone is the first block stepped in one call
     starts = [0, 6, 7, 8] + list(range(11, len(samples), 3))
     for i, j in zip(starts, starts[1:] + [len(samples)]):
@@ -318,8 +326,7 @@ def test_quiet_samples_in_one_call_decide_as_each_alone():
             alone.step(s.t_s, s.gyro_frd_rad_s, s.thrust_cmd_n, s.tilt_cmd_rad, s.airborne, s.altitude_m)
         assert len({s.airborne for s in part}) == 1
         rec = np.array([[*s.gyro_frd_rad_s, *s.thrust_cmd_n, *s.tilt_cmd_rad, s.altitude_m] for s in part])
-        block = FdiSampleBlock([s.t_s for s in part], rec[:, 0:3], rec[:, 3:9], rec[:, 9:15], part[0].airborne,
-                               rec[:, 15].tolist())
+        block = FdiSampleBlock([s.t_s for s in part], rec, 6, part[0].airborne, rec[:, 15].tolist())
         taken, loud = chunked.step_quiet(block)
         if loud:
             chunked.decide_stepped()

@@ -54,6 +54,24 @@ HEADING_TOLERANCE_RAD = math.radians(10.0)
 HEADING_TIMEOUT_S = 15.0
 
 
+def _within(pos_ned_m: tuple, target: np.ndarray, radius_m: float) -> bool:
+    """``np.linalg.norm(np.array(pos_ned_m) - target) <= radius_m``, the same answer: estimated in plain floats, and
+    computed so only where the distance comes within 1e-9 of the radius (times 1 m plus the coordinates'
+    magnitudes), where the two could round to different sides (they differ by some 1e-16 of those magnitudes)."""
+    # Python floats (float64) whatever the inputs' types, so that the band holds (float32 would round coarser)
+    px, py, pz = (float(c) for c in pos_ned_m)
+    tx, ty, tz = target.tolist()
+    r = float(radius_m)
+    ex, ey, ez = px - tx, py - ty, pz - tz
+    d = math.sqrt(ex * ex + ey * ey + ez * ez)
+    tol = 1e-9 * (1.0 + abs(px) + abs(py) + abs(pz) + abs(tx) + abs(ty) + abs(tz) + r)
+    if d > r + tol:
+        return False
+    if d < r - tol:
+        return True
+    return bool(np.linalg.norm(np.array(pos_ned_m) - target) <= radius_m)  # near the edge, or not a number
+
+
 class FlightCore:
     """The onboard flight logic around one flight link (see the module docstring).
 
@@ -218,19 +236,44 @@ class FlightCore:
     def fdi_block(self, block: FdiSampleBlock) -> None:
         """:meth:`fdi` on each sample of ``block`` (oldest first), the leading ones that change nothing but the
         observers in one compiled call (``FdiBank.step_quiet``); the same numbers, decisions and events."""
-        bank = self.bank
         taken = 0
         if not self.fdi_final() and not self.bus.wanted("fdi/status"):
-            taken, loud = bank.step_quiet(block)
+            taken, loud = self.bank.step_quiet(block)
             if taken:
-                t = block.t_s[taken - 1]
-                if t > self.t_s:
-                    self.t_s = t
-                if loud and fdi_update(bank, self.link, self._block_sample(block, taken - 1), self.event,
-                                       self.reconfiguration, stepped=True) and not self.injected:
-                    self.false_alarms += 1
+                self._quiet_taken(taken, loud, block.t_s[taken - 1], block, taken - 1)
         for j in range(taken, len(block)):
             self.fdi(self._block_sample(block, j))
+
+    def fdi_feed(self) -> FdiBank | None:
+        """The bank, where a world may hand it the samples it makes in its own compiled call (``FdiBank.feed_inputs``)
+        and then tell :meth:`fdi_fed` what it did: nobody listens on fdi/status and the bank admits it
+        (``FdiBank.feed_ready``: nothing detected); else None."""
+        bank = self.bank
+        if bank is None or not bank.feed_ready() or self.bus.wanted("fdi/status"):
+            return None
+        return bank
+
+    def fdi_fed(self, taken: int, active: bool, t_s: float, block: Callable[[], FdiSampleBlock]) -> None:
+        """A world has handed the bank (:meth:`fdi_feed`) its samples, the last at ``t_s``, in its compiled call,
+        which stepped the observers on ``taken`` of them and left the bank running or not (``active``): what
+        :meth:`fdi` on each would have done, the decision on a loud last one here (``block()`` gives the samples,
+        called only then)."""
+        loud = self.bank.fed(taken, active, t_s)
+        if not loud:
+            if t_s > self.t_s:
+                self.t_s = t_s
+            return
+        b = block()
+        self._quiet_taken(taken, loud, t_s, b, len(b) - 1)
+
+    def _quiet_taken(self, taken: int, loud: bool, t_s: float, block: FdiSampleBlock, last: int) -> None:
+        """After a quiet step of ``taken`` samples, the last sample ``last`` of ``block`` at ``t_s``: the core's clock,
+        and the decision on that one where it was loud."""
+        if t_s > self.t_s:
+            self.t_s = t_s
+        if loud and fdi_update(self.bank, self.link, self._block_sample(block, last), self.event,
+                               self.reconfiguration, stepped=True) and not self.injected:
+            self.false_alarms += 1
 
     @staticmethod
     def _block_sample(b: FdiSampleBlock, j: int) -> FdiSample:
@@ -371,7 +414,7 @@ class FlightCore:
         elif leg.kind == "hold":
             done = t - self.leg_t0 >= self.plan.hold_after_takeoff_s
         else:
-            if self.reached_t is None and np.linalg.norm(np.array(st.pos_ned_m) - leg.target) <= leg.radius_m:
+            if self.reached_t is None and _within(st.pos_ned_m, leg.target, leg.radius_m):
                 self.reached_t = t
                 self.event("waypoint", f"reached {leg.kind} {self.leg_i - 1} at {np.round(leg.target, 2).tolist()}")
             done = self.reached_t is not None and t - self.reached_t >= leg.hold_s

@@ -44,7 +44,6 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from numba import njit
 
 from onboard.flight.airframe import fitted_model
 from onboard.flight.geometry import N_ROTORS, rotor_axes_cached, rotor_wrench6
@@ -148,9 +147,10 @@ def new_fdi_state(K: FdiConstants) -> FdiState:
                     np.zeros(1, dtype=np.int64), np.zeros(1), np.full(6 * r, np.nan))
 
 
-@njit(cache=True)
+@kernel
 def fdi_reset(st, gyro: np.ndarray, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray, K) -> None:
-    """Start every observer at the measured rates and the commanded thrusts and tilts."""
+    """Start every observer at the measured rates and the commanded thrusts and tilts (allocates nothing: a
+    kernel, ``onboard.flight.jit``, that a world's compiled call may make too, ``FdiBank.feed_inputs``)."""
     for h in range(st.omega_hat.shape[0]):
         for i in range(3):
             st.omega_hat[h, i] = gyro[i]
@@ -219,7 +219,8 @@ def fdi_step(st, gyro: np.ndarray, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray,
 
     The commands of the previous call acted over the period just ended; ``thrust_cmd``
     and ``tilt_cmd`` are stored for the next one. With ``anchor`` the failure
-    hypotheses are copied from the nominal one after the update. When anchoring stops
+    hypotheses are copied from the nominal one after the update (so only the nominal one is
+    propagated: what the others would have become is overwritten). When anchoring stops
     (the nominal residual has started to rise), the failure hypotheses are restarted
     from the nominal observer ``backdate_steps`` periods ago and replayed to now, so
     that each assumes its rotor stopped shortly before the rise was seen.
@@ -235,7 +236,9 @@ def fdi_step(st, gyro: np.ndarray, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray,
     n_hyp = st.omega_hat.shape[0]
     was_anchored = st.residual[1] == st.residual[0]
     g0, g1, g2 = gyro[0], gyro[1], gyro[2]
-    for h in range(n_hyp):
+    # anchored, every failure hypothesis is overwritten by the nominal one below (nothing reads it before): only
+    # the nominal observer is propagated then, the same numbers for a seventh of the work
+    for h in range(1 if anchor else n_hyp):
         r, acc = _propagate(st.omega_hat[h], st.thrust_hat[h], h - 1, work, g0, g1, g2, st.last_thrust_cmd, K)
         st.residual[h] += K.resid_alpha * (r - st.residual[h])
         if h == 0:
@@ -282,31 +285,83 @@ def fdi_step(st, gyro: np.ndarray, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray,
 
 
 class FdiSampleBlock:
-    """Consecutive FDI samples as columns (oldest first): what ``k`` :class:`onboard.links.FdiSample` hold, with
-    the gyro (k, 3) rad/s and the thrust (k, n) N and tilt (k, n) rad commands as rows of arrays, the times (s) and
-    altitudes (m) as lists of floats, ``airborne`` one flag for them all (``onboard.core.FlightCore.fdi_block``)."""
+    """Consecutive FDI samples (oldest first): what ``k`` :class:`onboard.links.FdiSample` hold, with the gyro
+    (rad/s), the thrust (N) and the tilt (rad) commands of each in a row of ``rows`` (columns 0:3, 3:3+n and
+    3+n:3+2n of a C-contiguous float array; more columns may follow: the lockstep vehicle's record rows,
+    ``onboard.sim.vehicle.REC_COLUMNS``), the times (s) and altitudes (m) as lists of floats, ``airborne`` one flag
+    for them all (``onboard.core.FlightCore.fdi_block``). One array type whatever the number of rows, so the bank
+    calls its kernel on it through the overload resolved once (:func:`compiled_entry`)."""
 
-    __slots__ = ("t_s", "gyro_frd_rad_s", "thrust_cmd_n", "tilt_cmd_rad", "airborne", "altitude_m")
+    __slots__ = ("t_s", "rows", "n", "airborne", "altitude_m")
 
-    def __init__(self, t_s: list, gyro_frd_rad_s: np.ndarray, thrust_cmd_n: np.ndarray, tilt_cmd_rad: np.ndarray,
-                 airborne: bool, altitude_m: list):
-        self.t_s, self.gyro_frd_rad_s, self.thrust_cmd_n = t_s, gyro_frd_rad_s, thrust_cmd_n
-        self.tilt_cmd_rad, self.airborne, self.altitude_m = tilt_cmd_rad, airborne, altitude_m
+    def __init__(self, t_s: list, rows: np.ndarray, n: int, airborne: bool, altitude_m: list):
+        rows = np.ascontiguousarray(rows, dtype=float)  # no copy for a record's leading rows
+        if rows.ndim != 2 or rows.shape[0] != len(t_s) or rows.shape[1] < 3 + 2 * n:
+            raise ValueError(f"an FDI sample block needs {len(t_s)} rows of at least {3 + 2 * n} columns, "
+                             f"got shape {rows.shape}")
+        self.t_s, self.rows, self.n, self.airborne, self.altitude_m = t_s, rows, n, airborne, altitude_m
 
     def __len__(self) -> int:
         return len(self.t_s)
 
+    @property
+    def gyro_frd_rad_s(self) -> np.ndarray:
+        return self.rows[:, 0:3]
+
+    @property
+    def thrust_cmd_n(self) -> np.ndarray:
+        return self.rows[:, 3:3 + self.n]
+
+    @property
+    def tilt_cmd_rad(self) -> np.ndarray:
+        return self.rows[:, 3 + self.n:3 + 2 * self.n]
+
+
+#: what :func:`fdi_feed_one` did with a sample: the bank stopped (or stayed stopped), started on it, or stepped on
+#: it and left the nominal residual below onset (quiet) or at or above it (loud)
+FEED_STOPPED, FEED_STARTED, FEED_QUIET, FEED_LOUD = 0, 1, 2, 3
+
 
 @kernel
-def fdi_steps_quiet(st, gyro: np.ndarray, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray, m: int, onset: float,
-                    K) -> int:
-    """:func:`fdi_step` on the first ``m`` samples in the rows of ``gyro``, ``thrust_cmd`` and ``tilt_cmd`` while
-    nothing is detected, each anchored as ``FdiBank.step`` anchors it (the nominal residual below ``onset``,
-    rad/s); stops after the first that leaves the nominal residual at or above ``onset``. Returns the samples
-    stepped."""
+def fdi_runs(airborne: bool, altitude_m: float, min_altitude_m: float) -> bool:
+    """Whether the bank runs on a sample: ``airborne`` and at or above its height ``min_altitude_m`` (m; ground
+    contact is not in the model). Compiled into :func:`fdi_feed_one`; ``FdiBank`` asks the same function's Python
+    (``fdi_runs.py_func``, the same comparison of the same floats) before it touches a sample's arrays."""
+    return airborne and altitude_m >= min_altitude_m
+
+
+#: :func:`fdi_runs` as Python (the bank's per-sample checks before any compiled call)
+_runs = fdi_runs.py_func
+
+
+@kernel
+def fdi_feed_one(st, gyro: np.ndarray, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray, airborne: bool,
+                 altitude_m: float, active: bool, detected: bool, onset: float, min_altitude_m: float, K) -> int:
+    """The bank's numbers for one sample, the one rule for them (``FdiBank.step``, ``fdi_steps_quiet`` and the
+    lockstep vehicle's compiled call, ``onboard.sim.vehicle.advance_fdi_kernel``): not ``airborne`` or below
+    ``min_altitude_m`` (m) the bank stops; a stopped one (not ``active``) starts on the sample (:func:`fdi_reset`);
+    a running one steps on it (:func:`fdi_step`), anchored while nothing is ``detected`` and the nominal residual is
+    below ``onset`` (rad/s). Returns what it did (``FEED_STOPPED`` ... ``FEED_LOUD``: loud, the step left the nominal
+    residual at or above onset). The decisions are the caller's (``FdiBank._decide``)."""
+    if not fdi_runs(airborne, altitude_m, min_altitude_m):
+        return FEED_STOPPED
+    if not active:
+        fdi_reset(st, gyro, thrust_cmd, tilt_cmd, K)
+        return FEED_STARTED
+    fdi_step(st, gyro, thrust_cmd, tilt_cmd, not detected and st.residual[0] < onset, K)
+    return FEED_LOUD if st.residual[0] >= onset else FEED_QUIET
+
+
+@kernel
+def fdi_steps_quiet(st, rows: np.ndarray, m: int, onset: float, K) -> int:
+    """:func:`fdi_feed_one` on the first ``m`` samples in ``rows`` (:class:`FdiSampleBlock`'s columns) of a running
+    bank, nothing detected, every one airborne above the bank's height (the caller's check, ``FdiBank.step_quiet``);
+    stops after the first loud one. Returns the samples stepped."""
+    n = st.tilt_hat.shape[0]
     for j in range(m):
-        fdi_step(st, gyro[j], thrust_cmd[j], tilt_cmd[j], st.residual[0] < onset, K)
-        if st.residual[0] >= onset:
+        r = rows[j]
+        if fdi_feed_one(st, r[0:3], r[3:3 + n], r[3 + n:3 + 2 * n], True, 0.0, True, False, onset, -np.inf,
+                        K) == FEED_LOUD:
             return j + 1
     return m
 
@@ -349,11 +404,12 @@ class FdiBank:
         self._candidate: int | None = None
         self._candidate_s = 0.0
         self.t_s = 0.0
-        # each period's inputs are copied into these (always the same arrays, so fdi_step is called through its
+        # each period's inputs are copied into these (always the same arrays, so fdi_feed_one is called through its
         # resolved overload, :func:`compiled_entry`, once the dispatcher has run it on them)
         self._in = (np.zeros(3), np.zeros(self.n), np.zeros(self.n))
         self._shape_n = (self.n,)
-        self._fdi_step = None
+        self._feed_one = None  # fdi_feed_one resolved for those arrays (step)
+        self._quiet_entry = None  # fdi_steps_quiet resolved for a block's rows (step_quiet)
 
     @classmethod
     def check_rates(cls, fdi: ParamSet, physics_hz: int, runner_hz: int, control_hz: int) -> None:
@@ -377,8 +433,7 @@ class FdiBank:
              airborne: bool, altitude_m: float) -> FdiDecision:
         """One FDI period: update the observers with the newest gyro sample and commands, then decide."""
         self.t_s = t_s
-        run = airborne and altitude_m >= self._min_altitude_m
-        if not run:
+        if not _runs(airborne, altitude_m, self._min_altitude_m):  # fdi_feed_one's first answer, without the call
             self.active = False
             return self.decision
         g_in, f_in, a_in = self._in
@@ -394,20 +449,22 @@ class FdiBank:
             thrust = np.ascontiguousarray(thrust_cmd_n, dtype=float)
             tilt = np.ascontiguousarray(tilt_cmd_rad, dtype=float)
             own = False
-        if not self.active:
-            fdi_reset(self.st, gyro, thrust, tilt, self.K)
-            self.active = True
-            return self.decision
         d = self.decision
-        st = self.st
-        anchor = d.detected_t_s is None and st.residual.item(0) < self._onset
-        if own and self._fdi_step is not None:
-            self._fdi_step(st, gyro, thrust, tilt, anchor, self.K)
+        # the numbers (start or step, anchored or not: fdi_feed_one's one rule; it runs, as asked above), then the
+        # decision on a step
+        feed = self._feed_one
+        if own and feed is not None:
+            did = feed(self.st, gyro, thrust, tilt, True, float(altitude_m), self.active, d.detected_t_s is not None,
+                       self._onset, self._min_altitude_m, self.K)
         else:
-            args = (st, gyro, thrust, tilt, anchor, self.K)
-            fdi_step(*args)
+            args = (self.st, gyro, thrust, tilt, True, float(altitude_m), self.active, d.detected_t_s is not None,
+                    self._onset, self._min_altitude_m, self.K)
+            did = fdi_feed_one(*args)
             if own:
-                self._fdi_step = compiled_entry(fdi_step, args)
+                self._feed_one = compiled_entry(fdi_feed_one, args)
+        self.active = did != FEED_STOPPED
+        if did < FEED_QUIET:
+            return d
         return self._decide(t_s)
 
     def _decide(self, t_s: float) -> FdiDecision:
@@ -458,27 +515,73 @@ class FdiBank:
         threshold). Returns ``(taken, loud)``: how many samples were stepped, and whether the last of them left the
         residual at or above onset, its decision not yet made: the caller then makes it with
         :meth:`decide_stepped` and feeds the rest to :meth:`step`. The same numbers as :meth:`step` on each."""
-        d = self.decision
-        if not self.active or d.detected_t_s is not None or not block.airborne:
+        if not self.quiet_ready(block.airborne):
             return 0, False
         m = 0
         lowest = self._min_altitude_m
         for alt in block.altitude_m:
-            if not alt >= lowest:
+            if not _runs(True, alt, lowest):  # airborne all (quiet_ready)
                 break
             m += 1
         if m == 0:
             return 0, False
-        args = (self.st, block.gyro_frd_rad_s, block.thrust_cmd_n, block.tilt_cmd_rad, m, self._onset, self.K)
-        # through numba's dispatcher, every call: a block's columns are strided views of the vehicle's record, or
-        # contiguous ones when it holds a single row, and an overload resolved for one layout misreads the other
-        taken = fdi_steps_quiet(*args)
+        rows = block.rows
+        args = (self.st, rows, m, self._onset, self.K)
+        # a block's rows are always a C-contiguous float array (FdiSampleBlock): one overload, resolved once, for
+        # every writable one (a read-only array types otherwise: through the dispatcher)
+        if self._quiet_entry is not None and rows.flags.writeable:
+            taken = self._quiet_entry(*args)
+        else:
+            taken = fdi_steps_quiet(*args)
+            if rows.flags.writeable:
+                self._quiet_entry = compiled_entry(fdi_steps_quiet, args)
+        return taken, self.quiet_stepped(taken, block.t_s[taken - 1])
+
+    def quiet_ready(self, airborne: bool) -> bool:
+        """Whether samples (``airborne`` all of them) may be fed in a quiet step (:meth:`step_quiet`): the bank
+        running, nothing detected, and a quiet sample unable to detect (:meth:`_quiet_detects`)."""
+        return self.active and airborne and self.decision.detected_t_s is None and not self._quiet_detects()
+
+    def _quiet_detects(self) -> bool:
+        """Whether :meth:`step` would detect on a quiet sample too: with ``detect_persistence_s`` at 0 (or within
+        rounding of it) a sample that resets the time above the threshold to 0 still meets the persistence, so
+        every decided sample detects and none may be fed without its decision."""
+        return 0.0 >= self._detect_persistence_s - 1e-9
+
+    def feed_ready(self) -> bool:
+        """Whether a world may feed this bank the samples it makes in its own compiled call, as it makes them
+        (:meth:`feed_inputs`, then :meth:`fed`): nothing detected, so that every sample but a loud one changes
+        nothing but the observers (and whether the bank runs), and the world stops after a loud one; and a quiet
+        sample unable to detect (:meth:`_quiet_detects`)."""
+        return self.decision.detected_t_s is None and not self._quiet_detects()
+
+    def feed_inputs(self) -> tuple:
+        """What a world's compiled call needs to do with each sample what :meth:`step` does while
+        :meth:`feed_ready` holds (``onboard.sim.vehicle.advance_fdi_kernel``): ``(state, active, onset (rad/s),
+        min_altitude_m (m), constants)``. Per sample, :func:`fdi_feed_one` as :meth:`step` calls it (nothing
+        detected), and after a loud one the world stops. It hands :meth:`fed` the outcome."""
+        return self.st, self.active, self._onset, self._min_altitude_m, self.K
+
+    def fed(self, taken: int, active: bool, t_s: float) -> bool:
+        """A world's compiled call has done with its samples what :meth:`step` does (:meth:`feed_inputs`), the last
+        at ``t_s``, stepping the observers on ``taken`` of them, and left the bank running or not (``active``).
+        Returns whether the last was loud, its decision not yet made (:meth:`decide_stepped`)."""
+        self.active = active
+        if not taken:
+            self.t_s = t_s
+            return False
+        return self.quiet_stepped(taken, t_s)
+
+    def quiet_stepped(self, taken: int, t_s: float) -> bool:
+        """The bank's own part after ``taken`` (>= 1) samples were fed in a quiet step, the last at ``t_s``: what
+        :meth:`step` decided on each quiet one ("no candidate, nothing above the threshold"). Returns whether the
+        last left the residual at or above onset (loud), its decision not yet made (:meth:`decide_stepped`)."""
         loud = self.st.residual.item(0) >= self._onset
         if taken > 1 or not loud:  # what step decided on each quiet one
             self._candidate, self._candidate_s = None, 0.0
             self._above_s = 0.0
-        self.t_s = block.t_s[taken - 1]
-        return taken, loud
+        self.t_s = t_s
+        return loud
 
     def decide_stepped(self) -> FdiDecision:
         """The decision on the last sample :meth:`step_quiet` stepped when it reported it loud."""

@@ -10,6 +10,17 @@ that numba's own tests use). numba then refuses, when it compiles the function, 
 it calls, and any array returned that is not one of its arguments: such a function cannot be a kernel, and the
 mistake shows at the first call, not as a leak. The arithmetic is untouched (the same machine instructions for
 the same expressions), so results are the same bit for bit.
+
+Caching (``cache=True``, every kernel and njit of the project): numba keys a function's cached machine code on
+its own source file only (a documented limitation of its cache: a change to a function defined in another file
+and compiled in is not seen). A kernel that calls another file's compiled functions holds its own copy of them:
+the simulator's advance (``onboard.sim.vehicle``) compiles in ``onboard.sim.dynamics``, ``onboard.flight.control``
+and what they call (allocation, rotations), and the bank's per-sample rule (``onboard.fdi.bank.fdi_feed_one``).
+So after editing a file of compiled functions, delete the caches (``__pycache__/*.nbi``, ``*.nbc``) of that file
+and of every file that calls into it (for ``onboard/fdi/bank.py``: ``onboard/sim/vehicle``'s too); a fresh
+checkout (CI) has none.
+The guard where the two would part: ``tests/test_lockstep_exact.py`` and ``tests/test_fdi.py`` compare the
+vehicle's call that feeds the bank with ``FdiBank.step`` on each sample, which fails on a stale copy of the rule.
 """
 
 from __future__ import annotations
@@ -19,7 +30,8 @@ from numba import njit
 
 
 def kernel(fn):
-    """Compile ``fn`` as an allocation-free kernel (see the module's docstring); cached like every njit here."""
+    """Compile ``fn`` as an allocation-free kernel (see the module's docstring); cached like every njit here (and
+    like them not recompiled when only another file's function it calls changes: the module's docstring)."""
     return njit(cache=True, _nrt=False)(fn)
 
 

@@ -47,8 +47,8 @@ class SimFlightLink:
         n = self._n
         dt, rows = v.dt_s, rec.shape[0]
         step = v.step_count - (rows - 1) * every - v.ctrl_div  # the newest IMU sample's step after the first row
-        return FdiSampleBlock([(step + j * every) * dt for j in range(rows)], rec[:, 0:3], rec[:, 3:3 + n],
-                              rec[:, 3 + n:3 + 2 * n], v.airborne, (-rec[:, 3 + 2 * n]).tolist())
+        return FdiSampleBlock([(step + j * every) * dt for j in range(rows)], rec, n, v.airborne,
+                              (-rec[:, 3 + 2 * n]).tolist())
 
     def fdi_samples(self) -> list[FdiSample]:
         """In lockstep the world hands each sample to the core itself (:meth:`fdi_sample`): none queued here."""

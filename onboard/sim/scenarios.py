@@ -188,6 +188,12 @@ def _from_segment_floats(pos: np.ndarray, px: float, py: float, pz: float, a: np
     return px - (ax + s * abx), py - (ay + s * aby), pz - (az + s * abz), seg
 
 
+#: a distance estimated in plain floats is computed again exactly (numpy's dot products) unless it falls short of
+#: the maximum it might raise by more than this times (1 m plus the magnitudes of its coordinates, m): the two
+#: differ by rounding, some 1e-16 of those magnitudes, so a value left out can never have been the maximum
+_EXACT_WITHIN = 1e-9
+
+
 @dataclass
 class _Tracker:
     """Accumulates the report's metrics from the truth at every runner tick.
@@ -195,6 +201,8 @@ class _Tracker:
     Every runner tick of a flight passes here, so it computes what :func:`_from_segment` and
     ``np.linalg.norm`` would, with the same operations (the dot products on the same arrays; the
     element-wise steps in floats, rounded alike) and the segment's own terms kept while the segment stays.
+    The per-tick entries (:meth:`hold_floats`, :meth:`leg_floats`) first estimate the distance in plain floats
+    and do that only where it could raise the maximum (:data:`_EXACT_WITHIN`): the same maxima, bit for bit.
     """
 
     max_tilt_rad: float = 0.0
@@ -210,6 +218,31 @@ class _Tracker:
     def leg(self, pos: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
         e, self._segment = _from_segment_kept(pos, a, b, self._segment)
         self.max_cross_track_m = max(self.max_cross_track_m, math.sqrt(float(e @ e)))
+
+    def hold_floats(self, pos: np.ndarray, px: float, py: float, pz: float, target: np.ndarray) -> None:
+        """:meth:`hold` of ``pos`` (elements ``px, py, pz``): the same maximum."""
+        tx, ty, tz = target.tolist()
+        ex, ey, ez = px - tx, py - ty, pz - tz
+        tol = _EXACT_WITHIN * (1.0 + abs(px) + abs(py) + abs(pz) + abs(tx) + abs(ty) + abs(tz))
+        if math.sqrt(ex * ex + ey * ey + ez * ez) >= self.max_hold_error_m - tol or math.isnan(ex + ey + ez):
+            self.hold(pos, target)
+
+    def leg_floats(self, pos: np.ndarray, px: float, py: float, pz: float, a: np.ndarray, b: np.ndarray) -> None:
+        """:meth:`leg` of ``pos`` (elements ``px, py, pz``): the same maximum."""
+        la, lb = a.tolist(), b.tolist()
+        seg = self._segment
+        if not seg or seg[0] != la or seg[1] != lb:  # as _from_segment_floats keeps it
+            ab = b - a
+            seg = self._segment = (la, lb, ab, ab.tolist(), float(ab @ ab))
+        _, _, _, (abx, aby, abz), L2 = seg
+        ax, ay, az = la
+        dx, dy, dz = px - ax, py - ay, pz - az
+        s = 0.0 if L2 == 0.0 else min(1.0, max(0.0, (dx * abx + dy * aby + dz * abz) / L2))
+        ex, ey, ez = px - (ax + s * abx), py - (ay + s * aby), pz - (az + s * abz)
+        tol = _EXACT_WITHIN * (1.0 + abs(px) + abs(py) + abs(pz) + abs(ax) + abs(ay) + abs(az) + abs(abx)
+                               + abs(aby) + abs(abz))
+        if math.sqrt(ex * ex + ey * ey + ez * ez) >= self.max_cross_track_m - tol or math.isnan(ex + ey + ez):
+            self.leg(pos, a, b)
 
 
 @dataclass
@@ -427,19 +460,38 @@ class _Flight:
                 core.fdi_time(v.imu_t_s)
             else:
                 core.fdi_block(link.fdi_sample_block(rec, sub))
+        self._after_rows(rec)
+        return rec.shape[0]
+
+    def _after_rows(self, rec: np.ndarray) -> None:
+        """The truth metrics after a fault, after each sub-step of the record ``rec`` (``vehicle.REC_COLUMNS``)."""
         after = self.after
         if after is not None:
             rb0 = self._rec_rb
             for row in rec:
                 if row.item(-1) == 0.0:  # no touchdown yet (SimVehicle.touchdown)
-                    after.update_rb(row[rb0:rb0 + 13], self, core.landing_started)
+                    after.update_rb(row[rb0:rb0 + 13], self, self.core.landing_started)
+
+    def _sub_steps_quiet(self, k: int, stop_below_m: float, bank) -> int:
+        """Up to ``k`` sub-steps in one compiled call that hands the FDI ``bank`` each sample as it is made
+        (:meth:`SimVehicle.advance_fdi`, while ``FlightCore.fdi_feed`` admits it), stopping after the first loud one
+        (its decision goes to the core before the vehicle moves on) or after one that ends descending at or below
+        ``stop_below_m``; then the truth metrics after a fault. The same numbers and calls as
+        :meth:`_sub_steps_recorded`. Returns the sub-steps done."""
+        v, sub = self.vehicle, self.sub_steps
+        rec, taken, active = v.advance_fdi(k * sub, sub, stop_below_m, bank.feed_inputs())
+        # the last sample is the newest IMU sample (its time as FdiSampleBlock's)
+        self.core.fdi_fed(taken, active, v.imu_t_s, lambda: self.link.fdi_sample_block(rec, sub))
+        self._after_rows(rec)
         return rec.shape[0]
 
     # ------------------------------------------------------------------ the truth metrics, every runner tick
-    def _track(self, t: float, pos: np.ndarray) -> None:
+    def _track(self, t: float, rb: np.ndarray) -> None:
+        """The truth metrics of the rigid-body state ``rb`` (the vehicle's: NED, m; quaternion) at ``t``."""
         v, tr, core = self.vehicle, self.tr, self.core
-        tr.max_tilt_rad = max(tr.max_tilt_rad, v.tilt_rad)
-        px, py, pz = pos.tolist()
+        pos = rb[0:3]
+        px, py, pz, _, _, _, w, x, y, z = rb[:10].tolist()
+        tr.max_tilt_rad = max(tr.max_tilt_rad, tilt4(w, x, y, z))  # v.tilt_rad
         for i, wp in enumerate(self.scn.waypoints):
             wx, wy, wz = wp.pos_ned_m
             d = math.sqrt((px - wx) ** 2 + (py - wy) ** 2 + (pz - wz) ** 2)
@@ -450,11 +502,11 @@ class _Flight:
             if leg.kind == "hold" or core.reached_t is not None:
                 settle = SETTLE_S if leg.kind == "hold" else min(SETTLE_S, 0.5 * leg.hold_s)
                 if t - (core.reached_t if core.reached_t is not None else core.leg_t0) > settle:
-                    tr.hold(pos, leg.target)
+                    tr.hold_floats(pos, px, py, pz, leg.target)
             else:
-                tr.leg(pos, core.prev_target, leg.target)
+                tr.leg_floats(pos, px, py, pz, core.prev_target, leg.target)
         elif v.mode in (FlightMode.LAND, FlightMode.VELOCITY):
-            tr.leg(pos, core.prev_target, self.land_point)
+            tr.leg_floats(pos, px, py, pz, core.prev_target, self.land_point)
 
     def _frame(self, t: float, st) -> None:
         """A camera frame now: rendered from the truth, detected as the runner's vision thread would."""
@@ -483,18 +535,22 @@ class _Flight:
         wall0 = time.perf_counter()
         try:
             while v.t_s < scn.duration_s - 1e-9:
-                v.wind_ned_m_s[:] = self.wind.step()
+                self.wind.step_into(v.wind_ned_m_s)
                 i = 0
                 while i < n_sub:
                     if self.pending:
                         self._faults_due()
-                    # the sub-steps up to the next one whose sample could reconfigure the vehicle or at whose start
-                    # a fault could be due go in one compiled call; their samples and truth come from its record
-                    k = core.fdi_free_samples(n_sub - i)
+                    bank = core.fdi_feed() if core.bank is not None else None
+                    # while nothing is detected, the rest of the tick (up to a sub-step at whose start a fault could
+                    # be due) goes in one compiled call that hands the bank each sample, up to the first loud one;
+                    # else the sub-steps up to the next one whose sample could reconfigure the vehicle
+                    k = n_sub - i if bank is not None else core.fdi_free_samples(n_sub - i)
                     stop_below_m = -math.inf
                     if self.pending and k > 1:
                         k, stop_below_m = self._fault_bounds(k)
-                    if k == 1:
+                    if bank is not None:
+                        i += self._sub_steps_quiet(k, stop_below_m, bank)
+                    elif k == 1:
                         v.advance(sub)
                         if core.bank is not None:
                             if core.fdi_final():  # the sample would change nothing but the core's clock
@@ -512,7 +568,7 @@ class _Flight:
                 if self.camera is not None and core.loop_armed and t >= next_frame_t - 1e-9:
                     next_frame_t = t + self.frame_period_s
                     self._frame(t, st)
-                self._track(t, v.ws.rb[0:3])
+                self._track(t, v.ws.rb)
                 core.step(st)
                 _publish(bus, v)
                 if bus.wanted("truth/wind"):

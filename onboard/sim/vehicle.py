@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from onboard.fdi.bank import compiled_entry
+from onboard.fdi.bank import FEED_LOUD, FEED_QUIET, FEED_STOPPED, compiled_entry, fdi_feed_one
 from onboard.flight import control as fc
 from onboard.flight.jit import kernel, nan_scratch
 from onboard.flight.geometry import FailureState, RotorGeometry, rotor_index
@@ -121,7 +121,7 @@ def advance_kernel_work(ws, C, fs, sp, alloc, K, S, wind, noise, n_steps, ctrl_d
             for i in range(13):
                 r[4 + 2 * n + i] = rb[i]
             r[17 + 2 * n] = ws.contact[dyn.C_TOUCHDOWNS]
-            if -rb[2] <= stop_below_m and rb[5] > 0.0:
+            if _stops(rb, stop_below_m):
                 n_steps = k + 1
                 break
     imu_out[0] = g0
@@ -131,6 +131,46 @@ def advance_kernel_work(ws, C, fs, sp, alloc, K, S, wind, noise, n_steps, ctrl_d
     imu_out[4] = a1
     imu_out[5] = a2
     return n_steps
+
+
+@kernel
+def _stops(rb, stop_below_m: float) -> bool:
+    """Whether a recorded advance stops after a row that finds the rigid-body state ``rb`` so: descending
+    (``rb[5] > 0``) at or below ``stop_below_m`` (m above the take-off point, ``-rb[2]``)."""
+    return -rb[2] <= stop_below_m and rb[5] > 0.0
+
+
+@kernel
+def advance_fdi_kernel(ws, C, fs, sp, alloc, K, S, wind, noise, n_steps, ctrl_div, gnss_div, step0, imu_out, work,
+                       rec_every, rec, stop_below_m, airborne, fdi_st, active, onset, min_altitude_m, fdi_K):
+    """:func:`advance_kernel_work` with a record row every ``rec_every`` physics steps, and each row's FDI sample
+    (:class:`onboard.fdi.bank.FdiSampleBlock`'s columns, the height ``-pos_est_down``, ``airborne`` for them all)
+    handed at once to the observer bank (state ``fdi_st``, constants ``fdi_K``, running if ``active``) as
+    ``FdiBank.step`` takes it while nothing is detected (``FdiBank.feed_inputs``), by the bank's own rule for a
+    sample (``onboard.fdi.bank.fdi_feed_one``: stop, start or step, ``onset`` rad/s, ``min_altitude_m`` m); after a
+    loud one the call stops, so that the decision on it is the caller's before the vehicle moves on. It also stops
+    where :func:`advance_kernel_work` does (``stop_below_m``). The same numbers as the recorded advance and the
+    bank's step on each sample (only the split of the physics steps into calls differs, which changes nothing).
+    Returns (physics steps done, samples the bank stepped on, whether it runs)."""
+    n = fs.thrust_cmd.shape[0]
+    per_row = rec_every // ctrl_div  # noise rows per record row
+    done = 0
+    taken = 0
+    for j in range(n_steps // rec_every):
+        advance_kernel_work(ws, C, fs, sp, alloc, K, S, wind, noise[j * per_row:(j + 1) * per_row], rec_every,
+                            ctrl_div, gnss_div, step0 + done, imu_out, work, rec_every, rec[j:j + 1], -np.inf)
+        done += rec_every
+        r = rec[j]
+        did = fdi_feed_one(fdi_st, r[0:3], r[3:3 + n], r[3 + n:3 + 2 * n], airborne, -r[3 + 2 * n], active, False,
+                           onset, min_altitude_m, fdi_K)
+        active = did != FEED_STOPPED
+        if did >= FEED_QUIET:
+            taken += 1
+            if did == FEED_LOUD:
+                break
+        if _stops(ws.rb, stop_below_m):
+            break
+    return done, taken, active
 
 
 def check_rates(where: str, physics_hz: int, **rates_hz: int) -> None:
@@ -199,6 +239,9 @@ class SimVehicle:
         # advance_kernel resolved for this vehicle's argument types on the first advance, and the objects it was for
         self._kernel = None
         self._kernel_state: tuple = ()
+        # advance_fdi_kernel likewise, resolved for the same objects and the bank's (FdiBank.feed_inputs)
+        self._fdi_kernel = None
+        self._fdi_kernel_bank: tuple = ()
         # the kernel's scratch and caches (the same numbers as a fresh one each call would give, only faster)
         self._work = new_work(self.geometry.n)
         self._rec_width = record_width(self.geometry.n)
@@ -263,7 +306,22 @@ class SimVehicle:
         done = self._advance(n_steps, every, rec, stop_below_m)
         return rec if done == n_steps else rec[:done // every]
 
-    def _advance(self, n_steps: int, rec_every: int, rec: np.ndarray, stop_below_m: float = -math.inf) -> int:
+    def advance_fdi(self, n_steps: int, every: int, stop_below_m: float, fdi: tuple) -> tuple[np.ndarray, int, bool]:
+        """:meth:`advance_recorded`, each row's FDI sample handed to an observer bank at once, in the same compiled
+        call (:func:`advance_fdi_kernel`; ``fdi``: ``FdiBank.feed_inputs()`` of a bank that ``feed_ready`` admits),
+        up to and including the first loud sample: returns the record (rows: those advanced), how many of its
+        samples the bank stepped on, and whether it runs after them (for ``FdiBank.fed``)."""
+        if every <= 0 or n_steps % every or every % self.ctrl_div:
+            raise ValueError(f"a record every {every} physics steps must divide {n_steps} and be a whole number of "
+                             f"control periods ({self.ctrl_div} physics steps)")
+        rec = np.empty((n_steps // every, self._rec_width))
+        done, taken, active = self._advance(n_steps, every, rec, stop_below_m, (self._airborne, *fdi))
+        return (rec if done == n_steps else rec[:done // every]), taken, active
+
+    def _advance(self, n_steps: int, rec_every: int, rec: np.ndarray, stop_below_m: float = -math.inf,
+                 fdi: tuple | None = None):
+        """The compiled advance (:func:`advance_kernel_work`; with ``fdi``, ``(airborne, *FdiBank.feed_inputs())``,
+        :func:`advance_fdi_kernel`): the physics steps done, and with ``fdi`` also what the bank did."""
         if n_steps % self.ctrl_div or self.step_count % self.ctrl_div:
             raise ValueError(f"advance in whole control periods ({self.ctrl_div} physics steps), got {n_steps}")
         # one call or several: the same stream of numbers, so splitting a tick changes nothing; the rows are
@@ -277,22 +335,42 @@ class SimVehicle:
         noise = self._noise[i:i + rows]
         self._noise_next = i + rows
         ks = self._kernel_state
-        if (self._kernel is not None and self.ws is ks[0] and self.fs is ks[2] and self.sp is ks[3]
-                and self.alloc is ks[4] and self.wind_ned_m_s is ks[7] and self.imu is ks[8] and self.C is ks[1]
-                and self.K is ks[5] and self.S is ks[6]):
-            done = self._kernel(self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s,
-                                noise, n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu, self._work,
-                                rec_every, rec, stop_below_m)
-        else:  # through the dispatcher (first call, or an array replaced): it loads or compiles the kernel
-            state = (self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s, self.imu)
-            args = (*state[:8], noise, n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu, self._work,
-                    rec_every, rec, stop_below_m)
-            done = advance_kernel_work(*args)
-            self._kernel, self._kernel_state = compiled_entry(advance_kernel_work, args), state
+        same = (self.ws is ks[0] and self.fs is ks[2] and self.sp is ks[3] and self.alloc is ks[4]
+                and self.wind_ned_m_s is ks[7] and self.imu is ks[8] and self.C is ks[1] and self.K is ks[5]
+                and self.S is ks[6]) if ks else False
+        if fdi is None:
+            if same and self._kernel is not None:
+                done = self._kernel(self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s,
+                                    noise, n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu,
+                                    self._work, rec_every, rec, stop_below_m)
+            else:  # through the dispatcher (first call, or an array replaced): it loads or compiles the kernel
+                state = (self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s, self.imu)
+                args = (*state[:8], noise, n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu,
+                        self._work, rec_every, rec, stop_below_m)
+                done = advance_kernel_work(*args)
+                self._kernel, self._kernel_state = compiled_entry(advance_kernel_work, args), state
+                if not same:
+                    self._fdi_kernel = None
+        else:
+            if same and self._fdi_kernel is not None and fdi[1] is self._fdi_kernel_bank[1] \
+                    and fdi[5] is self._fdi_kernel_bank[5]:
+                done, taken, active = self._fdi_kernel(
+                    self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s, noise, n_steps,
+                    self.ctrl_div, self.gnss_div, self.step_count, self.imu, self._work, rec_every, rec, stop_below_m,
+                    *fdi)
+            else:
+                state = (self.ws, self.C, self.fs, self.sp, self.alloc, self.K, self.S, self.wind_ned_m_s, self.imu)
+                args = (*state[:8], noise, n_steps, self.ctrl_div, self.gnss_div, self.step_count, self.imu,
+                        self._work, rec_every, rec, stop_below_m, *fdi)
+                done, taken, active = advance_fdi_kernel(*args)
+                if not same:
+                    self._kernel = None
+                self._fdi_kernel, self._fdi_kernel_bank = compiled_entry(advance_fdi_kernel, args), fdi
+                self._kernel_state = state
         if done != n_steps:  # stopped early (advance_recorded): the noise rows not used are the next call's
             self._noise_next = i + done // self.ctrl_div
         self.step_count += done
-        return done
+        return done if fdi is None else (done, taken, active)
 
     # ------------------------------------------------------------------ faults and reconfiguration
     def set_rotor_factor(self, rotor: int, factor: float) -> None:

@@ -46,6 +46,13 @@ class WindModel:
 
     def step(self) -> np.ndarray:
         """Advance one interval; returns the wind velocity (NED, m/s)."""
+        return np.array(self._step())
+
+    def step_into(self, out: np.ndarray) -> None:
+        """:meth:`step`, the wind velocity (NED, m/s) written into ``out`` (3,): the lockstep world's, every tick."""
+        out[0], out[1], out[2] = self._step()
+
+    def _step(self) -> tuple[float, float, float]:
         if self._next == len(self._normals):
             self._normals = self.rng.standard_normal((_BLOCK, 3)).tolist()
             self._next = 0
@@ -56,7 +63,7 @@ class WindModel:
         dx, dy, dz = self._drive_sigma
         self._gust = g = [phi * gx + dx * nx, phi * gy + dy * ny, phi * gz + dz * nz]
         mx, my, mz = self._mean
-        return np.array((mx + g[0], my + g[1], mz + g[2]))
+        return mx + g[0], my + g[1], mz + g[2]
 
     @property
     def gust_ned_m_s(self) -> np.ndarray:
