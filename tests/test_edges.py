@@ -193,3 +193,25 @@ def test_exact_bilinear_samples():
         p = img[y0:y0 + 2, x0:x0 + 2].astype(float)
         want = (1 - fy) * ((1 - fx) * p[0, 0] + fx * p[0, 1]) + fy * ((1 - fx) * p[1, 0] + fx * p[1, 1])
         assert edges._sample(img.ravel(), 60, 40, x, y) == pytest.approx(want, abs=1e-9)
+
+
+def test_the_band_is_compared_with_its_own_cell_under_close_perspective(detector):
+    """Close up (0.25 m) a tilt of 7-9 degrees makes the near sides' cells several pixels wider than the far sides'; the
+    border's width is compared with the cell where it is measured, so no black growth is read into it and the
+    corners stay on the marker (before: corners 1.5-1.7 px off here, the quad shrunk or grown)."""
+    rng = np.random.default_rng(11)
+    inner = PAD.inners[0]
+    worst = []
+    for tilt, yaw, gamma in ((0.15, 0.1, 0.7), (-0.14, 1.65, 1.3), (0.13, -1.5, 1.0)):
+        q = quat_from_euler(tilt, 0.5 * tilt, yaw)
+        pos = np.array([0.0, 0.0, -0.25 - CAM.t_b_c_m[2]])
+        spoilt = Degradation(defocus_px=0.8, exposure_s=0.0, noise_dn=2.0, jpeg_quality=100, gamma=gamma)
+        img = SIM.render(pos, q, degradation=spoilt, rng=rng)
+        t, R = SIM.pad_in_camera(pos, q)
+        truth = CAM.project((R @ inner.corners_pad_m().T).T + t)
+        cells = [np.linalg.norm(truth[(i + 1) % 4] - truth[i]) / N for i in range(4)]
+        assert max(cells) - min(cells) > 3.5  # px: the perspective this is about
+        assert detector._fits(truth - 20.0, img.shape) and detector._fits(truth + 20.0, img.shape)
+        got = detector._refine(img, inner.marker_id, truth + 0.5)
+        worst.append(float(np.abs(got - truth).max()))
+    assert max(worst) < 0.4, worst

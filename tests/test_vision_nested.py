@@ -135,3 +135,66 @@ def test_white_level_is_the_98th_percentile():
         for sample in (rng.integers(0, 256, n, dtype=np.uint8),
                        np.clip(rng.normal(200, 30, (n, 1)), 0, 255).astype(np.uint8)):
             assert _bright_level(sample) == int(np.percentile(sample, 98))
+
+
+def test_a_marker_a_pixel_or_two_from_the_frames_edge_is_found():
+    """A marker wholly in view whose corner is 2 px from the frame's edge (OpenCV's default skips any quad
+    within 3 px of it: the bench lost such frames at 0.5 and 3 m)."""
+    pad = PadLayout()
+    d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
+    side = 300
+    marker = np.full((side + 120, side + 120), 255, np.uint8)
+    marker[60:60 + side, 60:60 + side] = cv2.aruco.generateImageMarker(d, pad.inners[0].marker_id, side)
+    M = cv2.getRotationMatrix2D(((side + 120) / 2, (side + 120) / 2), 20.0, 1.0)
+    turned = cv2.warpAffine(marker, M, marker.shape[::-1], flags=cv2.INTER_AREA, borderValue=255)
+    square = np.float32([[60, 60], [60 + side, 60], [60 + side, 60 + side], [60, 60 + side]])
+    corners = cv2.transform(square[None], M)[0]
+    img = np.full((CAM.height, CAM.width), 255, np.uint8)
+    x0, y0 = 400, int(-np.floor(corners[:, 1].min())) + 2  # the top corner 2 px below the frame's top
+    rows = slice(max(y0, 0), y0 + turned.shape[0])
+    img[rows, x0:x0 + turned.shape[1]] = turned[max(-y0, 0):]
+    img = cv2.GaussianBlur(img, (0, 0), 0.8)
+    truth = corners + np.float32([x0 - 0.5, y0 - 0.5])
+    assert 1.0 < truth[:, 1].min() < 3.0
+    r = PadDetector(pad, CAM).detect(img, 0.0)
+    assert [m.marker_id for m in r.markers] == [pad.inners[0].marker_id]
+    assert np.abs(np.array(r.markers[0].corners_px) - truth).max() < 1.5
+
+
+def test_the_other_pads_inner_marker_is_read_by_its_picture_where_the_outer_puts_it():
+    """At 8 m the other pad's inner marker has 1.7 px a cell: too few for OpenCV to decode it bit by bit, enough
+    to read it by its picture where the outer marker puts it once its edges fit (tracking). It is reported (and
+    left out of the pad's pose: its corners are too coarse to help)."""
+    other = PadLayout.load(OTHER_PAD_FILE)
+    rng = np.random.default_rng(81)
+    sim, det = SimCamera(CAM, other), PadDetector(other, CAM)
+    got = 0
+    for _ in range(3):
+        img, t, R, box = _frame(sim, 8.0, rng, Degradation.random(rng))
+        det.reset()
+        first = det.detect(img, 0.0, predicted_box_px=box, expected_normal_cam=R[:, 2])
+        assert [m.marker_id for m in first.markers] == [15]  # searched: the outer marker only
+        r = det.detect(img, 0.1, predicted_box_px=box, expected_normal_cam=R[:, 2])
+        assert r.from_corners and r.found
+        if sorted(m.marker_id for m in r.markers) == [0, 15]:
+            got += 1
+            assert np.linalg.norm(np.array(r.pad.t_cam_pad_m) - t) / np.linalg.norm(t) < 0.01
+    assert got >= 2
+
+
+def test_the_search_reads_a_far_outer_marker_by_its_picture():
+    """Searching (no prediction) at 44 m: OpenCV finds the outer marker's quad but reads it wrongly or not at
+    all in most blurred frames; read by its picture it is taken (bench_vision's search at 40 m: 0.58 of the
+    frames before, 0.86 after)."""
+    pad = PadLayout()
+    rng = np.random.default_rng(38)
+    sim, det = SimCamera(CAM, pad), PadDetector(pad, CAM)
+    found = 0
+    for _ in range(8):
+        img, t, R, _ = _frame(sim, 44.0, rng, Degradation.random(rng))
+        det.reset()
+        r = det.detect(img, 0.0, expected_normal_cam=R[:, 2])
+        if r.found:
+            found += 1
+            assert r.pad.marker_ids == (16,)
+    assert found >= 6  # read bit by bit only: 4 of these 8

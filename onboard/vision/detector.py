@@ -17,8 +17,12 @@ Strategy (facts measured with OpenCV 5.1 are in ``shared/notes/vision-facts.md``
 - *tracking* (a predicted region, from the last detection or the estimator): only that
   region, upscaled when the pad is small so that a marker cell covers enough pixels
   to decode far away;
-- far away (tracking, outer cells under 7 px), a quad OpenCV found but could not read is compared
-  with the outer marker as printed, blurred by a few amounts (:meth:`PadDetector._far_outer`);
+- far away (tracking, outer cells under 7 px; and the full-resolution search), a quad OpenCV found but
+  could not read is compared with the outer marker as printed, blurred by a few amounts
+  (:meth:`PadDetector._far_outer`); a far tracked pad that gave no such quad is searched again with a
+  fainter threshold (:meth:`PadDetector._far_faint`);
+- an inner marker too small to decode bit by bit (under 2 px a cell) is read by its picture where the
+  outer marker puts it, once its own edges fit; it is reported but left out of the pad's pose;
 - the outer marker's data cells an inner marker hides (:meth:`PadLayout.hidden_cells`) are left
   out of its code (:func:`pad_dictionary`), so a pad whose inner marker lies over the outer's
   data cells is read while the inner is too small to decode;
@@ -88,11 +92,15 @@ class PadDetection:
 #: picture when far (1.6 px per cell: 63 m for the default pad), and the inner ones, read bit by bit
 _MIN_CELL_PX_OUTER = 1.6
 _MIN_CELL_PX_INNER = 2.0
+#: ... or, where the outer marker puts it and its edges fit, read by its picture from this many
+_MIN_CELL_PX_INNER_PICTURE = 1.6
 _TEMPLATE_PX_PER_CELL = 6
 _TEMPLATE_BLUR_CELLS = (0.2, 0.4, 0.6, 0.8)
 _FAR_MIN_CORRELATION = 0.8
 _FAR_MIN_MARGIN = 0.15
 _FAR_GROWTH = (1.0, 1.08, 1.16)
+#: the search reads the full frame's unread quads by their picture up to this many pixels per cell
+_SEARCH_PICTURE_CELL_PX = 8.0
 
 
 def _reads_clearly(rho: float, rho_other: float) -> bool:
@@ -186,6 +194,8 @@ def _params(win_min: int, win_max: int, win_step: int, per_cell: int, min_perime
     p.minMarkerPerimeterRate = min_perimeter
     p.perspectiveRemovePixelPerCell = per_cell
     p.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_NONE  # refined by us, in full-resolution pixels
+    # a marker whose corner lies 1 to 3 px from the image's edge is wholly in view (OpenCV's default skips it)
+    p.minDistanceToBorder = 1
     return p
 
 
@@ -201,10 +211,17 @@ class PadDetector:
         # near/mid range on a half-resolution frame; far range on the full frame; tracked regions
         self._coarse = cv2.aruco.ArucoDetector(d, _params(5, 15, 10, 4, 0.03))
         fine = _params(5, 5, 10, 4, 0.03)
-        fine.maxMarkerPerimeterRate = 0.15  # what the half-resolution pass can miss: small markers only
+        # what the half-resolution pass can miss: small markers only, those under about 8 px a cell (4 at half
+        # resolution): 0.15 of the frame's width around for a 6-cell marker, 0.2 for an 8-cell one
+        fine.maxMarkerPerimeterRate = 4 * 8.0 * layout.cell_counts / camera.width
         self._fine = cv2.aruco.ArucoDetector(d, fine)
         self._track_params = _params(5, 25, 10, 8, 0.02)
         self._track = cv2.aruco.ArucoDetector(d, self._track_params)
+        # a far tracked pad the first pass missed: a lower threshold constant over wider windows (a dim, blurred
+        # frame leaves the thin black border too grey for the default one)
+        self._faint_params = _params(9, 45, 12, 8, 0.02)
+        self._faint_params.adaptiveThreshConstant = 4.0
+        self._faint = cv2.aruco.ArucoDetector(d, self._faint_params)
         self._inner_ratio = min((m.size_m for m in layout.inners), default=layout.outer.size_m) / layout.outer.size_m
         self._last_box: tuple[float, float, float, float] | None = None
         self._last_quads: dict[int, np.ndarray] = {}
@@ -214,6 +231,7 @@ class PadDetector:
         self._grid_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._templates: dict[int, np.ndarray] = {}
         self._hides_cells = bool(layout.hidden_cells().any())
+        self._pictured: set[int] = set()
         self._band_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         # the edge kernels' scratch (onboard.vision.edges): at most 4 band profiles per cell along each side
         self._edge_work = np.empty(_edges.work_size(camera.width, camera.height, 16 * layout.cell_counts))
@@ -244,6 +262,7 @@ class PadDetector:
                              f"{self.camera.width} x {self.camera.height}")
         box = predicted_box_px or (self._last_box if self._misses < self.config.track_frames else None)
         quads: dict[int, np.ndarray] = {}
+        self._pictured = set()  # markers this frame read by their picture
         mode = "track" if box is not None else "search"
         if box is not None and self._misses == 0 and self._last_quads:
             quads = self._track_corners(image, predicted_box_px)
@@ -261,7 +280,7 @@ class PadDetector:
         elif quads and self._hides_cells and len(quads) < len(self.layout.markers):
             # the outer marker decodes over its hidden cells, so OpenCV left the inner one inside it unread
             quads = self._inners_where_outer_says(image, quads)
-        quads = self._consistent(quads)
+        quads = self._consistent(image, quads)
         result = PadDetection(t_s, mode=mode)
         for mid, q in quads.items():
             quads[mid] = self._refine(image, mid, q)
@@ -285,13 +304,26 @@ class PadDetector:
         result.elapsed_ms = (time.perf_counter() - t0) * 1e3
         return result
 
-    def _consistent(self, quads: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
+    def _consistent(self, image: np.ndarray, quads: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
         """Drop decodes that cannot be the pad: too small to have been read, or an inner marker
-        that is not where (and as big as) the outer marker says it must be."""
+        that is not where (and as big as) the outer marker says it must be. An inner marker under
+        :data:`_MIN_CELL_PX_INNER` pixels per cell (down to :data:`_MIN_CELL_PX_INNER_PICTURE`) is kept only
+        beside the outer marker and if it reads as itself by its picture."""
         outer = self.layout.outer
         n = self.layout.cell_counts
-        out = {mid: q for mid, q in quads.items()
-               if self._side(q) >= (_MIN_CELL_PX_OUTER if mid == outer.marker_id else _MIN_CELL_PX_INNER) * n}
+
+        def big_enough(mid: int, q: np.ndarray) -> bool:
+            side = self._side(q)
+            if mid == outer.marker_id or side >= _MIN_CELL_PX_INNER * n:
+                return side >= (_MIN_CELL_PX_OUTER if mid == outer.marker_id else _MIN_CELL_PX_INNER) * n
+            if side < _MIN_CELL_PX_INNER_PICTURE * n or outer.marker_id not in quads or not self._fits(q, image.shape):
+                return False
+            if mid in self._pictured:
+                return True
+            scores = self._picture_scores(image, mid, q)
+            return scores is not None and _reads_clearly(scores[0], max(scores[1:]))
+
+        out = {mid: q for mid, q in quads.items() if big_enough(mid, q)}
         if outer.marker_id in out:
             q_out = out[outer.marker_id]
             n = outer.size_m / 2.0
@@ -332,8 +364,13 @@ class PadDetector:
         found = self._keep(corners, ids, scale=0.5)
         if found:
             return found
-        corners, ids, _ = self._fine.detectMarkers(image)
-        return self._keep(corners, ids)
+        corners, ids, rejected = self._fine.detectMarkers(image)
+        found = self._keep(corners, ids)
+        if not found:  # far away: the quads it found but could not read, read by their picture
+            n = self.layout.cell_counts
+            found = self._far_outer(image, rejected, 1.0, (0.0, 0.0),
+                                    (_MIN_CELL_PX_OUTER * n, _SEARCH_PICTURE_CELL_PX * n))
+        return found
 
     def _crop(self, image: np.ndarray, box, margin: float, min_px: int | None = None) -> tuple[np.ndarray, int, int]:
         x0, y0, x1, y1 = box
@@ -365,18 +402,31 @@ class PadDetector:
         found = self._keep(corners, ids, scale=scale, offset=(xa, ya))
         if far and self.layout.outer.marker_id not in found:
             found.update(self._far_outer(image, rejected, scale, (xa, ya), side))
+        if far and self.layout.outer.marker_id not in found:
+            found.update(self._far_faint(image, crop, side * scale, scale, (xa, ya), side))
         return found
 
-    def _detect_sized(self, crop: np.ndarray, smallest_side_px: float):
+    def _far_faint(self, image: np.ndarray, crop: np.ndarray, side_scaled: float, scale: float, offset,
+                   side: float) -> dict[int, np.ndarray]:
+        """A far tracked pad's outer marker the first pass missed, from a second pass with a fainter threshold
+        (its quads read bit by bit, else by their picture: :meth:`_far_outer`)."""
+        corners, ids, rejected = self._detect_sized(crop, side_scaled, faint=True)
+        found = self._keep(corners, ids, scale=scale, offset=offset)
+        if self.layout.outer.marker_id in found:
+            return {self.layout.outer.marker_id: found[self.layout.outer.marker_id]}
+        return self._far_outer(image, rejected, scale, offset, side)
+
+    def _detect_sized(self, crop: np.ndarray, smallest_side_px: float, faint: bool = False):
         """Detect in a tracked crop, ignoring quads much smaller than the smallest marker expected there.
 
         The ground's texture makes hundreds of tiny candidate quads; skipping them is
         what makes tracking cheap (measured 5.6 ms -> 0.8 ms on a 200 px crop at 3 m).
         """
         rate = 4.0 * 0.5 * smallest_side_px / max(crop.shape)
-        self._track_params.minMarkerPerimeterRate = float(np.clip(rate, 0.01, 2.0))
-        self._track.setDetectorParameters(self._track_params)
-        corners, ids, rejected = self._track.detectMarkers(crop)
+        params, detector = (self._faint_params, self._faint) if faint else (self._track_params, self._track)
+        params.minMarkerPerimeterRate = float(np.clip(rate, 0.01, 2.0))
+        detector.setDetectorParameters(params)
+        corners, ids, rejected = detector.detectMarkers(crop)
         return corners, ids, rejected
 
     def _rescale(self, crop: np.ndarray, cell_px: float, far: bool = False) -> tuple[np.ndarray, float]:
@@ -430,6 +480,7 @@ class PadDetector:
                     return {}
                 continue  # an inner marker lost while the outer holds: looked for where the outer puts it
             out[mid] = edges.astype(np.float32)
+            self._pictured.add(mid)
         if outer in out and len(out) < len(self.layout.markers):
             out = self._inners_by_picture(image, out)  # lost this frame, or grown big enough to read
             if len(out) < len(self.layout.markers):
@@ -447,13 +498,18 @@ class PadDetector:
                 continue
             q = cv2.perspectiveTransform(inner.corners_pad_m()[:, :2].reshape(-1, 1, 2).astype(np.float32),
                                          H).reshape(4, 2).astype(np.float64)
-            if self._side(q) < _MIN_READ_CELLS_PX * n or not self._fits(q, image.shape):
+            if self._side(q) < _MIN_CELL_PX_INNER_PICTURE * n or not self._fits(q, image.shape):
                 continue
             edges = self._edge_corners(image, q)
-            q = q if edges is None or not self._fits(edges, image.shape) else edges
+            if edges is None or not self._fits(edges, image.shape):
+                if self._side(q) < _MIN_READ_CELLS_PX * n:
+                    continue  # too small to be taken where the outer puts it: its own edges must fit
+            else:
+                q = edges
             scores = self._picture_scores(image, inner.marker_id, q)
             if scores is not None and _reads_clearly(scores[0], max(scores[1:])):
                 out[inner.marker_id] = q.astype(np.float32)
+                self._pictured.add(inner.marker_id)
         return out
 
     def _track_nested(self, image: np.ndarray, box) -> dict[int, np.ndarray]:
@@ -478,6 +534,8 @@ class PadDetector:
         found = self._keep(corners, ids, scale=scale, offset=(xa, ya))
         if far and outer.marker_id not in found:
             found = self._far_outer(image, rejected, scale, (xa, ya), side)
+        if far and outer.marker_id not in found:
+            found = self._far_faint(image, work, side * scale, scale, (xa, ya), side)
         if outer.marker_id not in found:
             return {}
         out = {outer.marker_id: found[outer.marker_id]}
@@ -597,7 +655,7 @@ class PadDetector:
         n, k = self.layout.cell_counts, _TEMPLATE_PX_PER_CELL
         return patch.reshape(n, k, n, k)[:, 1:k - 1, :, 1:k - 1].mean(axis=(1, 3))
 
-    def _far_outer(self, image: np.ndarray, rejected, scale: float, offset, side_px: float) -> dict[int, np.ndarray]:
+    def _far_outer(self, image: np.ndarray, rejected, scale: float, offset, side_px) -> dict[int, np.ndarray]:
         """The outer marker among the quads OpenCV found but could not read, when it is far away.
 
         At two or three pixels per cell, blur leaves the cells too grey for a bit-by-bit
@@ -616,8 +674,10 @@ class PadDetector:
             # inside the blurred border, so it is tried grown by a few amounts too
             quad = (cand.reshape(4, 2).astype(np.float64) + 0.5) / scale - 0.5 + np.asarray(offset, dtype=np.float64)
             s = self._side(quad)
-            # side_px is the box's: up to 1.4x the marker's side when the pad is turned 45 degrees
-            if not 0.45 * side_px < s < 1.3 * side_px or not self._fits(quad, image.shape):
+            # side_px is the box's: up to 1.4x the marker's side when the pad is turned 45 degrees; or (searching)
+            # the range of sides (px) taken
+            lo, hi = (0.45 * side_px, 1.3 * side_px) if np.isscalar(side_px) else side_px
+            if not lo < s < hi or not self._fits(quad, image.shape):
                 continue
             centre = quad.mean(axis=0)
             for grow in _FAR_GROWTH:
@@ -784,7 +844,10 @@ class PadDetector:
         the depth error, which dominates at range.
         """
         img_pts, obj_pts = [], []
+        n = self.layout.cell_counts
         for mid, q in quads.items():
+            if len(quads) > 1 and mid != self.layout.outer.marker_id and self._side(q) < _MIN_CELL_PX_INNER * n:
+                continue  # an inner marker read by its picture, too small for its corners to help the pose
             px, xyz = self._grid_correspondences(image, mid, q)
             img_pts.append(px)
             obj_pts.append(xyz)

@@ -18,7 +18,11 @@ the detector (:meth:`onboard.vision.detector.PadDetector._refine`) measures them
    three samples per pixel, crosses white-black-white; the crossings of half-way between its darkest sample and
    its bright ends give the band's width. Gamma, exposure and blur move both crossings away from the black by
    the same ``d``, and every outer edge by ``d`` too: the caller turns the median width into ``d`` and moves
-   the edges in by it (:func:`shift_edges`). A side counts only where all its profiles lie in the image;
+   the edges in by it (:func:`shift_edges`). Each width is taken less the band's width at its place without
+   blur (one cell inward by the quad's homography, :func:`_local_cell`) plus the quad's mean cell: close up,
+   perspective makes the near sides' cells several pixels wider than the far sides' (at 0.2 m, 79 against
+   88 px), and a median over the sides that happen to have white cells behind their border read that as
+   black growth (a range 0.7 % short). A side counts only where all its profiles lie in the image;
    a width counts between 0.4 and 1.6 cells, and three are needed (NaN otherwise).
 
 The line fit is a Huber M-estimate of the total-least-squares line, as ``cv2.fitLine(points, DIST_HUBER, 0,
@@ -273,10 +277,55 @@ def edge_corners(image, quad, n_cells, out, work):
 
 
 @kernel
+def _square_to_quad(quad, u, v):
+    """The point (u, v) of the unit square (u along corner 0 -> 1, v along corner 0 -> 3) mapped onto ``quad``
+    by the homography that takes the square's corners to the quad's (x, y); NaN where it is degenerate."""
+    x0, y0, x1, y1 = quad[0, 0], quad[0, 1], quad[1, 0], quad[1, 1]
+    x2, y2, x3, y3 = quad[2, 0], quad[2, 1], quad[3, 0], quad[3, 1]
+    sx, sy = x0 - x1 + x2 - x3, y0 - y1 + y2 - y3
+    g = h = 0.0
+    if sx != 0.0 or sy != 0.0:
+        dx1, dy1, dx2, dy2 = x1 - x2, y1 - y2, x3 - x2, y3 - y2
+        den = dx1 * dy2 - dx2 * dy1
+        if den == 0.0:
+            return np.nan, np.nan
+        g = (sx * dy2 - dx2 * sy) / den
+        h = (dx1 * sy - sx * dy1) / den
+    a, b, d, e = x1 - x0 + g * x1, x3 - x0 + h * x3, y1 - y0 + g * y1, y3 - y0 + h * y3
+    w = g * u + h * v + 1.0
+    return (a * u + b * v + x0) / w, (d * u + e * v + y0) / w
+
+
+@kernel
+def _local_cell(quad, side, t, s, bx, by, nx, ny):
+    """How far (px) from (bx, by), on side ``side`` at fraction ``t``, along the inward normal (nx, ny), the line
+    one cell (``s`` of the side) inside that side lies, by the quad's homography: the band's width there
+    without blur; NaN where the lines do not meet."""
+    if side == 0:
+        ax, ay = _square_to_quad(quad, 0.0, s)
+        cx, cy = _square_to_quad(quad, 1.0, s)
+    elif side == 1:
+        ax, ay = _square_to_quad(quad, 1.0 - s, 0.0)
+        cx, cy = _square_to_quad(quad, 1.0 - s, 1.0)
+    elif side == 2:
+        ax, ay = _square_to_quad(quad, 1.0, 1.0 - s)
+        cx, cy = _square_to_quad(quad, 0.0, 1.0 - s)
+    else:
+        ax, ay = _square_to_quad(quad, s, 1.0)
+        cx, cy = _square_to_quad(quad, s, 0.0)
+    dx, dy = cx - ax, cy - ay
+    den = nx * dy - ny * dx
+    if not abs(den) > 1e-12:
+        return np.nan
+    return ((ax - bx) * dy - (ay - by) * dx) / den
+
+
+@kernel
 def band_width(image, quad, n_cells, side_of, ts, work):
     """Width (px) of the black border band of ``quad`` in the C-contiguous ``uint8`` ``image``, across the
     sides ``side_of[k]`` at fractions ``ts[k]`` of their length (where a white data cell lies behind the
-    border): the median of the widths measured; NaN where nothing could be (see the module's docstring)."""
+    border): the median of the widths measured, each as it would be with the quad's mean cell (perspective
+    taken out); NaN where nothing could be (see the module's docstring)."""
     h, w = image.shape
     n = ts.shape[0]
     if h < 2 or w < 2 or n == 0 or side_of.shape[0] != n:
@@ -338,8 +387,11 @@ def band_width(image, quad, n_cells, side_of, ts, work):
         x_out = start + (k1 + (level - b0) / (b1 - b0)) * step
         width = x_out - x_in
         if BAND_MIN_CELLS * cell < width < BAND_MAX_CELLS * cell:
-            widths[count] = width
-            count += 1
+            # perspective: the band here is as wide as the quad's cell here, not its mean cell
+            local = _local_cell(quad, i, ts[k], 1.0 / n_cells, bx, by, nx, ny)
+            if math.isfinite(local) and local > 0.0:
+                widths[count] = width - local + cell
+                count += 1
     if count < BAND_MIN_WIDTHS:
         return np.nan
     for a in range(1, count):  # insertion sort: a few dozen widths
