@@ -214,4 +214,27 @@ def test_the_band_is_compared_with_its_own_cell_under_close_perspective(detector
         assert detector._fits(truth - 20.0, img.shape) and detector._fits(truth + 20.0, img.shape)
         got = detector._refine(img, inner.marker_id, truth + 0.5)
         worst.append(float(np.abs(got - truth).max()))
+        side_of, ts = detector._band_samples(inner.marker_id)
+        out = np.empty((4, 2))
+        code = edges.refine(np.ascontiguousarray(img), edges.as_quad(truth + 0.5), N, side_of, ts, out,
+                            detector._edge_work)
+        assert code == 2  # the band was measured and the edges moved in by the growth it shows
+        assert np.array_equal(out, got)
     assert max(worst) < 0.4, worst
+
+
+def test_the_square_maps_onto_the_quad_by_its_homography():
+    """The unit square's corners land on the quad's corners and an inside point where OpenCV's homography puts
+    it; a point the homography sends to infinity, and a quad whose sides from corner 2 are parallel, give NaN
+    instead of a division by zero."""
+    quad = np.array([[10.0, 12.0], [52.5, 9.0], [60.0, 47.0], [7.0, 55.5]])
+    for (u, v), want in zip(((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)), quad):
+        assert edges._square_to_quad(quad, u, v) == pytest.approx(tuple(want), abs=1e-9)
+    H = cv2.getPerspectiveTransform(np.float32([[0, 0], [1, 0], [1, 1], [0, 1]]), np.float32(quad))
+    want = cv2.perspectiveTransform(np.array([[[0.3, 0.7]]]), H)[0, 0]
+    assert edges._square_to_quad(quad, 0.3, 0.7) == pytest.approx(tuple(want), abs=1e-4)
+    # (u, v) -> (u, v) / (1 - 2 u) takes the square's corners to these; u = 0.5 goes to infinity
+    through_infinity = np.array([[0.0, 0.0], [-1.0, 0.0], [-1.0, -1.0], [0.0, 1.0]])
+    assert all(math.isnan(c) for c in edges._square_to_quad(through_infinity, 0.5, 0.3))
+    flat = np.array([[0.0, 0.0], [2.0, 0.0], [1.0, 0.0], [0.0, 0.0]])
+    assert all(math.isnan(c) for c in edges._square_to_quad(flat, 0.5, 0.5))

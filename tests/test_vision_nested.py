@@ -164,7 +164,7 @@ def test_a_marker_a_pixel_or_two_from_the_frames_edge_is_found():
 def test_the_other_pads_inner_marker_is_read_by_its_picture_where_the_outer_puts_it():
     """At 8 m the other pad's inner marker has 1.7 px a cell: too few for OpenCV to decode it bit by bit, enough
     to read it by its picture where the outer marker puts it once its edges fit (tracking). It is reported (and
-    left out of the pad's pose: its corners are too coarse to help)."""
+    left out of the pad's pose, so not among the pad's marker_ids: its corners are too coarse to help)."""
     other = PadLayout.load(OTHER_PAD_FILE)
     rng = np.random.default_rng(81)
     sim, det = SimCamera(CAM, other), PadDetector(other, CAM)
@@ -178,6 +178,7 @@ def test_the_other_pads_inner_marker_is_read_by_its_picture_where_the_outer_puts
         assert r.from_corners and r.found
         if sorted(m.marker_id for m in r.markers) == [0, 15]:
             got += 1
+            assert r.pad.marker_ids == (15,)  # the pose is the outer marker's alone
             assert np.linalg.norm(np.array(r.pad.t_cam_pad_m) - t) / np.linalg.norm(t) < 0.01
     assert got >= 2
 
@@ -197,4 +198,58 @@ def test_the_search_reads_a_far_outer_marker_by_its_picture():
         if r.found:
             found += 1
             assert r.pad.marker_ids == (16,)
+            assert np.linalg.norm(np.array(r.pad.t_cam_pad_m) - t) / np.linalg.norm(t) < 0.06
     assert found >= 6  # read bit by bit only: 4 of these 8
+
+
+def _picture_only_case(other):
+    """A white frame, the other pad's outer marker's quad, and the quad where it puts the inner marker at 1.8 px
+    a cell (between the picture-only floor and the bit-by-bit one)."""
+    det = PadDetector(other, CAM)
+    n, inner = other.cell_counts, other.inners[0]
+    side = 1.8 * n * other.outer.size_m / inner.size_m  # px: the outer's side
+    c = np.array([320.0, 240.0])
+    outer_q = (c + side / 2 * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]])).astype(np.float32)
+    H = det._pad_to_image(outer_q)
+    inner_q = cv2.perspectiveTransform(inner.corners_pad_m()[:, :2].reshape(-1, 1, 2).astype(np.float32),
+                                       H).reshape(4, 2)
+    return det, np.full((CAM.height, CAM.width), 200, np.uint8), outer_q, inner_q
+
+
+def test_a_picture_read_vouches_only_for_its_own_quad(other):
+    """An inner marker under 2 px a cell is kept only if it read by its picture: a read of that marker as another
+    quad (an earlier step of the frame) does not vouch for this one (on a flat frame nothing reads)."""
+    det, img, outer_q, inner_q = _picture_only_case(other)
+    outer_id, inner_id = other.outer.marker_id, other.inners[0].marker_id
+    det._pictured = {inner_id: inner_q + 1.0}
+    assert sorted(det._consistent(img, {outer_id: outer_q, inner_id: inner_q})) == [outer_id]
+    det._pictured = {inner_id: inner_q}  # this very quad read: kept, and recorded as left out of the pose
+    assert sorted(det._consistent(img, {outer_id: outer_q, inner_id: inner_q})) == sorted([outer_id, inner_id])
+    assert det._picture_only == {inner_id}
+
+
+def test_the_far_outer_reading_samples_only_inside_the_image():
+    """A quad found half a pixel from the frame's edge is read as found, never grown past the edge (the warp would fill
+    the outside black, which looks like the marker's border); and the search reads at most its bound of quads."""
+    from onboard.vision import detector as D
+    pad = PadLayout()
+    det = PadDetector(pad, CAM)
+    seen = []
+    scores = det._picture_scores
+
+    def spy(image, mid, q):
+        seen.append(np.array(q, dtype=np.float64))
+        return scores(image, mid, q)
+
+    det._picture_scores = spy
+    img = np.random.default_rng(3).integers(0, 255, (CAM.height, CAM.width), dtype=np.uint8)
+    side = 4.0 * pad.cell_counts
+    edge = np.array([[0.5, 0.5], [0.5 + side, 0.5], [0.5 + side, 0.5 + side], [0.5, 0.5 + side]], np.float32)
+    middle = edge + 200.0
+    det._far_outer(img, [edge.reshape(1, 4, 2), middle.reshape(1, 4, 2)], 1.0, (0.0, 0.0), side)
+    assert seen and all(det._fits(q, img.shape) for q in seen)
+    assert len(seen) == 1 + len(D._FAR_GROWTH)  # the one at the edge as found, the middle one grown too
+    seen.clear()
+    many = [(middle + (7 * k, 5 * k)).reshape(1, 4, 2) for k in range(30)]
+    det._far_outer(img, many, 1.0, (0.0, 0.0), (0.5 * side, 2 * side), D._SEARCH_PICTURE_MAX_QUADS)
+    assert 0 < len(seen) <= len(D._FAR_GROWTH) * D._SEARCH_PICTURE_MAX_QUADS

@@ -21,13 +21,16 @@ Strategy (facts measured with OpenCV 5.1 are in ``shared/notes/vision-facts.md``
   could not read is compared with the outer marker as printed, blurred by a few amounts
   (:meth:`PadDetector._far_outer`); a far tracked pad that gave no such quad is searched again with a
   fainter threshold (:meth:`PadDetector._far_faint`);
-- an inner marker too small to decode bit by bit (under 2 px a cell) is read by its picture where the
-  outer marker puts it, once its own edges fit; it is reported but left out of the pad's pose;
+- tracking from the corners, an inner marker too small to decode bit by bit (1.6 to 2 px a cell) is read
+  by its picture where the outer marker puts it, once its own edges fit there
+  (:meth:`PadDetector._inners_by_picture`); it is reported among the frame's markers but left out of the
+  pad's pose and of its ``marker_ids`` (:meth:`PadDetector._consistent` decides which those are);
 - the outer marker's data cells an inner marker hides (:meth:`PadLayout.hidden_cells`) are left
   out of its code (:func:`pad_dictionary`), so a pad whose inner marker lies over the outer's
   data cells is read while the inner is too small to decode;
 - corners refined to sub-pixel from the marker's edges (compiled: :mod:`onboard.vision.edges`); pose per marker from its four corners and
-  the pad's from all corners seen together, by one pose step; the
+  the pad's from the four corners and the grid's X-junctions of every marker in its pose together, by one
+  pose step; the
   planar ambiguity resolved with the pad normal expected from the vehicle's attitude
   when given (IPPE, compiled: OpenCV's ``SOLVEPNP_IPPE`` candidates; polished on all points:
   :func:`onboard.vision.pnp.planar_pose`, the pose step the measured camera model shares).
@@ -85,22 +88,26 @@ class PadDetection:
         return self.pad is not None
 
 
-#: far-away reading of the outer marker by its picture (:meth:`PadDetector._far_outer`, for a tracked far
-#: pad: ``DetectorConfig.far_below_cell_px``): template pixels per cell; blurs tried (sigma, cells); least
-#: correlation; least lead over the marker's other orientations; growths of OpenCV's quad tried
 #: a marker seen with fewer pixels per cell than this is not taken: the outer marker, read against its
 #: picture when far (1.6 px per cell: 63 m for the default pad), and the inner ones, read bit by bit
 _MIN_CELL_PX_OUTER = 1.6
 _MIN_CELL_PX_INNER = 2.0
 #: ... or, where the outer marker puts it and its edges fit, read by its picture from this many
 _MIN_CELL_PX_INNER_PICTURE = 1.6
+#: reading a marker by its picture (:meth:`PadDetector._picture_scores`; far away, the outer marker among the quads
+#: OpenCV could not read: :meth:`PadDetector._far_outer`): template pixels per cell; blurs tried (sigma, cells);
+#: least correlation; least lead over the marker's other orientations; growths of OpenCV's quad tried
 _TEMPLATE_PX_PER_CELL = 6
 _TEMPLATE_BLUR_CELLS = (0.2, 0.4, 0.6, 0.8)
 _FAR_MIN_CORRELATION = 0.8
 _FAR_MIN_MARGIN = 0.15
 _FAR_GROWTH = (1.0, 1.08, 1.16)
-#: the search reads the full frame's unread quads by their picture up to this many pixels per cell
+#: the search reads the full frame's unread quads by their picture up to this many pixels per cell, at most this
+#: many of them (the largest: textured ground gives many, and every one read is a chance of a false pad)
 _SEARCH_PICTURE_CELL_PX = 8.0
+_SEARCH_PICTURE_MAX_QUADS = 8
+#: searching, a quad whose best correlation as found is under this is not tried grown (:meth:`PadDetector._far_outer`)
+_FAR_GROW_MIN_CORRELATION = 0.5
 
 
 def _reads_clearly(rho: float, rho_other: float) -> bool:
@@ -110,7 +117,9 @@ def _reads_clearly(rho: float, rho_other: float) -> bool:
     return rho >= _FAR_MIN_CORRELATION and rho - rho_other >= _FAR_MIN_MARGIN
 
 
-#: an inner marker looked for where the outer one puts it is read from this many pixels per cell
+#: an inner marker is looked for bit by bit in a crop where the outer one puts it from this many pixels per cell
+#: (:meth:`PadDetector._inners_where_outer_says`); and, read by its picture where its own edges do not fit,
+#: taken where the outer puts it only from this many (:meth:`PadDetector._inners_by_picture`)
 _MIN_READ_CELLS_PX = 2.5
 
 #: corner i's next corner
@@ -211,9 +220,10 @@ class PadDetector:
         # near/mid range on a half-resolution frame; far range on the full frame; tracked regions
         self._coarse = cv2.aruco.ArucoDetector(d, _params(5, 15, 10, 4, 0.03))
         fine = _params(5, 5, 10, 4, 0.03)
-        # what the half-resolution pass can miss: small markers only, those under about 8 px a cell (4 at half
-        # resolution): 0.15 of the frame's width around for a 6-cell marker, 0.2 for an 8-cell one
-        fine.maxMarkerPerimeterRate = 4 * 8.0 * layout.cell_counts / camera.width
+        # what the half-resolution pass can miss: small markers only, those under _SEARCH_PICTURE_CELL_PX a cell
+        # (4 at half resolution); OpenCV's perimeter rate is relative to the image's larger side: 0.3 of it
+        # around for a 6-cell marker on 640 x 480, 0.4 for an 8-cell one
+        fine.maxMarkerPerimeterRate = 4 * _SEARCH_PICTURE_CELL_PX * layout.cell_counts / max(camera.width, camera.height)
         self._fine = cv2.aruco.ArucoDetector(d, fine)
         self._track_params = _params(5, 25, 10, 8, 0.02)
         self._track = cv2.aruco.ArucoDetector(d, self._track_params)
@@ -231,7 +241,8 @@ class PadDetector:
         self._grid_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._templates: dict[int, np.ndarray] = {}
         self._hides_cells = bool(layout.hidden_cells().any())
-        self._pictured: set[int] = set()
+        self._pictured: dict[int, np.ndarray] = {}  # this frame: marker id -> the quad that read by its picture
+        self._picture_only: set[int] = set()  # this frame: inner markers taken by their picture, not in the pose
         self._band_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         # the edge kernels' scratch (onboard.vision.edges): at most 4 band profiles per cell along each side
         self._edge_work = np.empty(_edges.work_size(camera.width, camera.height, 16 * layout.cell_counts))
@@ -262,7 +273,8 @@ class PadDetector:
                              f"{self.camera.width} x {self.camera.height}")
         box = predicted_box_px or (self._last_box if self._misses < self.config.track_frames else None)
         quads: dict[int, np.ndarray] = {}
-        self._pictured = set()  # markers this frame read by their picture
+        self._pictured = {}  # markers this frame read by their picture, with the quad that read
+        self._picture_only = set()
         mode = "track" if box is not None else "search"
         if box is not None and self._misses == 0 and self._last_quads:
             quads = self._track_corners(image, predicted_box_px)
@@ -308,20 +320,26 @@ class PadDetector:
         """Drop decodes that cannot be the pad: too small to have been read, or an inner marker
         that is not where (and as big as) the outer marker says it must be. An inner marker under
         :data:`_MIN_CELL_PX_INNER` pixels per cell (down to :data:`_MIN_CELL_PX_INNER_PICTURE`) is kept only
-        beside the outer marker and if it reads as itself by its picture."""
+        beside the outer marker and if it reads as itself by its picture; such markers are recorded in
+        ``self._picture_only`` and left out of the pad's pose (:meth:`_pad_pose`) and its ``marker_ids``."""
         outer = self.layout.outer
         n = self.layout.cell_counts
+        with_outer = outer.marker_id in quads and self._side(quads[outer.marker_id]) >= _MIN_CELL_PX_OUTER * n
+        picture_only: set[int] = set()
 
         def big_enough(mid: int, q: np.ndarray) -> bool:
             side = self._side(q)
             if mid == outer.marker_id or side >= _MIN_CELL_PX_INNER * n:
                 return side >= (_MIN_CELL_PX_OUTER if mid == outer.marker_id else _MIN_CELL_PX_INNER) * n
-            if side < _MIN_CELL_PX_INNER_PICTURE * n or outer.marker_id not in quads or not self._fits(q, image.shape):
+            if side < _MIN_CELL_PX_INNER_PICTURE * n or not with_outer or not self._fits(q, image.shape):
                 return False
-            if mid in self._pictured:
-                return True
-            scores = self._picture_scores(image, mid, q)
-            return scores is not None and _reads_clearly(scores[0], max(scores[1:]))
+            pictured = self._pictured.get(mid)
+            if pictured is None or not np.array_equal(pictured, q):  # read by its picture as this very quad
+                scores = self._picture_scores(image, mid, q)
+                if scores is None or not _reads_clearly(scores[0], max(scores[1:])):
+                    return False
+            picture_only.add(mid)
+            return True
 
         out = {mid: q for mid, q in quads.items() if big_enough(mid, q)}
         if outer.marker_id in out:
@@ -338,6 +356,7 @@ class PadDetector:
                 if (np.linalg.norm(out[mid].mean(axis=0) - expect.mean(axis=0)) > 0.5 * side
                         or not 0.65 < self._side(out[mid]) / side < 1.5):
                     del out[mid]
+        self._picture_only = {mid for mid in picture_only if mid in out}
         return out
 
     @staticmethod
@@ -369,7 +388,7 @@ class PadDetector:
         if not found:  # far away: the quads it found but could not read, read by their picture
             n = self.layout.cell_counts
             found = self._far_outer(image, rejected, 1.0, (0.0, 0.0),
-                                    (_MIN_CELL_PX_OUTER * n, _SEARCH_PICTURE_CELL_PX * n))
+                                    (_MIN_CELL_PX_OUTER * n, _SEARCH_PICTURE_CELL_PX * n), _SEARCH_PICTURE_MAX_QUADS)
         return found
 
     def _crop(self, image: np.ndarray, box, margin: float, min_px: int | None = None) -> tuple[np.ndarray, int, int]:
@@ -480,7 +499,7 @@ class PadDetector:
                     return {}
                 continue  # an inner marker lost while the outer holds: looked for where the outer puts it
             out[mid] = edges.astype(np.float32)
-            self._pictured.add(mid)
+            self._pictured[mid] = out[mid]
         if outer in out and len(out) < len(self.layout.markers):
             out = self._inners_by_picture(image, out)  # lost this frame, or grown big enough to read
             if len(out) < len(self.layout.markers):
@@ -488,8 +507,11 @@ class PadDetector:
         return out
 
     def _inners_by_picture(self, image: np.ndarray, quads: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
-        """``quads`` with each missing inner marker taken where the outer marker's corners put it (its edges
-        fitted there when they can be) if it reads as itself by its picture there."""
+        """``quads`` with each missing inner marker of at least :data:`_MIN_CELL_PX_INNER_PICTURE` px a cell and
+        wholly in view where the outer marker's corners put it, taken if it reads as itself by its picture
+        there: as its edges fitted there put it, or, where they cannot be fitted (or leave the view), as the outer
+        puts it when it has at least :data:`_MIN_READ_CELLS_PX` px a cell. Each marker taken is recorded with its
+        quad in ``self._pictured`` (:meth:`_consistent` takes that read for this quad only)."""
         out = dict(quads)
         n = self.layout.cell_counts
         H = self._pad_to_image(out[self.layout.outer.marker_id])
@@ -509,7 +531,7 @@ class PadDetector:
             scores = self._picture_scores(image, inner.marker_id, q)
             if scores is not None and _reads_clearly(scores[0], max(scores[1:])):
                 out[inner.marker_id] = q.astype(np.float32)
-                self._pictured.add(inner.marker_id)
+                self._pictured[inner.marker_id] = out[inner.marker_id]
         return out
 
     def _track_nested(self, image: np.ndarray, box) -> dict[int, np.ndarray]:
@@ -655,7 +677,8 @@ class PadDetector:
         n, k = self.layout.cell_counts, _TEMPLATE_PX_PER_CELL
         return patch.reshape(n, k, n, k)[:, 1:k - 1, :, 1:k - 1].mean(axis=(1, 3))
 
-    def _far_outer(self, image: np.ndarray, rejected, scale: float, offset, side_px) -> dict[int, np.ndarray]:
+    def _far_outer(self, image: np.ndarray, rejected, scale: float, offset, side_px,
+                   most: int | None = None) -> dict[int, np.ndarray]:
         """The outer marker among the quads OpenCV found but could not read, when it is far away.
 
         At two or three pixels per cell, blur leaves the cells too grey for a bit-by-bit
@@ -663,28 +686,38 @@ class PadDetector:
         sampled cell by cell and compared with the outer marker as printed (its inner
         markers too), blurred by a few amounts, in its four orientations: a quad is
         taken when one orientation explains the cells' brightness (correlation at least
-        :data:`_FAR_MIN_CORRELATION`) clearly better than the other three.
+        :data:`_FAR_MIN_CORRELATION`) clearly better than the other three. A growth is tried only while its
+        corners stay in the image. ``most`` (the search): only that many quads are read, the largest, and a
+        quad is tried grown only when it correlates at least :data:`_FAR_GROW_MIN_CORRELATION` as found.
         """
         if not rejected:
             return {}
         outer = self.layout.outer.marker_id
-        best = (-1.0, None, -1.0)  # correlation, quad, next best orientation's correlation
+        # side_px is the box's: up to 1.4x the marker's side when the pad is turned 45 degrees; or (searching)
+        # the range of sides (px) taken
+        lo, hi = (0.45 * side_px, 1.3 * side_px) if np.isscalar(side_px) else side_px
+        quads = []
         for cand in rejected:
-            # pixel centres of the rescaled crop back to the image's; the candidate's contour runs
-            # inside the blurred border, so it is tried grown by a few amounts too
+            # pixel centres of the rescaled crop back to the image's
             quad = (cand.reshape(4, 2).astype(np.float64) + 0.5) / scale - 0.5 + np.asarray(offset, dtype=np.float64)
             s = self._side(quad)
-            # side_px is the box's: up to 1.4x the marker's side when the pad is turned 45 degrees; or (searching)
-            # the range of sides (px) taken
-            lo, hi = (0.45 * side_px, 1.3 * side_px) if np.isscalar(side_px) else side_px
-            if not lo < s < hi or not self._fits(quad, image.shape):
-                continue
+            if lo < s < hi and self._fits(quad, image.shape):
+                quads.append((s, quad))
+        if most is not None and len(quads) > most:
+            quads = sorted(quads, key=lambda sq: -sq[0])[:most]
+        best = (-1.0, None, -1.0)  # correlation, quad, next best orientation's correlation
+        for _, quad in quads:
+            # the candidate's contour runs inside the blurred border, so it is tried grown by a few amounts too
             centre = quad.mean(axis=0)
             for grow in _FAR_GROWTH:
                 q_grown = centre + grow * (quad - centre)
+                if not self._fits(q_grown, image.shape):
+                    continue  # a corner out of the image: the picture would be sampled from outside it
                 rho = self._picture_scores(image, outer, q_grown)
                 if rho is None:
                     continue
+                if most is not None and grow == _FAR_GROWTH[0] and max(rho) < _FAR_GROW_MIN_CORRELATION:
+                    break  # searching: nothing like the marker as found, not tried grown
                 r = int(np.argmax(rho))
                 if rho[r] > best[0]:
                     best = (rho[r], np.roll(q_grown, -r, axis=0), max(rho[j] for j in range(4) if j != r))
@@ -844,10 +877,10 @@ class PadDetector:
         the depth error, which dominates at range.
         """
         img_pts, obj_pts = [], []
-        n = self.layout.cell_counts
-        for mid, q in quads.items():
-            if len(quads) > 1 and mid != self.layout.outer.marker_id and self._side(q) < _MIN_CELL_PX_INNER * n:
-                continue  # an inner marker read by its picture, too small for its corners to help the pose
+        # an inner marker read by its picture only (:meth:`_consistent`): too small for its corners to help
+        used = [mid for mid in quads if mid not in self._picture_only]
+        for mid in used:
+            q = quads[mid]
             px, xyz = self._grid_correspondences(image, mid, q)
             img_pts.append(px)
             obj_pts.append(xyz)
@@ -858,4 +891,4 @@ class PadDetector:
             return None
         t = pose.t
         return PadObservation(t_s, tuple(float(v) for v in t), tuple(dcm_to_quat(pose.R).tolist()),
-                              tuple(sorted(quads)), float(np.linalg.norm(t)), pose.rms_px, mode)
+                              tuple(sorted(used)), float(np.linalg.norm(t)), pose.rms_px, mode)

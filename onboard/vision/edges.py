@@ -293,14 +293,16 @@ def _square_to_quad(quad, u, v):
         h = (dx1 * sy - sx * dy1) / den
     a, b, d, e = x1 - x0 + g * x1, x3 - x0 + h * x3, y1 - y0 + g * y1, y3 - y0 + h * y3
     w = g * u + h * v + 1.0
+    if not abs(w) > 1e-12:  # the point maps to infinity (or the quad is not finite)
+        return np.nan, np.nan
     return (a * u + b * v + x0) / w, (d * u + e * v + y0) / w
 
 
 @kernel
-def _local_cell(quad, side, t, s, bx, by, nx, ny):
-    """How far (px) from (bx, by), on side ``side`` at fraction ``t``, along the inward normal (nx, ny), the line
-    one cell (``s`` of the side) inside that side lies, by the quad's homography: the band's width there
-    without blur; NaN where the lines do not meet."""
+def _local_cell(quad, side, s, bx, by, nx, ny):
+    """How far (px) from (bx, by), a point on side ``side`` of ``quad``, along the inward normal (nx, ny), the line
+    one cell (``s``, a fraction of the side) inside that side lies, by the quad's homography: the band's width
+    there without blur; NaN where the lines do not meet or the homography is degenerate."""
     if side == 0:
         ax, ay = _square_to_quad(quad, 0.0, s)
         cx, cy = _square_to_quad(quad, 1.0, s)
@@ -388,10 +390,12 @@ def band_width(image, quad, n_cells, side_of, ts, work):
         width = x_out - x_in
         if BAND_MIN_CELLS * cell < width < BAND_MAX_CELLS * cell:
             # perspective: the band here is as wide as the quad's cell here, not its mean cell
-            local = _local_cell(quad, i, ts[k], 1.0 / n_cells, bx, by, nx, ny)
+            local = _local_cell(quad, i, 1.0 / n_cells, bx, by, nx, ny)
             if math.isfinite(local) and local > 0.0:
-                widths[count] = width - local + cell
-                count += 1
+                corrected = width - local + cell
+                if BAND_MIN_CELLS * cell < corrected < BAND_MAX_CELLS * cell:  # bounded as the raw width is
+                    widths[count] = corrected
+                    count += 1
     if count < BAND_MIN_WIDTHS:
         return np.nan
     for a in range(1, count):  # insertion sort: a few dozen widths
