@@ -234,14 +234,9 @@ class FlightCore:
             bus.publish("fdi/status", bank.status())
 
     def fdi_block(self, block: FdiSampleBlock) -> None:
-        """:meth:`fdi` on each sample of ``block`` (oldest first), the leading ones that change nothing but the
-        observers in one compiled call (``FdiBank.step_quiet``); the same numbers, decisions and events."""
-        taken = 0
-        if not self.fdi_final() and not self.bus.wanted("fdi/status"):
-            taken, loud = self.bank.step_quiet(block)
-            if taken:
-                self._quiet_taken(taken, loud, block.t_s[taken - 1], block, taken - 1)
-        for j in range(taken, len(block)):
+        """:meth:`fdi` on each sample of ``block`` (oldest first); a world that feeds the bank in its own compiled
+        call while nothing is detected uses :meth:`fdi_feed` instead."""
+        for j in range(len(block)):
             self.fdi(self._block_sample(block, j))
 
     def fdi_feed(self) -> FdiBank | None:
@@ -259,20 +254,13 @@ class FlightCore:
         :meth:`fdi` on each would have done, the decision on a loud last one here (``block()`` gives the samples,
         called only then)."""
         loud = self.bank.fed(taken, active, t_s)
-        if not loud:
-            if t_s > self.t_s:
-                self.t_s = t_s
-            return
-        b = block()
-        self._quiet_taken(taken, loud, t_s, b, len(b) - 1)
-
-    def _quiet_taken(self, taken: int, loud: bool, t_s: float, block: FdiSampleBlock, last: int) -> None:
-        """After a quiet step of ``taken`` samples, the last sample ``last`` of ``block`` at ``t_s``: the core's clock,
-        and the decision on that one where it was loud."""
         if t_s > self.t_s:
             self.t_s = t_s
-        if loud and fdi_update(self.bank, self.link, self._block_sample(block, last), self.event,
-                               self.reconfiguration, stepped=True) and not self.injected:
+        if not loud:
+            return
+        b = block()
+        if fdi_update(self.bank, self.link, self._block_sample(b, len(b) - 1), self.event, self.reconfiguration,
+                      stepped=True) and not self.injected:
             self.false_alarms += 1
 
     @staticmethod

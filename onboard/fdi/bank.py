@@ -289,8 +289,7 @@ class FdiSampleBlock:
     (rad/s), the thrust (N) and the tilt (rad) commands of each in a row of ``rows`` (columns 0:3, 3:3+n and
     3+n:3+2n of a C-contiguous float array; more columns may follow: the lockstep vehicle's record rows,
     ``onboard.sim.vehicle.REC_COLUMNS``), the times (s) and altitudes (m) as lists of floats, ``airborne`` one flag
-    for them all (``onboard.core.FlightCore.fdi_block``). One array type whatever the number of rows, so the bank
-    calls its kernel on it through the overload resolved once (:func:`compiled_entry`)."""
+    for them all (``onboard.core.FlightCore.fdi_block``, ``FlightCore.fdi_fed``)."""
 
     __slots__ = ("t_s", "rows", "n", "airborne", "altitude_m")
 
@@ -337,7 +336,7 @@ _runs = fdi_runs.py_func
 @kernel
 def fdi_feed_one(st, gyro: np.ndarray, thrust_cmd: np.ndarray, tilt_cmd: np.ndarray, airborne: bool,
                  altitude_m: float, active: bool, detected: bool, onset: float, min_altitude_m: float, K) -> int:
-    """The bank's numbers for one sample, the one rule for them (``FdiBank.step``, ``fdi_steps_quiet`` and the
+    """The bank's numbers for one sample, the one rule for them (``FdiBank.step`` and the
     lockstep vehicle's compiled call, ``onboard.sim.vehicle.advance_fdi_kernel``): not ``airborne`` or below
     ``min_altitude_m`` (m) the bank stops; a stopped one (not ``active``) starts on the sample (:func:`fdi_reset`);
     a running one steps on it (:func:`fdi_step`), anchored while nothing is ``detected`` and the nominal residual is
@@ -350,20 +349,6 @@ def fdi_feed_one(st, gyro: np.ndarray, thrust_cmd: np.ndarray, tilt_cmd: np.ndar
         return FEED_STARTED
     fdi_step(st, gyro, thrust_cmd, tilt_cmd, not detected and st.residual[0] < onset, K)
     return FEED_LOUD if st.residual[0] >= onset else FEED_QUIET
-
-
-@kernel
-def fdi_steps_quiet(st, rows: np.ndarray, m: int, onset: float, K) -> int:
-    """:func:`fdi_feed_one` on the first ``m`` samples in ``rows`` (:class:`FdiSampleBlock`'s columns) of a running
-    bank, nothing detected, every one airborne above the bank's height (the caller's check, ``FdiBank.step_quiet``);
-    stops after the first loud one. Returns the samples stepped."""
-    n = st.tilt_hat.shape[0]
-    for j in range(m):
-        r = rows[j]
-        if fdi_feed_one(st, r[0:3], r[3:3 + n], r[3 + n:3 + 2 * n], True, 0.0, True, False, onset, -np.inf,
-                        K) == FEED_LOUD:
-            return j + 1
-    return m
 
 
 @dataclass
@@ -409,7 +394,6 @@ class FdiBank:
         self._in = (np.zeros(3), np.zeros(self.n), np.zeros(self.n))
         self._shape_n = (self.n,)
         self._feed_one = None  # fdi_feed_one resolved for those arrays (step)
-        self._quiet_entry = None  # fdi_steps_quiet resolved for a block's rows (step_quiet)
 
     @classmethod
     def check_rates(cls, fdi: ParamSet, physics_hz: int, runner_hz: int, control_hz: int) -> None:
@@ -508,40 +492,6 @@ class FdiBank:
             self._above_s = 0.0
         return d
 
-    def step_quiet(self, block: "FdiSampleBlock") -> tuple[int, bool]:
-        """Feed the leading samples of ``block`` in one compiled call while they change nothing but the observers:
-        the bank running, nothing detected, and the nominal residual below onset after each (what :meth:`step`
-        would then decide is only "no candidate, nothing above the threshold", as the onset is below the
-        threshold). Returns ``(taken, loud)``: how many samples were stepped, and whether the last of them left the
-        residual at or above onset, its decision not yet made: the caller then makes it with
-        :meth:`decide_stepped` and feeds the rest to :meth:`step`. The same numbers as :meth:`step` on each."""
-        if not self.quiet_ready(block.airborne):
-            return 0, False
-        m = 0
-        lowest = self._min_altitude_m
-        for alt in block.altitude_m:
-            if not _runs(True, alt, lowest):  # airborne all (quiet_ready)
-                break
-            m += 1
-        if m == 0:
-            return 0, False
-        rows = block.rows
-        args = (self.st, rows, m, self._onset, self.K)
-        # a block's rows are always a C-contiguous float array (FdiSampleBlock): one overload, resolved once, for
-        # every writable one (a read-only array types otherwise: through the dispatcher)
-        if self._quiet_entry is not None and rows.flags.writeable:
-            taken = self._quiet_entry(*args)
-        else:
-            taken = fdi_steps_quiet(*args)
-            if rows.flags.writeable:
-                self._quiet_entry = compiled_entry(fdi_steps_quiet, args)
-        return taken, self.quiet_stepped(taken, block.t_s[taken - 1])
-
-    def quiet_ready(self, airborne: bool) -> bool:
-        """Whether samples (``airborne`` all of them) may be fed in a quiet step (:meth:`step_quiet`): the bank
-        running, nothing detected, and a quiet sample unable to detect (:meth:`_quiet_detects`)."""
-        return self.active and airborne and self.decision.detected_t_s is None and not self._quiet_detects()
-
     def _quiet_detects(self) -> bool:
         """Whether :meth:`step` would detect on a quiet sample too: with ``detect_persistence_s`` at 0 (or within
         rounding of it) a sample that resets the time above the threshold to 0 still meets the persistence, so
@@ -573,7 +523,7 @@ class FdiBank:
         return self.quiet_stepped(taken, t_s)
 
     def quiet_stepped(self, taken: int, t_s: float) -> bool:
-        """The bank's own part after ``taken`` (>= 1) samples were fed in a quiet step, the last at ``t_s``: what
+        """The bank's own part after ``taken`` (>= 1) samples were fed (:meth:`fed`), the last at ``t_s``: what
         :meth:`step` decided on each quiet one ("no candidate, nothing above the threshold"). Returns whether the
         last left the residual at or above onset (loud), its decision not yet made (:meth:`decide_stepped`)."""
         loud = self.st.residual.item(0) >= self._onset
@@ -584,7 +534,7 @@ class FdiBank:
         return loud
 
     def decide_stepped(self) -> FdiDecision:
-        """The decision on the last sample :meth:`step_quiet` stepped when it reported it loud."""
+        """The decision on the last sample a world fed (:meth:`fed`) when it was loud."""
         return self._decide(self.t_s)
 
     def samples_before_decision(self, limit: int) -> int:

@@ -22,7 +22,7 @@ def fdi_update(bank: FdiBank, link, s, event: Callable[[str, str], None],
     ``table`` (rotor -> failure state) is the reconfiguration table: the airframe's
     (:func:`onboard.flight.reconfig.table_from_airframe`); a rotor missing from it is switched off without a tilt.
     Returns True when this sample brought the detection. With ``stepped`` the bank has already stepped its
-    observers on ``s`` (``FdiBank.step_quiet`` reported it loud): only its decision is made here.
+    observers on ``s`` (a world fed it, ``FdiBank.fed`` reported it loud): only its decision is made here.
     """
     d0 = bank.decision
     before = (d0.detected_t_s, d0.identified_rotor, d0.withdrawn)
