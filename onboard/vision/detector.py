@@ -329,8 +329,10 @@ class PadDetector:
 
         def big_enough(mid: int, q: np.ndarray) -> bool:
             side = self._side(q)
-            if mid == outer.marker_id or side >= _MIN_CELL_PX_INNER * n:
-                return side >= (_MIN_CELL_PX_OUTER if mid == outer.marker_id else _MIN_CELL_PX_INNER) * n
+            if mid == outer.marker_id:
+                return side >= _MIN_CELL_PX_OUTER * n
+            if side >= _MIN_CELL_PX_INNER * n:
+                return True
             if side < _MIN_CELL_PX_INNER_PICTURE * n or not with_outer or not self._fits(q, image.shape):
                 return False
             pictured = self._pictured.get(mid)
