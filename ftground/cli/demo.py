@@ -2,7 +2,10 @@
 
 Starts the simulated vehicle (`onboard run --sim`, a separate process as on a real
 companion computer), its API and the dashboard; flies a mission to the pad, fails
-a rotor on the way, lets the FDI bank detect, identify and reconfigure, lands on
+a rotor on the way (in cruise, ``--fault-after-s`` into the last leg: during the
+pitch-over that begins the leg the failing rotor may be commanded little thrust,
+and the bank's allowance for model error is raised, so a failure there takes
+longer to see), lets the FDI bank detect, identify and reconfigure, lands on
 the pad on five rotors, prints the flight report, and keeps the dashboard up until
 Ctrl-C (or exits with --exit-after-landing).
 """
@@ -34,11 +37,17 @@ items:
 """
 #: the mission leg during which the rotor fails (0 take-off, 1 hold, 2 first waypoint, 3 second waypoint)
 FAULT_LEG = 3
+#: how often the demo asks the vehicle for its status while it waits to fail the rotor, and otherwise (s)
+POLL_FAULT_S, POLL_S = 0.05, 0.5
 
 
 def demo(
     fault_rotor: int = typer.Option(3, "--fault-rotor", min=1, max=6, help="Rotor (1..6) that fails on the way "
                                     "to the last waypoint."),
+    fault_after_s: float = typer.Option(2.0, "--fault-after-s", min=0.0, max=5.0, help="Seconds of vehicle time "
+                                        "after the last leg begins at which the rotor fails (0 to 5 s; the default "
+                                        "2 s is in cruise, after the pitch-over toward the waypoint; 0: as the leg "
+                                        "begins, during the pitch-over)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the simulated world."),
     api_port: int = typer.Option(8765, "--api-port", min=0, max=65535, help="Port of the onboard API on "
                                  "127.0.0.1 (0: a free one)."),
@@ -87,7 +96,7 @@ def demo(
         client.upload_mission(DEMO_MISSION, "yaml")
         client.start_mission()
         typer.echo("mission started: take-off to 10 m, two waypoints, precision landing 30 m north, 10 m east")
-        report = _fly(client, fault_rotor, timeout_s, stop)
+        report = _fly(client, fault_rotor, fault_after_s, timeout_s, stop)
         if report is not None:
             _print_report(report, json_out)
         if not exit_after_landing and not stop.is_set():
@@ -135,18 +144,24 @@ def _wait_for_runner(proc: subprocess.Popen, url: str, sdir: Path, out_path: Pat
         time.sleep(0.2)
 
 
-def _fly(client, fault_rotor: int, timeout_s: float, stop: threading.Event) -> dict | None:
-    """Follow the flight, fail the rotor on the way to the last waypoint; the final status when it is over."""
+def _fly(client, fault_rotor: int, fault_after_s: float, timeout_s: float, stop: threading.Event) -> dict | None:
+    """Follow the flight, fail the rotor ``fault_after_s`` (s, vehicle clock) into the leg to the last waypoint (or
+    as the vehicle leaves that leg, if it is shorter); the final status when the flight is over."""
     t_end = time.monotonic() + timeout_s
     injected = False
+    leg_seen_t_s = None  # vehicle time at which the demo first saw the last leg (at most one poll late)
     last_line = ""
     while not stop.is_set():
         s = client.status()
         m = s["mission"]
-        if not injected and m["state"] == "waypoint" and m["leg"] >= FAULT_LEG:
+        if not injected and leg_seen_t_s is None and m["state"] == "waypoint" and m["leg"] >= FAULT_LEG:
+            leg_seen_t_s = s["t_s"]
+        if not injected and leg_seen_t_s is not None and (s["t_s"] >= leg_seen_t_s + fault_after_s
+                                                          or m["state"] != "waypoint"):
             client.inject_fault(fault_rotor, "loss")
             injected = True
-            typer.echo(f"rotor {fault_rotor} failed (total loss) at t = {s['t_s']:.1f} s")
+            typer.echo(f"rotor {fault_rotor} failed (total loss) at t = {s['t_s']:.2f} s, "
+                       f"{s['t_s'] - leg_seen_t_s:.2f} s into the last leg")
         fdi = s.get("fdi") or {}
         landing = s.get("landing") or {}
         line = (f"t {s['t_s']:6.1f} s  {m['state']:<9} alt {-s['vehicle']['pos_ned_m'][2]:5.1f} m"
@@ -162,7 +177,7 @@ def _fly(client, fault_rotor: int, timeout_s: float, stop: threading.Event) -> d
         if time.monotonic() > t_end:
             typer.echo(f"error: the flight was not over after {timeout_s:g} s", err=True)
             return client.status()
-        stop.wait(0.5)
+        stop.wait(POLL_S if injected or m["state"] in ("landing", "landed") else POLL_FAULT_S)
     return None
 
 
