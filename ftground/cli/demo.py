@@ -177,7 +177,7 @@ def _fly(client, fault_rotor: int, fault_after_s: float, timeout_s: float, stop:
         if time.monotonic() > t_end:
             typer.echo(f"error: the flight was not over after {timeout_s:g} s", err=True)
             return client.status()
-        stop.wait(POLL_S if injected or m["state"] in ("landing", "landed") else POLL_FAULT_S)
+        stop.wait(POLL_S if injected else POLL_FAULT_S)
     return None
 
 
