@@ -20,7 +20,9 @@ illumination gradient, noise, JPEG), one thread:
   the outer's size over its data cells), read from its pad.yaml and printed by OpenCV's own
   ``generateImageMarker`` (not by this project's generator), against the project's pad on the same
   poses and degradations: search and tracking rates of each marker per height, and the pixels per cell
-  of each marker straight below at that height (the other pad's outer cells are 80 mm, ours 107 mm);
+  of each marker straight below at that height (the other pad's outer cells are 80 mm, ours 107 mm); and the
+  project's pad flown where its cells are as many pixels as the other's at 30, 35, 40 m (40, 46.7, 53.3 m),
+  which tells a gap of the detector from one of the cell size (``project_at_equal_px_per_cell``);
 - false pads: frames of ground without a pad (0.5 .. 50 m), searched, and tracked with a predicted
   pad of the size it would have from 15 to 55 m;
 - estimators: a rendered descent from 12 m to 1 m with attitude oscillation and 60 ms
@@ -28,7 +30,8 @@ illumination gradient, noise, JPEG), one thread:
 
 Prints progress on stderr and, as its last line, one JSON object.
 
-    .venv/bin/python scripts/bench_vision.py [--frames 40] [--far-frames 100]
+    .venv/bin/python scripts/bench_vision.py [--frames 40] [--far-frames 100] [--nested-frames 30]
+    .venv/bin/python scripts/bench_vision.py --other-pad-only   # the two-pad comparison alone (a few minutes)
 """
 
 from __future__ import annotations
@@ -49,6 +52,8 @@ FRAME_DT = 1.0 / 30.0
 HEIGHTS = (0.2, 0.3, 0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 45.0, 50.0)
 #: heights of the comparison of the two nested pads (m)
 NESTED_HEIGHTS = (0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 10.0, 12.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0)
+#: heights (of the other pad) of the comparison at equal pixels per cell: where the other pad is behind by height
+EQUAL_PX_HEIGHTS = (30.0, 35.0, 40.0)
 #: a nested pad of another design, described only by its layout file (DICT_ARUCO_MIP_36H12, inner at 0.18)
 OTHER_PAD_FILE = Path(__file__).resolve().parent.parent / "pads" / "mip36h12-nested" / "pad.yaml"
 
@@ -59,10 +64,21 @@ def main() -> None:
     ap.add_argument("--far-frames", type=int, default=100, help="frames per altitude from 30 m up")
     ap.add_argument("--nested-frames", type=int, default=30, help="frames per height of the two-pad comparison")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--other-pad-only", action="store_true",
+                    help="run only the comparison of the other pad with the project's (other_pad_vs_project_pad)")
     args = ap.parse_args()
+    if min(args.frames, args.far_frames, args.nested_frames) < 1:
+        ap.error("--frames, --far-frames and --nested-frames must be at least 1")
     cv2.setNumThreads(1)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    if args.other_pad_only:
+        from onboard.vision.camera import sr305_camera
+        from onboard.vision.pad import PadLayout
+
+        print(json.dumps({"benchmark": "vision", "other_pad_vs_project_pad":
+                          _nested_pads(sr305_camera(), PadLayout(), args.nested_frames, args.seed)}))
+        return
 
     from onboard.flight.rotations import quat_from_euler, quat_from_rotvec, quat_mul, quat_to_dcm
     from onboard.sim.camera import Degradation, SimCamera
@@ -234,76 +250,97 @@ def _opencv_printed(layout):
     return OpenCVPrinted(layout.dictionary, layout.markers, layout.board_size_m)
 
 
-def _nested_pads(cam, project_pad, frames: int, seed: int) -> dict:
+def _nested_pads(cam, project_pad, frames: int, seed: int, heights=NESTED_HEIGHTS,
+                 equal_px_heights=EQUAL_PX_HEIGHTS) -> dict:
     """The other design's pad (read from its pad.yaml, printed by OpenCV) against the project's, on the
     same poses and degradations: search and tracking rates of each marker per height (tracking from the
-    frame before, as in the main table)."""
-    from onboard.flight.rotations import quat_from_euler, quat_from_rotvec, quat_mul
-    from onboard.sim.camera import Degradation, SimCamera
-    from onboard.vision.detector import PadDetector
+    frame before, as in the main table).
+
+    And at equal pixels per cell: the project's pad flown where its outer cells are as many pixels as the
+    other pad's at each of ``equal_px_heights`` (higher up, as its cells are larger), on draws of their own,
+    so that a gap by height can be told apart into the detector's and the cell size's."""
     from onboard.vision.pad import PadLayout
 
     other = PadLayout.load(OTHER_PAD_FILE)
-    pads = {"project": (project_pad, project_pad), "other": (other, _opencv_printed(other))}
-    out = {}
-    for name, (layout, printed) in pads.items():
-        sim, det = SimCamera(cam, printed), PadDetector(layout, cam)
-        rng = np.random.default_rng([seed, 18])  # the same draws for both pads
-        rng_prev = np.random.default_rng([seed, 30])  # the frames before: their own draws
-        rows = {}
-        for h in NESTED_HEIGHTS:
-            acc = {"outer_view": 0, "inner_view": 0, "outer_search": 0, "inner_search": 0, "outer_track": 0,
-                   "inner_track": 0, "pad_search": 0, "pad_track": 0}
-            for _ in range(frames):
-                q = quat_from_euler(rng.normal(0, 0.1), rng.normal(0, 0.1), rng.uniform(-math.pi, math.pi))
-                off = rng.uniform(-0.15, 0.15, 2) * max(h, 1.0) * (0.4 if h < 1 else 1.0)
-                pos = np.array([off[0], off[1], -h - cam.t_b_c_m[2]])
-                omega, vel, deg = rng.normal(0, 0.15, 3), rng.normal(0, min(0.5, 0.2 * h), 3), Degradation.random(rng)
-                img = sim.render(pos, q, omega, vel, deg, rng)
-                # the frame before, on the same motion: what the tracker saw last (as in the main table)
-                pos_prev, q_prev = pos - vel * FRAME_DT, quat_mul(q, quat_from_rotvec(-omega * FRAME_DT))
-                img_prev = sim.render(pos_prev, q_prev, omega, vel, deg, rng_prev)
-                tc, R = sim.pad_in_camera(pos, q)
-                tc_p, R_p = sim.pad_in_camera(pos_prev, q_prev)
-                b = layout.board_size_m / 2
-                board_prev = cam.project((R_p @ np.array([[-b, b, 0], [b, b, 0], [b, -b, 0], [-b, -b, 0]]).T).T + tc_p)
-                views = {}
-                for role, half in (("outer", layout.outer.size_m / 2), ("inner", layout.inners[0].size_m / 2),
-                                   ("board", layout.board_size_m / 2)):
-                    px = cam.project((R @ np.array([[-half, half, 0], [half, half, 0], [half, -half, 0],
-                                                    [-half, -half, 0]]).T).T + tc)
-                    views[role] = (bool((px[:, 0] > 1).all() and (px[:, 0] < cam.width - 2).all()
-                                        and (px[:, 1] > 1).all() and (px[:, 1] < cam.height - 2).all()), px)
-                acc["outer_view"] += views["outer"][0]
-                acc["inner_view"] += views["inner"][0]
-                bp = views["board"][1]
-                det.reset()
-                r = det.detect(img, 0.0, expected_normal_cam=R[:, 2])
-                det.reset()
-                det.detect(img_prev, -FRAME_DT, predicted_box_px=(board_prev[:, 0].min(), board_prev[:, 1].min(),
-                                                                  board_prev[:, 0].max(), board_prev[:, 1].max()),
-                           expected_normal_cam=R_p[:, 2])
-                r2 = det.detect(img, 0.0, predicted_box_px=(bp[:, 0].min(), bp[:, 1].min(), bp[:, 0].max(),
-                                                            bp[:, 1].max()), expected_normal_cam=R[:, 2])
-                for mode, res in (("search", r), ("track", r2)):
-                    ids = [m.marker_id for m in res.markers]
-                    acc[f"outer_{mode}"] += views["outer"][0] and layout.outer.marker_id in ids
-                    acc[f"inner_{mode}"] += views["inner"][0] and layout.inners[0].marker_id in ids
-                    acc[f"pad_{mode}"] += res.found
-            ov, iv = acc["outer_view"], acc["inner_view"]
-            n_cells = layout.cell_counts  # pixels per cell straight below, at this height (the camera's focal length)
-            rows[str(h)] = {"frames": frames, "outer_in_view": ov, "inner_in_view": iv,
-                            "outer_px_per_cell": round(float(cam.K[0, 0]) * layout.outer.size_m / n_cells / h, 2),
-                            "inner_px_per_cell": round(float(cam.K[0, 0]) * layout.inners[0].size_m / n_cells / h, 2),
-                            **{k: round(acc[k] / ov, 3) if ov else None for k in ("outer_search", "outer_track")},
-                            **{k: round(acc[k] / iv, 3) if iv else None for k in ("inner_search", "inner_track")},
-                            **{k: round(acc[k] / frames, 3) for k in ("pad_search", "pad_track")}}
-            print(f"{name} pad {h:5.1f} m: {rows[str(h)]}", file=sys.stderr)
-        out[name] = rows
+    out = {name: _fly_pad(cam, layout, printed, heights, frames, [seed, 18], [seed, 30])
+           for name, (layout, printed) in {"project": (project_pad, project_pad),
+                                            "other": (other, _opencv_printed(other))}.items()}
+    rate_keys = ("_search", "_track")
     worse = [f"{h} m {k}" for h in out["project"] for k, v in out["project"][h].items()
-             if k.endswith(("_search", "_track")) and v is not None and (out["other"][h][k] or 0.0) < v]
-    return {"other_pad_file": str(OTHER_PAD_FILE.relative_to(OTHER_PAD_FILE.parents[2])), "heights_m": list(NESTED_HEIGHTS), "by_height_m": out,
-            "other_worse_at": worse, "other_at_least_as_good": not worse}
+             if k.endswith(rate_keys) and v is not None and (out["other"][h][k] or 0.0) < v]
+    # the project's outer cell (m) against the other's: the height at which its cells look as big
+    ratio = (project_pad.outer.size_m / project_pad.cell_counts) / (other.outer.size_m / other.cell_counts)
+    flown = {str(h): round(h * ratio, 2) for h in equal_px_heights}
+    eq_rows = _fly_pad(cam, project_pad, project_pad, tuple(flown.values()), frames, [seed, 18, 1], [seed, 30, 1])
+    equal = {h: {"project_height_m": flown[h], **eq_rows[str(flown[h])]} for h in flown}
+    worse_eq = [f"{h} m {k}" for h in equal for k, v in equal[h].items()
+                if k.endswith(rate_keys) and v is not None and (out["other"][h][k] or 0.0) < v]
+    return {"other_pad_file": str(OTHER_PAD_FILE.relative_to(OTHER_PAD_FILE.parents[2])), "heights_m": list(heights),
+            "by_height_m": out, "other_worse_at": worse, "other_at_least_as_good": not worse,
+            "project_at_equal_px_per_cell": equal, "other_worse_at_equal_px_per_cell": worse_eq,
+            "other_at_least_as_good_at_equal_px_per_cell": not worse_eq}
+
+
+def _fly_pad(cam, layout, printed, heights, frames: int, seed_now, seed_before) -> dict:
+    """Rates of one pad (``layout``, rendered as ``printed``) per height: search and tracking of each marker and of the
+    pad, on random poses and degradations drawn from ``seed_now`` (the frames before, from ``seed_before``)."""
+    from onboard.flight.rotations import quat_from_euler, quat_from_rotvec, quat_mul
+    from onboard.sim.camera import Degradation, SimCamera
+    from onboard.vision.detector import PadDetector
+
+    sim, det = SimCamera(cam, printed), PadDetector(layout, cam)
+    rng = np.random.default_rng(seed_now)
+    rng_prev = np.random.default_rng(seed_before)  # the frames before: their own draws
+    rows = {}
+    for h in heights:
+        acc = {"outer_view": 0, "inner_view": 0, "outer_search": 0, "inner_search": 0, "outer_track": 0,
+               "inner_track": 0, "pad_search": 0, "pad_track": 0}
+        for _ in range(frames):
+            q = quat_from_euler(rng.normal(0, 0.1), rng.normal(0, 0.1), rng.uniform(-math.pi, math.pi))
+            off = rng.uniform(-0.15, 0.15, 2) * max(h, 1.0) * (0.4 if h < 1 else 1.0)
+            pos = np.array([off[0], off[1], -h - cam.t_b_c_m[2]])
+            omega, vel, deg = rng.normal(0, 0.15, 3), rng.normal(0, min(0.5, 0.2 * h), 3), Degradation.random(rng)
+            img = sim.render(pos, q, omega, vel, deg, rng)
+            # the frame before, on the same motion: what the tracker saw last (as in the main table)
+            pos_prev, q_prev = pos - vel * FRAME_DT, quat_mul(q, quat_from_rotvec(-omega * FRAME_DT))
+            img_prev = sim.render(pos_prev, q_prev, omega, vel, deg, rng_prev)
+            tc, R = sim.pad_in_camera(pos, q)
+            tc_p, R_p = sim.pad_in_camera(pos_prev, q_prev)
+            b = layout.board_size_m / 2
+            board_prev = cam.project((R_p @ np.array([[-b, b, 0], [b, b, 0], [b, -b, 0], [-b, -b, 0]]).T).T + tc_p)
+            views = {}
+            for role, half in (("outer", layout.outer.size_m / 2), ("inner", layout.inners[0].size_m / 2),
+                               ("board", layout.board_size_m / 2)):
+                px = cam.project((R @ np.array([[-half, half, 0], [half, half, 0], [half, -half, 0],
+                                                [-half, -half, 0]]).T).T + tc)
+                views[role] = (bool((px[:, 0] > 1).all() and (px[:, 0] < cam.width - 2).all()
+                                    and (px[:, 1] > 1).all() and (px[:, 1] < cam.height - 2).all()), px)
+            acc["outer_view"] += views["outer"][0]
+            acc["inner_view"] += views["inner"][0]
+            bp = views["board"][1]
+            det.reset()
+            r = det.detect(img, 0.0, expected_normal_cam=R[:, 2])
+            det.reset()
+            det.detect(img_prev, -FRAME_DT, predicted_box_px=(board_prev[:, 0].min(), board_prev[:, 1].min(),
+                                                              board_prev[:, 0].max(), board_prev[:, 1].max()),
+                       expected_normal_cam=R_p[:, 2])
+            r2 = det.detect(img, 0.0, predicted_box_px=(bp[:, 0].min(), bp[:, 1].min(), bp[:, 0].max(),
+                                                        bp[:, 1].max()), expected_normal_cam=R[:, 2])
+            for mode, res in (("search", r), ("track", r2)):
+                ids = [m.marker_id for m in res.markers]
+                acc[f"outer_{mode}"] += views["outer"][0] and layout.outer.marker_id in ids
+                acc[f"inner_{mode}"] += views["inner"][0] and layout.inners[0].marker_id in ids
+                acc[f"pad_{mode}"] += res.found
+        ov, iv = acc["outer_view"], acc["inner_view"]
+        n_cells = layout.cell_counts  # pixels per cell straight below, at this height (the camera's focal length)
+        rows[str(h)] = {"frames": frames, "outer_in_view": ov, "inner_in_view": iv,
+                        "outer_px_per_cell": round(float(cam.K[0, 0]) * layout.outer.size_m / n_cells / h, 2),
+                        "inner_px_per_cell": round(float(cam.K[0, 0]) * layout.inners[0].size_m / n_cells / h, 2),
+                        **{k: round(acc[k] / ov, 3) if ov else None for k in ("outer_search", "outer_track")},
+                        **{k: round(acc[k] / iv, 3) if iv else None for k in ("inner_search", "inner_track")},
+                        **{k: round(acc[k] / frames, 3) for k in ("pad_search", "pad_track")}}
+        print(f"{layout.dictionary} pad {h:5.1f} m: {rows[str(h)]}", file=sys.stderr)
+    return rows
 
 
 def _estimator_comparison(sim, det, cam, rng) -> dict:

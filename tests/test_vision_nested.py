@@ -6,8 +6,6 @@ four central data cells. Once the inner marker is too small to decode it still d
 cells; the detector reads the outer marker without them.
 """
 
-import math
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -15,12 +13,10 @@ import pytest
 
 from onboard.flight.rotations import quat_from_euler
 from onboard.sim.camera import Degradation, SimCamera
-from onboard.vision.camera import sr305_camera
 from onboard.vision.detector import PadDetector, pad_dictionary
 from onboard.vision.pad import PadLayout
+from padframes import CAM, OTHER_PAD_FILE, pad_frame
 
-CAM = sr305_camera()
-OTHER_PAD_FILE = Path(__file__).resolve().parent.parent / "pads" / "mip36h12-nested" / "pad.yaml"
 
 
 @pytest.fixture(scope="module")
@@ -29,13 +25,7 @@ def other() -> PadLayout:
 
 
 def _frame(sim: SimCamera, h: float, rng, degradation):
-    q = quat_from_euler(rng.normal(0, 0.05), rng.normal(0, 0.05), rng.uniform(-math.pi, math.pi))
-    pos = np.array([*rng.uniform(-0.1, 0.1, 2) * h, -h - CAM.t_b_c_m[2]])
-    img = sim.render(pos, q, (0.02, -0.02, 0.0), (0.1, 0.0, 0.0), degradation, rng)
-    t, R = sim.pad_in_camera(pos, q)
-    b = sim.pad.board_size_m / 2
-    px = CAM.project((R @ np.array([[-b, b, 0], [b, b, 0], [b, -b, 0], [-b, -b, 0]]).T).T + t)
-    return img, t, R, (px[:, 0].min(), px[:, 1].min(), px[:, 0].max(), px[:, 1].max())
+    return pad_frame(sim, h, rng, degradation)[:4]
 
 
 def test_the_layout_says_which_outer_cells_the_inner_marker_hides(other):

@@ -21,6 +21,11 @@ Strategy (facts measured with OpenCV 5.1 are in ``shared/notes/vision-facts.md``
   could not read is compared with the outer marker as printed, blurred by a few amounts
   (:meth:`PadDetector._far_outer`); a far tracked pad that gave no such quad is searched again with a
   fainter threshold (:meth:`PadDetector._far_faint`);
+- far away, an outer marker whose thin black border closed no quad at all (dim, blurred frames; the full-resolution
+  search and a far tracked pad), from the white board's outline around it: a quad of the inverted frame puts the
+  marker where the layout says it lies, read by its picture as above and more like it than like any other marker of
+  its dictionary; its corners are the marker's picture aligned there (ECC), left unrefined by its edges
+  (:meth:`PadDetector._outer_from_boards`);
 - tracking from the corners, an inner marker too small to decode bit by bit (1.6 to 2 px a cell) is read
   by its picture where the outer marker puts it, once its own edges fit there
   (:meth:`PadDetector._inners_by_picture`); it is reported among the frame's markers but left out of the
@@ -108,6 +113,32 @@ _SEARCH_PICTURE_CELL_PX = 8.0
 _SEARCH_PICTURE_MAX_QUADS = 8
 #: searching, a quad whose best correlation as found is under this is not tried grown (:meth:`PadDetector._far_outer`)
 _FAR_GROW_MIN_CORRELATION = 0.5
+#: far away, the outer marker from the white board around it (:meth:`PadDetector._outer_from_boards`): the board's
+#: bright outline is a quad of the inverted frame where the marker's thin black border closes none in the frame;
+#: the layout's white margin between the outer marker and the board's edge must be at least this many outer cells
+_BOARD_MIN_MARGIN_CELLS = 0.5
+#: ... the outer marker's corners the board's quad puts, tried grown by these (the outline of a blurred white board
+#: runs inside its edge)
+_BOARD_GROWTH = (1.0, 1.05, 1.1)
+#: ... where neither those corners nor the edges fitted from them read, the marker's picture aligned (ECC homography:
+#: :meth:`PadDetector._align_outer`) from the best of them: template pixels per cell, blur (cells), iterations; an
+#: alignment that moves a corner further than this many cells is not taken
+_ALIGN_PX_PER_CELL = 3
+_ALIGN_BLUR_CELLS = 0.5
+_ALIGN_ITERATIONS = 20
+_ALIGN_MAX_MOVE_CELLS = 2.0
+#: ... the marker's edges fitted from the corners the board put are tried only where no corner moved further than
+#: this many cells (fitted in a grey blur they may follow the board's edge instead: 13 % large, 15 % out of square)
+_BOARD_EDGES_MAX_MOVE_CELLS = 0.5
+#: ... and it must read more like the marker than like any other of its dictionary by this much in correlation
+#: (:meth:`PadDetector._beats_rivals`): measured at 40-53 m, the true marker's lead 0.07-0.25 in 23 of 24 reads
+#: (0.001 in one), another marker of DICT_4X4_50 on a white board read as the project's -0.12 to 0.01 (3 reads)
+_RIVAL_MIN_MARGIN = 0.04
+#: searching, the board's outline is looked for in the inverted frame shrunk by this, with this threshold constant
+#: (OpenCV's default 7): measured on bench_vision's frames, the other pad's outer marker at 40 m found in 0.97 of the
+#: frames (0.93 at full resolution and 7) for the same time (a frame without a pad: 1.35x the search before, 1.46x)
+_BOARD_SEARCH_SCALE = 0.75
+_BOARD_THRESHOLD_CONSTANT = 9.0
 
 
 def _reads_clearly(rho: float, rho_other: float) -> bool:
@@ -232,6 +263,20 @@ class PadDetector:
         self._faint_params = _params(9, 45, 12, 8, 0.02)
         self._faint_params.adaptiveThreshConstant = 4.0
         self._faint = cv2.aruco.ArucoDetector(d, self._faint_params)
+        # the white board's outline, searched on the inverted frame (_outer_from_boards): the quads of the board
+        # around an outer marker of the sizes the far reading takes, when the layout leaves a white margin for it
+        outer = layout.outer
+        half, cell = layout.board_size_m / 2, outer.size_m / layout.cell_counts
+        margin = min(half - abs(outer.center_m[0]) - outer.size_m / 2, half - abs(outer.center_m[1]) - outer.size_m / 2)
+        self._board_ratio = layout.board_size_m / outer.size_m
+        self._board_align_margin = min(1.0, margin / cell)  # cells of white around the marker in its aligned picture
+        self._boards: cv2.aruco.ArucoDetector | None = None
+        if margin >= _BOARD_MIN_MARGIN_CELLS * cell:
+            boards = _params(5, 5, 10, 4, 0.03)
+            boards.maxMarkerPerimeterRate = fine.maxMarkerPerimeterRate * self._board_ratio
+            boards.adaptiveThreshConstant = _BOARD_THRESHOLD_CONSTANT
+            self._boards = cv2.aruco.ArucoDetector(d, boards)
+        self._align_template: tuple[np.ndarray, np.ndarray] | None = None
         self._inner_ratio = min((m.size_m for m in layout.inners), default=layout.outer.size_m) / layout.outer.size_m
         self._last_box: tuple[float, float, float, float] | None = None
         self._last_quads: dict[int, np.ndarray] = {}
@@ -243,6 +288,9 @@ class PadDetector:
         self._hides_cells = bool(layout.hidden_cells().any())
         self._pictured: dict[int, np.ndarray] = {}  # this frame: marker id -> the quad that read by its picture
         self._picture_only: set[int] = set()  # this frame: inner markers taken by their picture, not in the pose
+        self._aligned: dict[int, np.ndarray] = {}  # this frame: marker id -> the quad the board's outline gave
+        self._boards_tracked = False  # this frame: the tracked region's board pass has run
+        self._rivals: np.ndarray | None = None  # the dictionary's other markers' pictures (_beats_rivals)
         self._band_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         # the edge kernels' scratch (onboard.vision.edges): at most 4 band profiles per cell along each side
         self._edge_work = np.empty(_edges.work_size(camera.width, camera.height, 16 * layout.cell_counts))
@@ -275,18 +323,21 @@ class PadDetector:
         quads: dict[int, np.ndarray] = {}
         self._pictured = {}  # markers this frame read by their picture, with the quad that read
         self._picture_only = set()
+        self._aligned = {}
+        self._boards_tracked = False
         mode = "track" if box is not None else "search"
         if box is not None and self._misses == 0 and self._last_quads:
             quads = self._track_corners(image, predicted_box_px)
         from_corners = bool(quads)
         if box is not None and not quads and self._misses == 0 and self.layout.outer.marker_id in self._last_quads:
             quads = self._track_nested(image, box)
+        # the box is the whole pad's (a prediction, or last frame's with the outer marker), not an inner marker's
+        whole_pad = predicted_box_px is not None or self.layout.outer.marker_id in self._last_quads
         if box is not None and not quads:
-            quads = self._detect_region(image, box, predicted_box_px is not None
-                                        or self.layout.outer.marker_id in self._last_quads)
+            quads = self._detect_region(image, box, whole_pad)
         if not quads:
             mode = "search"
-            quads = self._search(image)
+            quads = self._search(image, box is None or (whole_pad and self._far(box)))
         if quads and self.layout.outer.marker_id not in quads:
             quads.update(self._outer_behind_inner(image, quads))
         elif quads and self._hides_cells and len(quads) < len(self.layout.markers):
@@ -295,6 +346,8 @@ class PadDetector:
         quads = self._consistent(image, quads)
         result = PadDetection(t_s, mode=mode)
         for mid, q in quads.items():
+            if mid in self._aligned and np.array_equal(q, self._aligned[mid]):
+                continue  # aligned with its picture where its edges closed no quad: they cannot refine it
             quads[mid] = self._refine(image, mid, q)
         if quads:
             result.markers = [self._marker_pose(mid, q, t_s, expected_normal_cam) for mid, q in quads.items()]
@@ -379,7 +432,9 @@ class PadDetector:
                 out[mid] = c.reshape(4, 2) / scale + np.asarray(offset, dtype=np.float32)
         return out
 
-    def _search(self, image: np.ndarray) -> dict[int, np.ndarray]:
+    def _search(self, image: np.ndarray, far_board: bool = True) -> dict[int, np.ndarray]:
+        """The full frame searched; ``far_board``: the outer marker may be looked for from a far board's outline
+        (not when the search falls back from a pad tracked close up, or from a box of an inner marker alone)."""
         small = cv2.resize(image, (image.shape[1] // 2, image.shape[0] // 2), interpolation=cv2.INTER_AREA)
         corners, ids, _ = self._coarse.detectMarkers(small)
         found = self._keep(corners, ids, scale=0.5)
@@ -389,8 +444,10 @@ class PadDetector:
         found = self._keep(corners, ids)
         if not found:  # far away: the quads it found but could not read, read by their picture
             n = self.layout.cell_counts
-            found = self._far_outer(image, rejected, 1.0, (0.0, 0.0),
-                                    (_MIN_CELL_PX_OUTER * n, _SEARCH_PICTURE_CELL_PX * n), _SEARCH_PICTURE_MAX_QUADS)
+            sides = (_MIN_CELL_PX_OUTER * n, _SEARCH_PICTURE_CELL_PX * n)
+            found = self._far_outer(image, rejected, 1.0, (0.0, 0.0), sides, _SEARCH_PICTURE_MAX_QUADS)
+            if not found and far_board:  # nor as a quad: the board's outline around it
+                found = self._far_boards(image, image, 1.0, (0.0, 0.0), sides, _SEARCH_PICTURE_MAX_QUADS)
         return found
 
     def _crop(self, image: np.ndarray, box, margin: float, min_px: int | None = None) -> tuple[np.ndarray, int, int]:
@@ -425,6 +482,8 @@ class PadDetector:
             found.update(self._far_outer(image, rejected, scale, (xa, ya), side))
         if far and self.layout.outer.marker_id not in found:
             found.update(self._far_faint(image, crop, side * scale, scale, (xa, ya), side))
+        if far and self.layout.outer.marker_id not in found:
+            found.update(self._far_boards(image, crop, scale, (xa, ya), side, _SEARCH_PICTURE_MAX_QUADS))
         return found
 
     def _far_faint(self, image: np.ndarray, crop: np.ndarray, side_scaled: float, scale: float, offset,
@@ -560,6 +619,8 @@ class PadDetector:
             found = self._far_outer(image, rejected, scale, (xa, ya), side)
         if far and outer.marker_id not in found:
             found = self._far_faint(image, work, side * scale, scale, (xa, ya), side)
+        if far and outer.marker_id not in found:
+            found = self._far_boards(image, work, scale, (xa, ya), side, _SEARCH_PICTURE_MAX_QUADS)
         if outer.marker_id not in found:
             return {}
         out = {outer.marker_id: found[outer.marker_id]}
@@ -662,6 +723,15 @@ class PadDetector:
         """How well the image inside ``quad`` looks like marker ``mid`` as printed, in its four orientations:
         the best correlation over the blurs (:meth:`_templates_of`) of its cell means with the quad's
         corners started at corner 0, 1, 2, 3; None for a flat patch."""
+        cells = self._quad_cells(image, quad)
+        if cells is None:
+            return None
+        # the cells turned by r quarter turns are those of the quad's corners started at corner r
+        return ((self._templates_of(mid) @ cells).max(axis=1) / math.sqrt(float(cells @ cells))).tolist()
+
+    def _quad_cells(self, image: np.ndarray, quad: np.ndarray) -> np.ndarray | None:
+        """The image's cell means inside ``quad`` (corner 0 first, rows top to bottom) less their mean: ``(n * n,)``;
+        None for a flat patch."""
         n, k = self.layout.cell_counts, _TEMPLATE_PX_PER_CELL
         N = n * k
         dst = np.array([[-0.5, -0.5], [N - 0.5, -0.5], [N - 0.5, N - 0.5], [-0.5, N - 0.5]], np.float32)
@@ -669,11 +739,7 @@ class PadDetector:
         patch = cv2.warpPerspective(image, H, (N, N), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
         cells = self._cell_means(patch.astype(np.float64)).ravel()
         cells -= cells.mean()
-        norm = math.sqrt(float(cells @ cells))
-        if norm == 0.0:
-            return None
-        # the cells turned by r quarter turns are those of the quad's corners started at corner r
-        return ((self._templates_of(mid) @ cells).max(axis=1) / norm).tolist()
+        return None if float(cells @ cells) == 0.0 else cells
 
     def _cell_means(self, patch: np.ndarray) -> np.ndarray:
         n, k = self.layout.cell_counts, _TEMPLATE_PX_PER_CELL
@@ -726,6 +792,205 @@ class PadDetector:
         if best[1] is None or not _reads_clearly(best[0], best[2]):
             return {}
         return {self.layout.outer.marker_id: best[1].astype(np.float32)}
+
+    def _far_boards(self, image: np.ndarray, crop: np.ndarray, scale: float, offset, side_px,
+                    most: int | None = None) -> dict[int, np.ndarray]:
+        """A far outer marker that no pass found as a quad, from the white board's outline around it
+        (:meth:`_outer_from_boards`) in ``crop`` (the image, or a tracked crop rescaled by ``scale`` from
+        ``offset``); ``side_px`` as for :meth:`_far_outer`. {} when the layout leaves no white margin for it."""
+        if self._boards is None:
+            return {}
+        if crop is not image:  # a tracked region: once a frame (the nested and the plain tracking crop the same box)
+            if self._boards_tracked:
+                return {}
+            self._boards_tracked = True
+        inverted = cv2.bitwise_not(crop)
+        if crop is image:
+            # shrunk: the board's outline comes out whole more often, its corners are only where reading starts
+            inverted = cv2.resize(inverted, None, fx=_BOARD_SEARCH_SCALE, fy=_BOARD_SEARCH_SCALE,
+                                  interpolation=cv2.INTER_AREA)
+            scale = _BOARD_SEARCH_SCALE
+            corners, _, rejected = self._boards.detectMarkers(inverted)
+        else:
+            corners, _, rejected = self._detect_sized(inverted, (side_px if np.isscalar(side_px) else side_px[0])
+                                                      * scale * self._board_ratio * 0.45)
+        return self._outer_from_boards(image, list(corners) + list(rejected), scale, offset, side_px, most)
+
+    def _outer_from_boards(self, image: np.ndarray, boards, scale: float, offset, side_px,
+                           most: int | None = None) -> dict[int, np.ndarray]:
+        """The outer marker within quads of the board's outline (OpenCV's quads of the inverted frame).
+
+        Far away in a dim, blurred frame the outer marker's black border (one cell) is too grey to close
+        a quad, while the white board around it still stands out as one on the inverted frame. Each such
+        quad of about the board's size puts the outer marker's corners (the layout's place of the marker on
+        the board; off its centre, in the board's four turns); those are read by the marker's picture as
+        :meth:`_far_outer` does, grown by each of :data:`_BOARD_GROWTH` and as the marker's own edges fitted
+        from there put them (where those stay within :data:`_BOARD_EDGES_MAX_MOVE_CELLS`); the read that looks
+        most like the marker, if it reads clearly, is aligned with the marker's picture (:meth:`_align_outer`) and
+        taken there, or as read where the alignment does not converge, once it reads more like the marker than
+        like any other of its dictionary (:meth:`_beats_rivals`). Where none reads clearly, the one that looked
+        most like the marker is aligned in its four turns and read again. The quad taken is not refined by its
+        edges (:meth:`_taken_from_board`). ``side_px`` and ``most`` as for :meth:`_far_outer` (the outer
+        marker's side, not the board's)."""
+        outer = self.layout.outer
+        lo, hi = (0.45 * side_px, 1.3 * side_px) if np.isscalar(side_px) else side_px
+        h = self.layout.board_size_m / 2
+        board_pad = np.array([[-h, h], [h, h], [h, -h], [-h, -h]], np.float32)
+        outer_pad = outer.corners_pad_m()[:, :2].reshape(-1, 1, 2).astype(np.float32)
+        turns = 1 if outer.center_m == (0.0, 0.0) else 4  # a centred marker: the board's turns put the same quad
+        n_cells = self.layout.cell_counts
+        quads = []
+        for cand in boards:
+            quad = (cand.reshape(4, 2).astype(np.float64) + 0.5) / scale - 0.5 + np.asarray(offset, dtype=np.float64)
+            s = self._side(quad) / self._board_ratio
+            if lo < s < hi and np.isfinite(quad).all():
+                quads.append((s, quad))
+        if most is not None and len(quads) > most:
+            quads = sorted(quads, key=lambda sq: -sq[0])[:most]
+        best = (-1.0, None)  # correlation, quad turned to the marker's orientation
+        for _, quad in quads:
+            for r in range(turns):
+                H = cv2.getPerspectiveTransform(board_pad, np.roll(quad, -r, axis=0).astype(np.float32))
+                guess = cv2.perspectiveTransform(outer_pad, H).reshape(4, 2).astype(np.float64)
+                centre = guess.mean(axis=0)
+                here = (-1.0, None, -1.0)  # this guess's best read over the growths: correlation, quad, runner-up
+                for grow in _BOARD_GROWTH:
+                    q0 = centre + grow * (guess - centre)
+                    if not self._fits(q0, image.shape):
+                        continue
+                    edges = self._edge_corners(image, q0)
+                    # edges fitted in a blur this grey may run off the marker: taken only near where the board put it
+                    near = (edges is not None and self._fits(edges, image.shape) and np.linalg.norm(
+                        edges - q0, axis=1).max() <= _BOARD_EDGES_MAX_MOVE_CELLS * self._side(q0) / n_cells)
+                    for q in (edges, q0) if near else (q0,):
+                        rho = self._picture_scores(image, outer.marker_id, q)
+                        if rho is None:
+                            continue
+                        k = int(np.argmax(rho))
+                        if rho[k] > here[0]:
+                            here = (rho[k], np.roll(q, -k, axis=0), max(rho[j] for j in range(4) if j != k))
+                # a read tells which marker and which way round, hardly its size (at 2 px a cell a quad 10-20 % too
+                # large still reads clearly): the corners are the marker's picture aligned from there where the
+                # alignment converges, else the read's (the board's, grown, or edges fitted near them)
+                if here[1] is not None and _reads_clearly(here[0], here[2]):
+                    q = self._aligned_read(image, here[1], 1)
+                    if q is None and self._beats_rivals(image, here[1], here[0]):
+                        q = self._taken_from_board(here[1])
+                    if q is not None:
+                        return {outer.marker_id: q}
+                if here[0] > best[0]:
+                    best = here[:2]
+        if best[1] is None or best[0] < _FAR_GROW_MIN_CORRELATION:
+            return {}
+        # the orientation it looked most like first: a blurred far marker may look turned
+        q = self._aligned_read(image, best[1], 4)
+        return {} if q is None else {outer.marker_id: q}
+
+    def _aligned_read(self, image: np.ndarray, quad: np.ndarray, turns: int) -> np.ndarray | None:
+        """The outer marker's quad aligned with its picture (:meth:`_align_outer`) from ``quad`` turned by 0 to
+        ``turns`` - 1 quarters, the first one that then reads clearly and more like the marker than like any other
+        of its dictionary (:meth:`_beats_rivals`), its corners in the marker's orientation (float32, recorded as
+        this frame's aligned quad: :meth:`detect` does not refine it)."""
+        mid = self.layout.outer.marker_id
+        for r in range(turns):
+            q = self._align_outer(image, np.roll(quad, -r, axis=0))
+            rho = None if q is None else self._picture_scores(image, mid, q)
+            if rho is None:
+                continue
+            k = int(np.argmax(rho))
+            if _reads_clearly(rho[k], max(rho[j] for j in range(4) if j != k)) and self._beats_rivals(image, q, rho[k]):
+                return self._taken_from_board(np.roll(q, -k, axis=0))
+        return None
+
+    def _taken_from_board(self, quad: np.ndarray) -> np.ndarray:
+        """``quad`` as the outer marker's this frame (float32), recorded as put by the board's outline: its own edges
+        closed no quad, so :meth:`detect` does not refine it (measured: the edge refinement stretches such a quad a
+        few per cent too large by as much again)."""
+        out = quad.astype(np.float32)
+        self._aligned[self.layout.outer.marker_id] = out
+        return out
+
+    def _beats_rivals(self, image: np.ndarray, quad: np.ndarray, rho: float) -> bool:
+        """Whether the picture in ``quad``, read as the outer marker with correlation ``rho``, is that much
+        (:data:`_RIVAL_MIN_MARGIN`) more like it than like any other marker of its dictionary in any orientation: far
+        from its border's own quad, another marker on a white board a few bits away would otherwise read as it (the
+        black border's cells they share make most of the correlation). The dictionary's pictures are made on first
+        use (about 15 ms for DICT_4X4_50's 49 others, 100 ms for DICT_ARUCO_MIP_36H12's 249)."""
+        if self._rivals is None:
+            self._rivals = self._rival_templates()
+        cells = self._quad_cells(image, quad)
+        if cells is None or not len(self._rivals):
+            return cells is not None
+        return rho - float((self._rivals @ cells).max()) / math.sqrt(float(cells @ cells)) >= _RIVAL_MIN_MARGIN
+
+    def _rival_templates(self) -> np.ndarray:
+        """Every other marker of the outer marker's dictionary as :meth:`_templates_of` makes the outer's (on
+        white, blurred by the same amounts, cell means less their mean, normalised), in its four orientations:
+        ``(k, n * n)``."""
+        outer, n, k = self.layout.outer, self.layout.cell_counts, _TEMPLATE_PX_PER_CELL
+        d = aruco_dictionary(self.layout.dictionary)
+        ids = [mid for mid in range(d.bytesList.shape[0]) if mid != outer.marker_id]
+        if not ids:
+            return np.zeros((0, n * n))
+        # k pixels a cell, a cell of white around
+        bigs = [cv2.copyMakeBorder(cv2.aruco.generateImageMarker(d, mid, n * k).astype(np.float32) / 255.0,
+                                   k, k, k, k, cv2.BORDER_CONSTANT, value=1.0) for mid in ids]
+        rows = []
+        for sigma in _TEMPLATE_BLUR_CELLS:
+            blurred = np.stack([cv2.GaussianBlur(b, (0, 0), sigma * k) for b in bigs])[:, k:k + n * k, k:k + n * k]
+            cells = blurred.reshape(len(ids), n, k, n, k)[:, :, 1:k - 1, :, 1:k - 1].mean(axis=(2, 4))
+            cells = cells - cells.mean(axis=(1, 2), keepdims=True)
+            rows += [np.rot90(cells, r, axes=(1, 2)).reshape(len(ids), n * n) for r in range(4)]
+        out = np.concatenate(rows).astype(np.float64)
+        return out / np.maximum(np.linalg.norm(out, axis=1), 1e-12)[:, None]
+
+    def _align_outer(self, image: np.ndarray, quad: np.ndarray) -> np.ndarray | None:
+        """``quad`` (the outer marker, corner 0 its top-left) moved to where the marker's picture fits the image
+        best: ``cv2.findTransformECC`` (a homography) of the marker as printed, with the white margin the board
+        leaves around it (up to a cell), blurred by :data:`_ALIGN_BLUR_CELLS`, started at ``quad``. None where
+        it does not converge, moves a corner more than :data:`_ALIGN_MAX_MOVE_CELLS` or leaves the image."""
+        n, k = self.layout.cell_counts, _ALIGN_PX_PER_CELL
+        if self._align_template is None:
+            outer = self.layout.outer
+            px_per_m = k * n / outer.size_m
+            tex = self.layout.texture(px_per_m).astype(np.float32)
+            scale = tex.shape[0] / self.layout.board_size_m
+            half = self.layout.board_size_m / 2
+            m = int(math.floor(self._board_align_margin * k))
+            x0 = int(round((outer.center_m[0] - outer.size_m / 2 + half) * scale)) - m
+            y0 = int(round((half - outer.center_m[1] - outer.size_m / 2) * scale)) - m
+            big = cv2.copyMakeBorder(tex, k, k, k, k, cv2.BORDER_CONSTANT, value=255.0)
+            big = cv2.GaussianBlur(big, (0, 0), _ALIGN_BLUR_CELLS * k)
+            tpl = np.ascontiguousarray(big[y0 + k:y0 + k + n * k + 2 * m, x0 + k:x0 + k + n * k + 2 * m])
+            # the marker's corners where the texture (a whole number of pixels: its scale is not quite k cells a
+            # pixel) has them, in the crop's pixels (centres at whole numbers)
+            S = outer.size_m * scale
+            L = (outer.center_m[0] - outer.size_m / 2 + half) * scale - x0 - 0.5
+            T = (half - outer.center_m[1] - outer.size_m / 2) * scale - y0 - 0.5
+            corners = np.array([[L, T], [L + S, T], [L + S, T + S], [L, T + S]], np.float32)
+            self._align_template = (tpl, corners)
+        tpl, corners = self._align_template
+        if not np.isfinite(quad).all():
+            return None
+        side = self._side(quad)
+        centre = quad.mean(axis=0)
+        xa, ya = (int(max(0, math.floor(v - side))) for v in centre)
+        xb = int(min(image.shape[1], math.ceil(centre[0] + side)))
+        yb = int(min(image.shape[0], math.ceil(centre[1] + side)))
+        if xb - xa < 8 or yb - ya < 8:
+            return None
+        crop = image[ya:yb, xa:xb].astype(np.float32)
+        H = cv2.getPerspectiveTransform(corners, (quad - (xa, ya)).astype(np.float32))
+        criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, _ALIGN_ITERATIONS, 1e-4)
+        try:
+            _, H = cv2.findTransformECC(tpl, crop, H.astype(np.float32), cv2.MOTION_HOMOGRAPHY, criteria, None, 1)
+        except cv2.error:  # did not converge (OpenCV raises)
+            return None
+        q = cv2.perspectiveTransform(corners.reshape(-1, 1, 2), H).reshape(4, 2).astype(np.float64) + (xa, ya)
+        if (not np.isfinite(q).all() or not self._fits(q, image.shape)
+                or np.linalg.norm(q - quad, axis=1).max() > _ALIGN_MAX_MOVE_CELLS * side / n):
+            return None
+        return q
 
     def _grid_points(self, mid: int) -> tuple[np.ndarray, np.ndarray]:
         """Cell-grid vertices of a marker that are real corners: (k, 2) in cell units and (k, 3) in the pad frame.
