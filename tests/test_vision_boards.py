@@ -17,7 +17,8 @@ from onboard.sim.camera import Degradation, SimCamera
 from onboard.vision import detector as D
 from onboard.vision.detector import PadDetector
 from onboard.vision.pad import MarkerSpec, PadLayout
-from padframes import CAM, OTHER_PAD_FILE, pad_frame
+from padframes import CAM, OTHER_PAD_FILE
+from padframes import pad_frame as _frame
 
 #: a dim, blurred frame of the kind the benchmark misses the far outer marker in (defocus, long exposure, dark)
 DIM = Degradation(defocus_px=1.4, exposure_s=0.009, gain=0.75, gamma=0.9, gradient=0.2, noise_dn=4.0, jpeg_quality=80)
@@ -29,9 +30,6 @@ DIMMER = Degradation(defocus_px=1.5, exposure_s=0.011, gain=0.7, gamma=0.85, gra
 @pytest.fixture(scope="module")
 def other() -> PadLayout:
     return PadLayout.load(OTHER_PAD_FILE)
-
-
-_frame = pad_frame
 
 
 def _without_boards(layout: PadLayout) -> PadDetector:

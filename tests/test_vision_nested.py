@@ -6,7 +6,6 @@ four central data cells. Once the inner marker is too small to decode it still d
 cells; the detector reads the outer marker without them.
 """
 
-
 import cv2
 import numpy as np
 import pytest
@@ -16,7 +15,6 @@ from onboard.sim.camera import Degradation, SimCamera
 from onboard.vision.detector import PadDetector, pad_dictionary
 from onboard.vision.pad import PadLayout
 from padframes import CAM, OTHER_PAD_FILE, pad_frame
-
 
 
 @pytest.fixture(scope="module")

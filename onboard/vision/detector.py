@@ -706,18 +706,25 @@ class PadDetector:
             half = self.layout.board_size_m / 2
             x0 = int(round((spec.center_m[0] - spec.size_m / 2 + half) * scale))
             y0 = int(round((half - spec.center_m[1] - spec.size_m / 2) * scale))
-            big = cv2.copyMakeBorder(tex, k, k, k, k, cv2.BORDER_CONSTANT, value=1.0)
-            out = []
-            for sigma in _TEMPLATE_BLUR_CELLS:
-                blurred = cv2.GaussianBlur(big, (0, 0), sigma * k)[y0 + k:y0 + k + n * k, x0 + k:x0 + k + n * k]
-                out.append(self._cell_means(blurred))
-            tz = np.stack(out)
-            tz = tz - tz.mean(axis=(1, 2), keepdims=True)
-            tz /= np.linalg.norm(tz.reshape(len(tz), -1), axis=1)[:, None, None]
+            tz = self._blurred_cells([tex], x0, y0)[0]
             # orientation r: the cells turned by r quarter turns against the template, i.e. the template turned back
             self._templates[mid] = np.stack([np.rot90(tz, -r, axes=(1, 2)).reshape(len(tz), -1)
                                              for r in range(4)]).astype(np.float64)
         return self._templates[mid]
+
+    def _blurred_cells(self, texs: list[np.ndarray], x0: int, y0: int) -> np.ndarray:
+        """For each picture of ``texs`` (float32 on a 0..1 scale, :data:`_TEMPLATE_PX_PER_CELL` pixels a cell,
+        white beyond its edges), the marker whose top-left corner lies at its pixel (``x0``, ``y0``), blurred by
+        each of :data:`_TEMPLATE_BLUR_CELLS`: its cell means less their mean, normalised, ``(len(texs), n_blur, n,
+        n)``."""
+        n, k = self.layout.cell_counts, _TEMPLATE_PX_PER_CELL
+        bigs = [cv2.copyMakeBorder(tex, k, k, k, k, cv2.BORDER_CONSTANT, value=1.0) for tex in texs]
+        blurred = np.stack([np.stack([cv2.GaussianBlur(big, (0, 0), sigma * k) for sigma in _TEMPLATE_BLUR_CELLS])
+                            for big in bigs])[:, :, y0 + k:y0 + k + n * k, x0 + k:x0 + k + n * k]
+        tz = blurred.reshape(*blurred.shape[:2], n, k, n, k)[:, :, :, 1:k - 1, :, 1:k - 1].mean(axis=(3, 5))
+        tz = tz - tz.mean(axis=(2, 3), keepdims=True)
+        tz /= np.linalg.norm(tz.reshape(*tz.shape[:2], -1), axis=2)[:, :, None, None]
+        return tz
 
     def _picture_scores(self, image: np.ndarray, mid: int, quad: np.ndarray) -> list[float] | None:
         """How well the image inside ``quad`` looks like marker ``mid`` as printed, in its four orientations:
@@ -915,7 +922,7 @@ class PadDetector:
         (:data:`_RIVAL_MIN_MARGIN`) more like it than like any other marker of its dictionary in any orientation: far
         from its border's own quad, another marker on a white board a few bits away would otherwise read as it (the
         black border's cells they share make most of the correlation). The dictionary's pictures are made on first
-        use (about 15 ms for DICT_4X4_50's 49 others, 100 ms for DICT_ARUCO_MIP_36H12's 249)."""
+        use (about 15 ms for DICT_4X4_50's 49 others, 140-210 ms for DICT_ARUCO_MIP_36H12's 249)."""
         if self._rivals is None:
             self._rivals = self._rival_templates()
         cells = self._quad_cells(image, quad)
@@ -929,20 +936,12 @@ class PadDetector:
         ``(k, n * n)``."""
         outer, n, k = self.layout.outer, self.layout.cell_counts, _TEMPLATE_PX_PER_CELL
         d = aruco_dictionary(self.layout.dictionary)
-        ids = [mid for mid in range(d.bytesList.shape[0]) if mid != outer.marker_id]
-        if not ids:
+        texs = [cv2.aruco.generateImageMarker(d, mid, n * k).astype(np.float32) / 255.0
+                for mid in range(d.bytesList.shape[0]) if mid != outer.marker_id]
+        if not texs:
             return np.zeros((0, n * n))
-        # k pixels a cell, a cell of white around
-        bigs = [cv2.copyMakeBorder(cv2.aruco.generateImageMarker(d, mid, n * k).astype(np.float32) / 255.0,
-                                   k, k, k, k, cv2.BORDER_CONSTANT, value=1.0) for mid in ids]
-        rows = []
-        for sigma in _TEMPLATE_BLUR_CELLS:
-            blurred = np.stack([cv2.GaussianBlur(b, (0, 0), sigma * k) for b in bigs])[:, k:k + n * k, k:k + n * k]
-            cells = blurred.reshape(len(ids), n, k, n, k)[:, :, 1:k - 1, :, 1:k - 1].mean(axis=(2, 4))
-            cells = cells - cells.mean(axis=(1, 2), keepdims=True)
-            rows += [np.rot90(cells, r, axes=(1, 2)).reshape(len(ids), n * n) for r in range(4)]
-        out = np.concatenate(rows).astype(np.float64)
-        return out / np.maximum(np.linalg.norm(out, axis=1), 1e-12)[:, None]
+        tz = self._blurred_cells(texs, 0, 0)
+        return np.concatenate([np.rot90(tz, r, axes=(2, 3)).reshape(-1, n * n) for r in range(4)]).astype(np.float64)
 
     def _align_outer(self, image: np.ndarray, quad: np.ndarray) -> np.ndarray | None:
         """``quad`` (the outer marker, corner 0 its top-left) moved to where the marker's picture fits the image
